@@ -60,6 +60,7 @@ void ms_model_free(ms_model *m)
     if (!m)
         return;
     free(m->kappa_raw);
+    free(m->nearest);
     free(m->fine_prev);
     free(m->fine_vel);
     ms_csr_free(&m->smooth);
@@ -189,6 +190,10 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     }
     for (int i = 0; i < m->cells.n; ++i)
         memcpy(m->prev_com + 3 * i, m->cells.cell[i].com, 3 * sizeof(double));
+    if (!(m->nearest = malloc((size_t)m->surf.mesh.nv * sizeof(int)))) {
+        ms_model_free(m);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory");
+    }
     if (c->surface.evolve) {
         const int nvs = m->surf.mesh.nv, nvf = m->fm.mesh.nv;
         m->kappa_raw = malloc((size_t)nvs * sizeof(double));
@@ -214,17 +219,10 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     return MS_OK;
 }
 
-/* kappa on the surface vertices from the neighbour counts, smoothed */
-static int update_kappa(ms_model *m, ms_err *err)
+void ms_model_nearest_cells(const ms_model *m, int *nearest)
 {
-    ms_helfrich *h = &m->surf;
-    const int nv = h->mesh.nv;
-    if (m->cfg.surface.kappa_mode != MS_KAPPA_NEIGHBOURS) {
-        for (int i = 0; i < nv; ++i)
-            h->kappa[i] = m->cfg.surface.kappa;
-        return MS_OK;
-    }
-    for (int i = 0; i < nv; ++i) {
+    const ms_helfrich *h = &m->surf;
+    for (int i = 0; i < h->mesh.nv; ++i) {
         const double *x = h->mesh.x + 3 * i;
         int best = 0;
         double bd = INFINITY;
@@ -237,9 +235,24 @@ static int update_kappa(ms_model *m, ms_err *err)
                 best = j;
             }
         }
-        m->kappa_raw[i] = ms_kappa_of_neighbours(m->cells.cell[best].n_neigh, m->cfg.surface.k_fac,
-                                                 m->cfg.surface.k_lower);
+        nearest[i] = best;
     }
+}
+
+/* kappa on the surface vertices from the neighbour counts, smoothed */
+static int update_kappa(ms_model *m, ms_err *err)
+{
+    ms_helfrich *h = &m->surf;
+    const int nv = h->mesh.nv;
+    if (m->cfg.surface.kappa_mode != MS_KAPPA_NEIGHBOURS) {
+        for (int i = 0; i < nv; ++i)
+            h->kappa[i] = m->cfg.surface.kappa;
+        return MS_OK;
+    }
+    ms_model_nearest_cells(m, m->nearest);
+    for (int i = 0; i < nv; ++i)
+        m->kappa_raw[i] = ms_kappa_of_neighbours(m->cells.cell[m->nearest[i]].n_neigh,
+                                                 m->cfg.surface.k_fac, m->cfg.surface.k_lower);
     /* one implicit heat step (M + s S) kappa = M kappa_raw */
     ms_fem_assemble(&m->smooth, &h->mesh, &h->geom, m->smooth_slots, m->smooth_time, NULL, 0.0);
     for (int i = 0; i < nv; ++i)
@@ -303,37 +316,70 @@ int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
 {
     const int nv = m->fm.mesh.nv;
     int *cell = malloc((size_t)nv * sizeof(int)), *nn = malloc((size_t)nv * sizeof(int));
-    double *pmax = malloc((size_t)nv * sizeof(double));
-    if (!cell || !nn || !pmax) {
-        free(cell);
-        free(nn);
-        free(pmax);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
+    int *c1 = malloc((size_t)nv * sizeof(int)), *c2 = malloc((size_t)nv * sizeof(int));
+    double *p1 = malloc((size_t)nv * sizeof(double)), *p2 = malloc((size_t)nv * sizeof(double));
+    int rc = MS_OK;
+    if (!cell || !nn || !c1 || !c2 || !p1 || !p2) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
+        goto done;
     }
     for (int v = 0; v < nv; ++v) {
-        cell[v] = -1;
-        nn[v] = -1;
-        pmax[v] = -1;
+        cell[v] = nn[v] = c1[v] = c2[v] = -1;
+        p1[v] = p2[v] = -1;
     }
+    /* the largest and the second largest phi_i at every vertex, and their cells */
     for (int i = 0; i < m->cells.n; ++i) {
         const ms_cell *cl = &m->cells.cell[i];
         for (int k = 0; k < cl->n; ++k) {
             int v = cl->vid[k];
-            if (cl->phi[k] > pmax[v]) {
-                pmax[v] = cl->phi[k];
-                if (cl->phi[k] > 0) {
-                    cell[v] = i;
-                    nn[v] = cl->n_neigh;
-                }
+            double f = cl->phi[k];
+            if (f > p1[v]) {
+                p2[v] = p1[v];
+                c2[v] = c1[v];
+                p1[v] = f;
+                c1[v] = i;
+            } else if (f > p2[v]) {
+                p2[v] = f;
+                c2[v] = i;
             }
         }
     }
-    ms_field pf[1] = {{"phi_max", 1, pmax}};
-    ms_ifield pif[2] = {{"cell", cell}, {"n_neigh", nn}};
-    int rc = ms_vtp_write(path, &m->fm.mesh, pf, 1, pif, 2, NULL, 0, NULL, 0, err);
+    for (int v = 0; v < nv; ++v)
+        if (p1[v] > 0) {
+            cell[v] = c1[v];
+            nn[v] = m->cells.cell[c1[v]].n_neigh;
+        }
+    ms_field pf[2] = {{"phi_max", 1, p1}, {"phi_second", 1, p2}};
+    ms_ifield pif[4] = {{"cell", cell}, {"n_neigh", nn}, {"cell_max", c1}, {"cell_second", c2}};
+    rc = ms_vtp_write(path, &m->fm.mesh, pf, 2, pif, 4, NULL, 0, NULL, 0, err);
+done:
     free(cell);
     free(nn);
-    free(pmax);
+    free(c1);
+    free(c2);
+    free(p1);
+    free(p2);
+    return rc;
+}
+
+int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err)
+{
+    const ms_helfrich *h = &m->surf;
+    const int nv = h->mesh.nv;
+    int *nn = malloc((size_t)nv * sizeof(int));
+    if (!nn)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory writing the surface");
+    ms_model_nearest_cells(m, m->nearest);
+    for (int i = 0; i < nv; ++i)
+        nn[i] = m->cells.cell[m->nearest[i]].n_neigh;
+    ms_field pf[5] = {{"H", 1, h->geom.H},
+                      {"kappa", 1, h->kappa},
+                      {"v_n", 1, h->vn},
+                      {"K", 1, h->geom.K},
+                      {"normal", 3, h->geom.normal}};
+    ms_ifield pif[2] = {{"nearest_cell", m->nearest}, {"n_neigh", nn}};
+    int rc = ms_vtp_write(path, &h->mesh, pf, 5, pif, 2, NULL, 0, NULL, 0, err);
+    free(nn);
     return rc;
 }
 
@@ -430,13 +476,18 @@ static int cells_rows(const ms_model *m, FILE *fp, ms_err *err)
     return MS_OK;
 }
 
-static int frame(const ms_model *m, const char *dir, int *count, ms_pvd *pvd, ms_err *err)
+static int frame(ms_model *m, const char *dir, int *count, ms_pvd *pvd, ms_pvd *spvd,
+                 ms_err *err)
 {
     char name[64], p[4200];
     snprintf(name, sizeof name, "cells_%06d.vtp", *count);
     MS_TRY(join(p, sizeof p, dir, name, err));
     MS_TRY(ms_model_write_cells_vtp(m, p, err));
     MS_TRY(ms_pvd_add(pvd, m->t, name, err));
+    snprintf(name, sizeof name, "surface_%06d.vtp", *count);
+    MS_TRY(join(p, sizeof p, dir, name, err));
+    MS_TRY(ms_model_write_surface_vtp(m, p, err));
+    MS_TRY(ms_pvd_add(spvd, m->t, name, err));
     (*count)++;
     return MS_OK;
 }
@@ -461,10 +512,17 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                     "kappa_min,kappa_max,cell_energy_ch,cell_energy_int,cell_area_min,"
                     "cell_area_max,n3,n4,n5,n6,n7,n8,n9,n_other,angular_momentum\n");
     fprintf(cells, "time,cell,cx,cy,cz,area,n_neigh,ex,ey,ez\n");
-    ms_pvd pvd;
+    ms_pvd pvd, spvd;
     int frames = 0, rc;
     MS_TRY(join(p, sizeof p, dir, "cells.pvd", err));
     if ((rc = ms_pvd_init(&pvd, p, err)) < 0) {
+        fclose(series);
+        fclose(cells);
+        return rc;
+    }
+    MS_TRY(join(p, sizeof p, dir, "surface.pvd", err));
+    if ((rc = ms_pvd_init(&spvd, p, err)) < 0) {
+        ms_pvd_free(&pvd);
         fclose(series);
         fclose(cells);
         return rc;
@@ -473,7 +531,8 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     if (rc >= 0)
         rc = cells_rows(m, cells, err);
     if (rc >= 0)
-        rc = frame(m, dir, &frames, &pvd, err);
+        rc = frame(m, dir, &frames, &pvd, &spvd, err);
+    double last_frame_t = m->t;
     double next_frame = m->t + c->output.frame_interval, next_row = m->t + c->output.series_interval;
     const double dt = c->time.dt;
     while (rc >= 0 && m->t < c->time.t_end * (1 - 1e-12) && m->step < c->time.max_steps) {
@@ -486,7 +545,8 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             next_row += c->output.series_interval;
         }
         if (rc >= 0 && c->output.frame_interval > 0 && m->t >= next_frame - 1e-12) {
-            rc = frame(m, dir, &frames, &pvd, err);
+            rc = frame(m, dir, &frames, &pvd, &spvd, err);
+            last_frame_t = m->t;
             if (rc >= 0)
                 rc = cells_rows(m, cells, err);
             while (next_frame <= m->t + 1e-12)
@@ -510,8 +570,8 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         if (join(p, sizeof p, dir, "cells_last_state.vtp", &e2) == MS_OK)
             ms_model_write_cells_vtp(m, p, &e2);
     }
-    if (rc >= 0 && c->output.frame_interval <= 0) {
-        rc = frame(m, dir, &frames, &pvd, err);
+    if (rc >= 0 && m->t > last_frame_t) { /* the final state is always a frame */
+        rc = frame(m, dir, &frames, &pvd, &spvd, err);
         if (rc >= 0)
             rc = cells_rows(m, cells, err);
     }
@@ -522,6 +582,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     if (fclose(cells) != 0 && rc >= 0)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write cells.csv");
     ms_pvd_free(&pvd);
+    ms_pvd_free(&spvd);
     m->wall_seconds = wall() - t0;
     return rc;
 }

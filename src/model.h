@@ -6,9 +6,8 @@
  * evolve = true every step is the coupled two-scale step (model.c).
  *
  * Outputs in the run directory (docs/output.md):
- *   cells.pvd, cells_NNNNNN.vtp   fine mesh with point fields cell (the cell
- *                                 with phi > 0 there, -1 if none), phi_max,
- *                                 n_neigh (of that cell)
+ *   cells.pvd, cells_NNNNNN.vtp   fine mesh with the cells' fields (below)
+ *   surface.pvd, surface_NNNNNN.vtp  the surface with H, kappa, nearest cell
  *   series.csv   per step: time, cell energy, neighbour histogram columns
  *   cells.csv    per frame and cell: centre, area, neighbour count
  */
@@ -32,6 +31,7 @@ typedef struct ms_model {
     double *prev_com;  /* [n][3] centres at the last series row */
     double prev_t;
     /* coupling */
+    int *nearest;          /* [nv_surface] cell whose centre of mass is nearest */
     double *kappa_raw;     /* [nv_surface] rigidity before smoothing */
     double *fine_prev;     /* [nv_fine][3] fine positions before the surface step */
     double *fine_vel;      /* [nv_fine][3] their velocity over the step */
@@ -73,7 +73,19 @@ void ms_model_neighbour_histogram(const ms_model *m, int hist[32]);
 /* A picture of the cells (coloured by cell, gaps grey) as PNG. */
 int ms_model_write_png(const ms_model *m, const char *path, ms_err *err);
 
-/* Write the cells' fields on the fine mesh as .vtp. */
+/* Write the cells' fields on the fine mesh as .vtp: cell (phi > 0 there, else
+ * -1), n_neigh (of that cell), phi_max / cell_max (largest phi_i and its
+ * cell), phi_second / cell_second (the second largest: with the largest it
+ * gives every phi_i wherever at most two cells overlap, enough for the
+ * contours of the analysis). */
 int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err);
+
+/* Write the surface as .vtp: H, kappa, v_n, K, normal, nearest_cell (the
+ * cell whose centre of mass is nearest), n_neigh (its neighbour count).
+ * Updates m->nearest. */
+int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err);
+
+/* nearest[i] = the cell whose centre of mass is nearest to surface vertex i. */
+void ms_model_nearest_cells(const ms_model *m, int *nearest);
 
 #endif
