@@ -1057,3 +1057,16 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
     if (F_int)
         *F_int = F;
 }
+
+void ms_cells_reset_solvers(ms_cells *c)
+{
+    for (int i = 0; i < c->n; ++i) {
+        ms_cell *cl = &c->cell[i];
+        ms_lu_free(&cl->lu);
+        memset(&cl->lu, 0, sizeof cl->lu);
+        cl->lu.use_amd = 1;
+        cl->lu_age = 0;
+        cl->lu_cost = 0;
+        cl->lu_dt = 0;
+    }
+}

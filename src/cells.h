@@ -117,6 +117,12 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err);
 double ms_cells_energy(const ms_cells *c);
 void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int);
 
+/* Forget every cell's stored factorisation (the GMRES preconditioner kept
+ * from an earlier step), so that the next step factorises afresh.  Used at
+ * checkpoints: a restarted run cannot have the old factorisation, so the
+ * continuing run drops it too and both stay bitwise identical. */
+void ms_cells_reset_solvers(ms_cells *c);
+
 /* phi of cell i at fine vertex v (-1 outside its support). */
 double ms_cell_phi_at(const ms_cell *cl, int v);
 

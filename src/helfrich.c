@@ -483,3 +483,10 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
     s->energy = ms_geom_bending_energy(&s->geom, s->kappa);
     return MS_OK;
 }
+
+void ms_helfrich_reset_solver(ms_helfrich *s)
+{
+    if (s->lu.numeric)
+        s->lu_age = s->max_lu_age; /* refactor at the next step */
+    s->lu_cost = 0;
+}

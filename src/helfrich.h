@@ -68,6 +68,10 @@ void ms_helfrich_free(ms_helfrich *s);
 /* Volume target at time t (the ramp). */
 double ms_helfrich_volume_target(const ms_helfrich *s, double t);
 
+/* Forget the stored factorisation (see ms_cells_reset_solvers): the next
+ * step factorises afresh, as a restarted run must. */
+void ms_helfrich_reset_solver(ms_helfrich *s);
+
 /* One step of size dt from s->t.  On failure (solver, NaN, inverted or
  * degenerate triangle, constraint lost) the state is left unchanged (the
  * last good surface) and an error with a diagnosis is returned. */
