@@ -8,6 +8,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "config.h"
 #include "summary.h"
@@ -66,6 +67,25 @@ int cli_int(const char *opt, const char *s, int lo, int hi, int *out)
         return 1;
     }
     *out = (int)v;
+    return 0;
+}
+
+int cli_check_outdir(const char *dir, int force)
+{
+    static const char *const results[] = {"summary.json", "checkpoint.h5", "diagram.csv"};
+    if (force)
+        return 0;
+    for (size_t k = 0; k < sizeof results / sizeof results[0]; ++k) {
+        char p[4200];
+        struct stat st;
+        snprintf(p, sizeof p, "%s/%s", dir, results[k]);
+        if (stat(p, &st) == 0) {
+            cli_error("%s already holds the results of a run (%s): give another --out, "
+                      "--force to overwrite, or (run) --restart %s to continue it",
+                      dir, results[k], dir);
+            return EXIT_USAGE;
+        }
+    }
     return 0;
 }
 

@@ -9,6 +9,9 @@
  *   2  bad command line, configuration or input file
  *   3  file system error (cannot create or write outputs)
  *   4  finished without reaching equilibrium where it was required
+ *   5  interrupted by SIGINT/SIGTERM (`run` with cells: the step was
+ *      finished, a checkpoint and the end outputs written; continue with
+ *      morphosurf run --restart DIR)
  */
 #ifndef MS_CLI_H
 #define MS_CLI_H
@@ -16,7 +19,13 @@
 #include "morphosurf.h"
 #include "simulation.h"
 
-enum { EXIT_NUMERIC = 1, EXIT_USAGE = 2, EXIT_IO = 3, EXIT_NOT_CONVERGED = 4 };
+enum {
+    EXIT_NUMERIC = 1,
+    EXIT_USAGE = 2,
+    EXIT_IO = 3,
+    EXIT_NOT_CONVERGED = 4,
+    EXIT_INTERRUPTED = 5
+};
 
 /* Map a library status to an exit code. */
 int cli_exit_code(int status);
@@ -27,6 +36,10 @@ void cli_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
  * message naming the option and return nonzero on failure. */
 int cli_double(const char *opt, const char *s, double lo, double hi, double *out);
 int cli_int(const char *opt, const char *s, int lo, int hi, int *out);
+/* Refuse an output directory that already holds results (summary.json,
+ * checkpoint.h5 or diagram.csv) unless force: returns 0, or EXIT_USAGE
+ * after a one-line message. */
+int cli_check_outdir(const char *dir, int force);
 /* Fetch the value following option argv[*i]; error if missing. */
 const char *cli_value(int argc, char **argv, int *i);
 
@@ -43,5 +56,6 @@ int cmd_shape(int argc, char **argv);
 int cmd_diagram(int argc, char **argv);
 int cmd_run(int argc, char **argv);
 int cmd_config(int argc, char **argv);
+int cmd_analyze(int argc, char **argv);
 
 #endif

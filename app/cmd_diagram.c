@@ -37,6 +37,7 @@ static void usage(FILE *fp)
             "  --t-max T     time budget per point (default 60)\n"
             "  --tol R       equilibrium |dF/dt|/F < R (default 1e-5)\n"
             "  --out DIR     output directory (default diagram)\n"
+            "  --force       overwrite a directory that holds the results of a run\n"
             "  --quiet       no progress lines\n");
 }
 
@@ -45,7 +46,7 @@ int cmd_diagram(int argc, char **argv)
     double from = 1.0, to = 0.6, step = 0.025, tmax = 60, tol = 1e-5;
     int level = 4, which = 2;
     const char *out = "diagram";
-    int quiet = 0;
+    int quiet = 0, force = 0;
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i], *v;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
@@ -53,6 +54,8 @@ int cmd_diagram(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "--quiet")) {
             quiet = 1;
+        } else if (!strcmp(a, "--force")) {
+            force = 1;
         } else if (!(v = cli_value(argc, argv, &i))) {
             return EXIT_USAGE;
         } else if (!strcmp(a, "--from")) {
@@ -95,6 +98,8 @@ int cmd_diagram(int argc, char **argv)
         cli_error("diagram: --to %g is above --from %g", to, from);
         return EXIT_USAGE;
     }
+    if (cli_check_outdir(out, force) != 0)
+        return EXIT_USAGE;
     ms_err err = {0};
     int rc = ms_mkdir_p(out, &err);
     if (rc < 0) {

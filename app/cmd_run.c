@@ -1,14 +1,25 @@
 /*
- * morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR]
+ * morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR] [--force]
+ * morphosurf run --restart DIR [--set time.t_end=T]...
  *
  * The general entry point: read the configuration (defaults < file < --set),
  * validate it, build the surface, run, and write the run directory with the
  * effective configuration (config.ini) and summary.json.
+ *
+ * Runs with cells write checkpoints (checkpoint.h5, docs/checkpoint.md);
+ * --restart continues one with the configuration stored in it, of which
+ * only the keys in `restart_keys` may be changed.  SIGINT/SIGTERM finish
+ * the current step, write a checkpoint and the end outputs, and exit with
+ * EXIT_INTERRUPTED; the handler only sets a flag.
  */
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
+#include "checkpoint.h"
 #include "cli.h"
 #include "config.h"
 #include "meshio.h"
@@ -19,9 +30,40 @@
 static void usage(FILE *fp)
 {
     fprintf(fp, "usage: morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR] "
-                "[--quiet]\n"
+                "[--force] [--quiet]\n"
+                "       morphosurf run --restart DIR [--set time.t_end=T]... [--quiet]\n"
                 "  CONFIG.ini may be '-' for the built-in defaults.\n"
-                "  Every key is documented in docs/config.md (morphosurf config --markdown).\n");
+                "  Every key is documented in docs/config.md (morphosurf config --markdown).\n"
+                "  --force        overwrite a directory that holds the results of a run\n"
+                "  --restart DIR  continue the run with cells in DIR from DIR/checkpoint.h5\n"
+                "                 (its configuration; only time.t_end, time.max_steps and\n"
+                "                 output.checkpoint_interval may be changed with --set)\n"
+                "  SIGINT/SIGTERM: the step is finished, a checkpoint and the end outputs are\n"
+                "  written, exit code 5 (docs/checkpoint.md).\n");
+}
+
+/* keys that may change on --restart (they do not alter the state) */
+static const char *const restart_keys[] = {"time.t_end", "time.max_steps",
+                                           "output.checkpoint_interval", "output.dir"};
+
+/* set by the signal handler, read between steps */
+static volatile sig_atomic_t stop_flag = 0, stop_signal = 0;
+
+static void on_signal(int sig)
+{
+    stop_flag = 1;
+    stop_signal = sig;
+}
+
+static void install_handlers(void)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESTART;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
 }
 
 static int write_config_json(FILE *fp, const void *c, int indent)
@@ -89,10 +131,17 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_num(&j, "h", m->fm.h);
     ms_json_num(&j, "points_across_interface", 4.16 * m->cells.p.eps / m->fm.h);
     ms_json_end(&j, 0);
-    long total = 0;
-    for (int i = 0; i < m->cells.n; ++i)
+    long total = 0, convex = 0, nfac = 0, nsol = 0;
+    for (int i = 0; i < m->cells.n; ++i) {
         total += m->cells.cell[i].n;
+        convex += m->cells.cell[i].n_convex;
+        nfac += m->cells.cell[i].n_factor;
+        nsol += m->cells.cell[i].n_solves;
+    }
     ms_json_int(&j, "support_vertices_total", total);
+    ms_json_int(&j, "convex_steps", convex);
+    ms_json_int(&j, "cell_factorisations", nfac);
+    ms_json_int(&j, "cell_solves", nsol);
     ms_json_begin(&j, "timers_seconds", 0);
     ms_json_num(&j, "cells_solve", m->cells.timers.solve);
     ms_json_num(&j, "cells_interaction", m->cells.timers.interaction);
@@ -103,7 +152,10 @@ static int model_summary(const ms_model *m, ms_err *err)
     return ms_json_close(&j, err);
 }
 
-static int run_cells(const ms_config *c, int quiet)
+/* A run with cells: fresh (restart == NULL) or continued from restart's
+ * checkpoint (c is then the checkpoint's configuration with the allowed
+ * changes). */
+static int run_cells(const ms_config *c, const char *restart, int quiet)
 {
     ms_err err = {0};
     ms_model m;
@@ -112,19 +164,39 @@ static int run_cells(const ms_config *c, int quiet)
         cli_error("%s", err.msg);
         return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE;
     }
-    if (!quiet)
+    if (restart) {
+        char p[4200];
+        snprintf(p, sizeof p, "%s/%s", restart, MS_CHECKPOINT_FILE);
+        if ((rc = ms_checkpoint_load(&m, p, &err)) < 0) {
+            cli_error("%s", err.msg);
+            ms_model_free(&m);
+            return cli_exit_code(rc);
+        }
+        if (c->output.checkpoint_interval > 0 && !(m.next_ckpt > m.t))
+            m.next_ckpt = m.t + c->output.checkpoint_interval;
+        if (!quiet)
+            fprintf(stderr, "morphosurf: continuing %s from t = %.6g (step %ld) to t_end = %g\n",
+                    restart, m.t, m.step, c->time.t_end);
+    } else if (!quiet) {
         fprintf(stderr, "morphosurf: %d cells on a %s surface, fine mesh %d vertices "
                         "(h = %.4g, %.1f points across the interface)\n",
                 m.cells.n, c->surface.evolve ? "moving" : "fixed", m.fm.mesh.nv, m.fm.h,
                 4.16 * m.cells.p.eps / m.fm.h);
+    }
     if ((rc = ms_mkdir_p(c->output.dir, &err)) < 0 || (rc = write_config_ini(c, &err)) < 0) {
         cli_error("%s", err.msg);
         ms_model_free(&m);
         return EXIT_IO;
     }
+    m.stop = &stop_flag;
+    install_handlers();
     rc = ms_model_run(&m, c->output.dir, quiet, &err);
     if (rc < 0) {
         cli_error("%s", err.msg);
+        if (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE)
+            cli_error("the last good state is in %s/last_good.h5, the failed one in "
+                      "%s/cells_failed.vtp",
+                      c->output.dir, c->output.dir);
         ms_model_free(&m);
         return cli_exit_code(rc);
     }
@@ -137,12 +209,75 @@ static int run_cells(const ms_config *c, int quiet)
             printf(" %d:%d", q, hist[q]);
     printf("\n");
     rc = model_summary(&m, &err);
+    int interrupted = m.interrupted;
+    double t = m.t;
+    long step = m.step;
     ms_model_free(&m);
     if (rc < 0) {
         cli_error("%s", err.msg);
         return cli_exit_code(rc);
     }
-    printf("output: %s (summary.json, series.csv, cells.csv, cells.pvd)\n", c->output.dir);
+    if (interrupted) {
+        cli_error("interrupted by signal %d at t = %.6g (step %ld): checkpoint written, "
+                  "continue with: morphosurf run --restart %s",
+                  (int)stop_signal, t, step, c->output.dir);
+        return EXIT_INTERRUPTED;
+    }
+    printf("output: %s (summary.json, series.csv, cells.csv, cells.pvd, checkpoint.h5)\n",
+           c->output.dir);
+    return 0;
+}
+
+/* The configuration of a restart: the checkpoint's, with the --set
+ * assignments on top; only restart_keys may differ. */
+static int restart_config(const char *dir, char **sets, int nsets, ms_config *c, int quiet)
+{
+    char p[4200], ver[64] = "";
+    ms_err err = {0};
+    if (strlen(dir) >= sizeof c->output.dir) {
+        cli_error("--restart: directory name too long");
+        return EXIT_USAGE;
+    }
+    snprintf(p, sizeof p, "%s/%s", dir, MS_CHECKPOINT_FILE);
+    ms_config orig;
+    int rc = ms_checkpoint_read_config(p, &orig, ver, sizeof ver, &err);
+    if (rc < 0) {
+        cli_error("--restart: %s", err.msg);
+        return rc == MS_ERR_IO ? EXIT_IO : EXIT_USAGE;
+    }
+    if (!quiet && strcmp(ver, ms_version()) != 0)
+        cli_error("warning: %s was written by morphosurf %s, this is %s: the continuation "
+                  "need not be bitwise identical",
+                  p, ver, ms_version());
+    snprintf(orig.output.dir, sizeof orig.output.dir, "%s", dir);
+    *c = orig;
+    for (int k = 0; k < nsets; ++k)
+        if ((rc = ms_config_set(c, sets[k], &err)) < 0) {
+            cli_error("%s", err.msg);
+            return EXIT_USAGE;
+        }
+    snprintf(c->output.dir, sizeof c->output.dir, "%s", dir);
+    size_t n;
+    const ms_config_entry *e = ms_config_entries(&n);
+    for (size_t k = 0; k < n; ++k) {
+        char a[512], b[512], key[128];
+        ms_config_format_value(&orig, &e[k], a, sizeof a);
+        ms_config_format_value(c, &e[k], b, sizeof b);
+        snprintf(key, sizeof key, "%s.%s", e[k].section, e[k].key);
+        int allowed = 0;
+        for (size_t q = 0; q < sizeof restart_keys / sizeof restart_keys[0]; ++q)
+            allowed |= !strcmp(key, restart_keys[q]);
+        if (strcmp(a, b) != 0 && !allowed) {
+            cli_error("--restart: [%s] %s cannot change on restart (checkpoint: %s, given: %s); "
+                      "only time.t_end, time.max_steps and output.checkpoint_interval can",
+                      e[k].section, e[k].key, a, b);
+            return EXIT_USAGE;
+        }
+    }
+    if (c->cells.n < 2) {
+        cli_error("--restart: %s: not a run with cells", p);
+        return EXIT_USAGE;
+    }
     return 0;
 }
 
@@ -168,52 +303,85 @@ int cmd_run(int argc, char **argv)
     ms_config c;
     ms_config_defaults(&c);
     ms_err err = {0};
-    const char *path = NULL, *out = NULL;
-    int quiet = 0;
+    const char *path = NULL, *out = NULL, *restart = NULL;
+    int quiet = 0, force = 0, nsets = 0;
+    char **sets = calloc((size_t)argc + 1, sizeof *sets);
+    if (!sets) {
+        cli_error("out of memory");
+        return EXIT_NUMERIC;
+    }
     for (int i = 1; i < argc; ++i) {
         const char *a = argv[i], *v;
         if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
             usage(stdout);
+            free(sets);
             return 0;
         } else if (!strcmp(a, "--quiet")) {
             quiet = 1;
-        } else if (!strcmp(a, "--set") || !strcmp(a, "--out")) {
-            if (!(v = cli_value(argc, argv, &i)))
+        } else if (!strcmp(a, "--force")) {
+            force = 1;
+        } else if (!strcmp(a, "--set") || !strcmp(a, "--out") || !strcmp(a, "--restart")) {
+            if (!(v = cli_value(argc, argv, &i))) {
+                free(sets);
                 return EXIT_USAGE;
-            if (!strcmp(a, "--out")) {
+            }
+            if (!strcmp(a, "--out"))
                 out = v;
-                continue;
-            }
-            if (!path) {
-                cli_error("run: give the configuration file before --set");
+            else if (!strcmp(a, "--restart"))
+                restart = v;
+            else if (!path && !restart) {
+                cli_error("run: give the configuration file (or --restart DIR) before --set");
+                free(sets);
                 return EXIT_USAGE;
-            }
-            int rc = ms_config_set(&c, v, &err);
-            if (rc < 0) {
-                cli_error("%s", err.msg);
-                return EXIT_USAGE;
-            }
+            } else
+                sets[nsets++] = argv[i];
         } else if (a[0] == '-' && a[1] != '\0') {
             cli_error("run: unknown option %s (see morphosurf run --help)", a);
+            free(sets);
             return EXIT_USAGE;
         } else if (!path) {
             path = a;
-            if (strcmp(path, "-") != 0) {
-                int rc = ms_config_load(&c, path, &err);
-                if (rc < 0) {
-                    cli_error("%s", err.msg);
-                    return EXIT_USAGE; /* unreadable input is bad input */
-                }
-            }
         } else {
             cli_error("run: more than one configuration file given ('%s')", a);
+            free(sets);
             return EXIT_USAGE;
         }
     }
+    int rc;
+    if (restart) {
+        if (path || out) {
+            cli_error("run: --restart DIR takes its configuration from DIR/checkpoint.h5 and "
+                      "writes into DIR: no configuration file or --out");
+            free(sets);
+            return EXIT_USAGE;
+        }
+        rc = restart_config(restart, sets, nsets, &c, quiet);
+        free(sets);
+        if (rc != 0)
+            return rc;
+        if ((rc = ms_config_validate(&c, &err)) < 0) {
+            cli_error("%s", err.msg);
+            return EXIT_USAGE;
+        }
+        return run_cells(&c, restart, quiet);
+    }
     if (!path) {
+        free(sets);
         usage(stderr);
         return EXIT_USAGE;
     }
+    if (strcmp(path, "-") != 0 && (rc = ms_config_load(&c, path, &err)) < 0) {
+        cli_error("%s", err.msg);
+        free(sets);
+        return EXIT_USAGE; /* unreadable input is bad input */
+    }
+    for (int k = 0; k < nsets; ++k)
+        if ((rc = ms_config_set(&c, sets[k], &err)) < 0) {
+            cli_error("%s", err.msg);
+            free(sets);
+            return EXIT_USAGE;
+        }
+    free(sets);
     if (out) {
         if (strlen(out) >= sizeof c.output.dir) {
             cli_error("--out: directory name too long");
@@ -221,7 +389,7 @@ int cmd_run(int argc, char **argv)
         }
         snprintf(c.output.dir, sizeof c.output.dir, "%s", out);
     }
-    int rc = ms_config_validate(&c, &err);
+    rc = ms_config_validate(&c, &err);
     if (rc < 0) {
         cli_error("%s", err.msg);
         return EXIT_USAGE;
@@ -232,8 +400,17 @@ int cmd_run(int argc, char **argv)
                   c.surface.reduced_volume);
         return EXIT_USAGE;
     }
-    if (c.cells.n > 0)
-        return run_cells(&c, quiet);
+    if ((rc = cli_check_outdir(c.output.dir, force)) != 0)
+        return rc;
+    if (c.cells.n > 0) {
+        /* a stale checkpoint must not be continued against the new outputs */
+        char p[4200];
+        snprintf(p, sizeof p, "%s/%s", c.output.dir, MS_CHECKPOINT_FILE);
+        unlink(p);
+        snprintf(p, sizeof p, "%s/last_good.h5", c.output.dir);
+        unlink(p);
+        return run_cells(&c, NULL, quiet);
+    }
     ms_mesh m;
     if ((rc = build_surface(&c, &m, &err)) < 0) {
         cli_error("%s", err.msg);

@@ -30,6 +30,7 @@ static void usage(FILE *fp)
             "  --frames DT       write a .vtp frame every DT (default: final state only)\n"
             "  --vtol V          equilibrium: max |v_n| < V (default 1e-4)\n"
             "  --fixed-dt        no adaptive step control\n"
+            "  --force           overwrite a directory that holds the results of a run\n"
             "  --quiet           no progress lines\n");
 }
 
@@ -55,7 +56,7 @@ int cli_shape_flow(ms_helfrich *h, int level, int branch, double pert, double vr
 int cmd_shape(int argc, char **argv)
 {
     double vr = -1, pert = 0.05, ramp = 0.1;
-    int level = 4, branch = 0;
+    int level = 4, branch = 0, force = 0;
     const char *out = NULL;
     ms_relax_opts ro;
     ms_relax_opts_default(&ro);
@@ -75,6 +76,8 @@ int cmd_shape(int argc, char **argv)
             ro.quiet = 1;
         } else if (!strcmp(a, "--fixed-dt")) {
             ro.adaptive = 0;
+        } else if (!strcmp(a, "--force")) {
+            force = 1;
         } else if (!(v = cli_value(argc, argv, &i))) {
             return EXIT_USAGE;
         } else if (!strcmp(a, "--vr")) {
@@ -140,6 +143,8 @@ int cmd_shape(int argc, char **argv)
         out = dflt;
     }
     ro.outdir = out;
+    if (cli_check_outdir(out, force) != 0)
+        return EXIT_USAGE;
     ms_err err = {0};
     ms_helfrich h;
     int rc = cli_shape_flow(&h, level, branch, pert, vr, ramp, &err);

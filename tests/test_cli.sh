@@ -105,6 +105,19 @@ done
 grep -q '"neighbour_histogram"' "$T/cells/summary.json" && grep -q '"neighbour_counts"' "$T/cells/summary.json" &&
   pass=$((pass + 1)) || { fail=$((fail + 1)); echo "FAIL cells summary keys"; }
 
+# results are not overwritten without --force; --restart needs a checkpoint
+expect 0 "--restart DIR" -- "$M" run --help
+expect 0 "5 interrupted" -- "$M" --help
+expect 2 "already holds the results of a run \(summary.json\)" -- "$M" run - --set cells.n=12 \
+  --set cells.eps=0.03 --set surface.level=2 --set surface.evolve=false --out "$T/cells" --quiet
+expect 2 "already holds the results" -- "$M" diagram --out "$T/cells" --quiet
+[ -s "$T/cells/checkpoint.h5" ] && pass=$((pass + 1)) || { fail=$((fail + 1)); echo "FAIL no checkpoint.h5"; }
+expect 0 "neighbours: 5:12" -- "$M" run --restart "$T/cells" --set time.t_end=0.11 --quiet
+expect 2 "\[time\] dt cannot change on restart" -- "$M" run --restart "$T/cells" --set time.dt=0.001
+expect 3 "good/checkpoint.h5: cannot open" -- "$M" run --restart "$T/good"
+expect 0 "output: " -- "$M" run - --set surface.level=2 --set surface.reduced_volume=0.95 \
+  --set surface.ramp_time=0.2 --set time.t_end=0.1 --set time.dt=0.01 --out "$T/good" --quiet --force
+
 # file system: output below a regular file
 touch "$T/afile"
 expect 3 "afile" -- "$M" shape --vr 0.95 --level 1 --out "$T/afile/sub" --quiet

@@ -1,0 +1,996 @@
+/*
+ * Checkpoints (see checkpoint.h for what is stored and why, and
+ * docs/checkpoint.md for the layout).
+ *
+ * Representation: one HDF5 file, groups /surface, /fine, /cells, /model,
+ * /run; arrays are datasets with their natural shapes ([nv][3] positions,
+ * the cells' support arrays concatenated with an offset array
+ * support_ptr [n+1], CSR style), scalars are attributes of their group.
+ * Everything is written in little-endian IEEE / two's complement types.
+ *
+ * The file is assembled in memory with the core driver and only then
+ * written with plain write(2) calls, so a full disk or an I/O error is an
+ * ordinary errno naming the file, and the same image serves as the
+ * in-memory "last good state" of ms_model_run.
+ */
+#include "checkpoint.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <hdf5.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "status.h"
+
+/* ---- writing ------------------------------------------------------------- */
+
+typedef struct wctx {
+    int bad;            /* an HDF5 call failed */
+    char what[96];      /* the first object that failed */
+} wctx;
+
+static void w_fail(wctx *w, const char *name)
+{
+    if (!w->bad)
+        snprintf(w->what, sizeof w->what, "%s", name);
+    w->bad = 1;
+}
+
+static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype, int rank,
+                 const hsize_t *dims, const void *data)
+{
+    if (w->bad)
+        return;
+    hid_t sp = H5Screate_simple(rank, dims, NULL);
+    hid_t d = sp >= 0 ? H5Dcreate2(loc, name, ftype, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT)
+                      : -1;
+    hsize_t count = 1;
+    for (int k = 0; k < rank; ++k)
+        count *= dims[k];
+    if (d < 0 || (count > 0 && H5Dwrite(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0))
+        w_fail(w, name);
+    if (d >= 0)
+        H5Dclose(d);
+    if (sp >= 0)
+        H5Sclose(sp);
+}
+
+static void w_d1(wctx *w, hid_t loc, const char *name, hsize_t n, const double *x)
+{
+    w_ds(w, loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, &n, x);
+}
+
+static void w_d2(wctx *w, hid_t loc, const char *name, hsize_t n, hsize_t m, const double *x)
+{
+    hsize_t dims[2] = {n, m};
+    w_ds(w, loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 2, dims, x);
+}
+
+static void w_i1(wctx *w, hid_t loc, const char *name, hsize_t n, const int *x)
+{
+    w_ds(w, loc, name, H5T_STD_I32LE, H5T_NATIVE_INT, 1, &n, x);
+}
+
+static void w_attr(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype,
+                   const void *v)
+{
+    if (w->bad)
+        return;
+    hid_t sp = H5Screate(H5S_SCALAR);
+    hid_t a = sp >= 0 ? H5Acreate2(loc, name, ftype, sp, H5P_DEFAULT, H5P_DEFAULT) : -1;
+    if (a < 0 || H5Awrite(a, mtype, v) < 0)
+        w_fail(w, name);
+    if (a >= 0)
+        H5Aclose(a);
+    if (sp >= 0)
+        H5Sclose(sp);
+}
+
+static void w_ad(wctx *w, hid_t loc, const char *name, double v)
+{
+    w_attr(w, loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &v);
+}
+
+static void w_al(wctx *w, hid_t loc, const char *name, long v)
+{
+    int64_t x = v;
+    w_attr(w, loc, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &x);
+}
+
+/* a fixed-length, NUL-terminated string attribute */
+static void w_as(wctx *w, hid_t loc, const char *name, const char *s)
+{
+    hid_t t = H5Tcopy(H5T_C_S1);
+    if (t < 0 || H5Tset_size(t, strlen(s) + 1) < 0 || H5Tset_strpad(t, H5T_STR_NULLTERM) < 0)
+        w_fail(w, name);
+    else
+        w_attr(w, loc, name, t, t, s);
+    if (t >= 0)
+        H5Tclose(t);
+}
+
+static hid_t w_group(wctx *w, hid_t f, const char *name)
+{
+    if (w->bad)
+        return -1;
+    hid_t g = H5Gcreate2(f, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    if (g < 0)
+        w_fail(w, name);
+    return g;
+}
+
+static void w_close_group(hid_t g)
+{
+    if (g >= 0)
+        H5Gclose(g);
+}
+
+/* the configuration as INI text in a malloc'ed string */
+static char *config_text(const ms_config *c)
+{
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *fp = open_memstream(&buf, &len);
+    if (!fp)
+        return NULL;
+    int rc = ms_config_write_ini(fp, c);
+    if (fclose(fp) != 0 || rc < 0) {
+        free(buf);
+        return NULL;
+    }
+    return buf;
+}
+
+static void write_surface(wctx *w, hid_t f, const ms_model *m)
+{
+    const ms_helfrich *h = &m->surf;
+    const hsize_t nv = (hsize_t)h->mesh.nv;
+    hid_t g = w_group(w, f, "surface");
+    hsize_t dims[2] = {(hsize_t)h->mesh.nf, 3};
+    w_d2(w, g, "x", nv, 3, h->mesh.x);
+    w_ds(w, g, "triangles", H5T_STD_I32LE, H5T_NATIVE_INT, 2, dims, h->mesh.f);
+    w_d1(w, g, "kappa", nv, h->kappa);
+    w_d1(w, g, "H", nv, h->H);
+    w_d1(w, g, "vn", nv, h->vn);
+    /* ms_helfrich.work: rhs [4nv], then sol0, solA, solV [4nv] each, the
+     * GMRES initial guesses of the next step */
+    hsize_t gd[3] = {3, nv, 4};
+    w_ds(w, g, "gmres_guess", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 3, gd, h->work + 4 * nv);
+    w_ad(w, g, "t", h->t);
+    w_al(w, g, "step", h->step);
+    w_ad(w, g, "lambda_A", h->lambda_A);
+    w_ad(w, g, "lambda_V", h->lambda_V);
+    w_ad(w, g, "energy", h->energy);
+    w_ad(w, g, "area_target", h->opts.area_target);
+    w_ad(w, g, "volume_start", h->opts.volume_start);
+    w_ad(w, g, "volume_end", h->opts.volume_end);
+    w_ad(w, g, "ramp_start", h->opts.ramp_start);
+    w_ad(w, g, "ramp_time", h->opts.ramp_time);
+    w_al(w, g, "exact_constraints", h->opts.exact_constraints);
+    w_al(w, g, "newton_iters", h->newton_iters);
+    w_al(w, g, "gmres_iters", h->gmres_iters);
+    w_al(w, g, "n_factor", h->n_factor);
+    w_close_group(g);
+
+    g = w_group(w, f, "fine");
+    w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
+    w_al(w, g, "levels", m->fm.levels);
+    w_close_group(g);
+}
+
+static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
+{
+    const ms_cells *c = &m->cells;
+    const int n = c->n;
+    long total = 0;
+    for (int i = 0; i < n; ++i)
+        total += c->cell[i].n;
+    int64_t *ptr = malloc(((size_t)n + 1) * sizeof *ptr);
+    int *iv = malloc((size_t)(total ? total : 1) * sizeof(int));
+    double *dv = malloc((size_t)(total ? total : 1) * sizeof(double));
+    int *ic = malloc(((size_t)n + 1) * sizeof(int));
+    double *dc = malloc(((size_t)n + 1) * 3 * sizeof(double));
+    uint64_t *rng = malloc(((size_t)n + 1) * 4 * sizeof(uint64_t));
+    int64_t *lc = malloc(((size_t)n + 1) * sizeof(int64_t));
+    int rc = MS_OK;
+    if (!ptr || !iv || !dv || !ic || !dc || !rng || !lc) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing a checkpoint");
+        goto done;
+    }
+    hid_t g = w_group(w, f, "cells");
+    ptr[0] = 0;
+    for (int i = 0; i < n; ++i)
+        ptr[i + 1] = ptr[i] + c->cell[i].n;
+    hsize_t np = (hsize_t)n + 1, nt = (hsize_t)total, nn = (hsize_t)n;
+    w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, ptr);
+    /* concatenated per-vertex arrays */
+#define CAT_INT(field, name)                                                                   \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            memcpy(iv + ptr[i], c->cell[i].field, (size_t)c->cell[i].n * sizeof(int));         \
+        w_i1(w, g, name, nt, iv);                                                              \
+    } while (0)
+#define CAT_DBL(field, name)                                                                   \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            memcpy(dv + ptr[i], c->cell[i].field, (size_t)c->cell[i].n * sizeof(double));      \
+        w_d1(w, g, name, nt, dv);                                                              \
+    } while (0)
+    CAT_INT(vid, "vid");
+    CAT_INT(hop, "hop");
+    CAT_DBL(phi, "phi");
+    CAT_DBL(mu, "mu");
+    /* phi_old is undefined right after a support rebuild (have_old = 0):
+     * store phi there, so that equal states give equal files */
+    for (int i = 0; i < n; ++i)
+        memcpy(dv + ptr[i], c->cell[i].have_old ? c->cell[i].phi_old : c->cell[i].phi,
+               (size_t)c->cell[i].n * sizeof(double));
+    w_d1(w, g, "phi_old", nt, dv);
+    CAT_DBL(mloc, "mloc");
+    CAT_DBL(mold, "mold");
+#undef CAT_INT
+#undef CAT_DBL
+    /* per-cell arrays */
+#define PER_INT(expr, name)                                                                    \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            ic[i] = c->cell[i].expr;                                                           \
+        w_i1(w, g, name, nn, ic);                                                              \
+    } while (0)
+#define PER_VEC(field, name)                                                                   \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            memcpy(dc + 3 * i, c->cell[i].field, 3 * sizeof(double));                          \
+        w_d2(w, g, name, nn, 3, dc);                                                           \
+    } while (0)
+#define PER_DBL(field, name)                                                                   \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            dc[i] = c->cell[i].field;                                                          \
+        w_d1(w, g, name, nn, dc);                                                              \
+    } while (0)
+#define PER_LONG(field, name)                                                                  \
+    do {                                                                                       \
+        for (int i = 0; i < n; ++i)                                                            \
+            lc[i] = c->cell[i].field;                                                          \
+        w_ds(w, g, name, H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, lc);                         \
+    } while (0)
+    PER_INT(have_old, "have_old");
+    PER_INT(n_neigh, "n_neigh");
+    PER_INT(support_updates, "support_updates");
+    PER_VEC(e, "e");
+    PER_VEC(centre, "centre");
+    PER_VEC(com, "com");
+    PER_DBL(mass, "mass");
+    PER_DBL(mass0, "mass0");
+    PER_LONG(n_factor, "n_factor");
+    PER_LONG(n_solves, "n_solves");
+#undef PER_INT
+#undef PER_VEC
+#undef PER_DBL
+#undef PER_LONG
+    for (int i = 0; i < n; ++i)
+        memcpy(rng + 4 * i, c->cell[i].rng.s, 4 * sizeof(uint64_t));
+    hsize_t rd[2] = {nn, 4};
+    w_ds(w, g, "rng", H5T_STD_U64LE, H5T_NATIVE_UINT64, 2, rd, rng);
+    w_al(w, g, "n", n);
+    w_ad(w, g, "t", c->t);
+    w_al(w, g, "step", c->step);
+    w_close_group(g);
+done:
+    free(ptr);
+    free(iv);
+    free(dv);
+    free(ic);
+    free(dc);
+    free(rng);
+    free(lc);
+    return rc;
+}
+
+static void write_model(wctx *w, hid_t f, const ms_model *m)
+{
+    hid_t g = w_group(w, f, "model");
+    w_d2(w, g, "prev_com", (hsize_t)m->cells.n, 3, m->prev_com);
+    w_ad(w, g, "prev_t", m->prev_t);
+    w_ad(w, g, "t", m->t);
+    w_al(w, g, "step", m->step);
+    w_close_group(g);
+    g = w_group(w, f, "run");
+    w_d1(w, g, "frame_times", (hsize_t)m->frames, m->frame_t);
+    w_ad(w, g, "next_frame", m->next_frame);
+    w_ad(w, g, "next_row", m->next_row);
+    w_ad(w, g, "next_checkpoint", m->next_ckpt);
+    w_ad(w, g, "last_frame_t", m->last_frame_t);
+    w_al(w, g, "frames", m->frames);
+    w_al(w, g, "series_bytes", m->series_bytes);
+    w_al(w, g, "cells_bytes", m->cells_bytes);
+    w_close_group(g);
+}
+
+int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
+{
+    *buf = NULL;
+    *len = 0;
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    char *ini = config_text(&m->cfg);
+    if (!ini)
+        return ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot format the configuration");
+    wctx w = {0};
+    int rc = MS_OK;
+    hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+    hid_t f = -1;
+    if (fapl < 0 || H5Pset_fapl_core(fapl, (size_t)1 << 20, 0) < 0 ||
+        (f = H5Fcreate("morphosurf-checkpoint", H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot create an HDF5 image in memory");
+        goto done;
+    }
+    int fmt = MS_CHECKPOINT_FORMAT;
+    w_attr(&w, f, "format_version", H5T_STD_I32LE, H5T_NATIVE_INT, &fmt);
+    w_as(&w, f, "program", "morphosurf");
+    w_as(&w, f, "program_version", ms_version());
+    w_ad(&w, f, "time", m->t);
+    w_al(&w, f, "step", m->step);
+    /* the effective configuration: one scalar fixed-length string */
+    {
+        hid_t t = H5Tcopy(H5T_C_S1), sp = H5Screate(H5S_SCALAR), d = -1;
+        if (t >= 0 && sp >= 0 && H5Tset_size(t, strlen(ini) + 1) >= 0 &&
+            H5Tset_strpad(t, H5T_STR_NULLTERM) >= 0)
+            d = H5Dcreate2(f, "config_ini", t, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+        if (d < 0 || H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, ini) < 0)
+            w_fail(&w, "config_ini");
+        if (d >= 0)
+            H5Dclose(d);
+        if (sp >= 0)
+            H5Sclose(sp);
+        if (t >= 0)
+            H5Tclose(t);
+    }
+    write_surface(&w, f, m);
+    if ((rc = write_cells(&w, f, m, err)) < 0)
+        goto done;
+    write_model(&w, f, m);
+    if (w.bad) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot write %s into the HDF5 image",
+                        w.what);
+        goto done;
+    }
+    if (H5Fflush(f, H5F_SCOPE_GLOBAL) < 0) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot flush the HDF5 image");
+        goto done;
+    }
+    ssize_t sz = H5Fget_file_image(f, NULL, 0);
+    void *b = sz > 0 ? malloc((size_t)sz) : NULL;
+    if (!b || H5Fget_file_image(f, b, (size_t)sz) != sz) {
+        free(b);
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot copy the HDF5 image");
+        goto done;
+    }
+    *buf = b;
+    *len = (size_t)sz;
+done:
+    if (f >= 0)
+        H5Fclose(f);
+    if (fapl >= 0)
+        H5Pclose(fapl);
+    free(ini);
+    return rc;
+}
+
+int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf, size_t len,
+                              ms_err *err)
+{
+    char path[4200], tmp[4300];
+    int k = snprintf(path, sizeof path, "%s/%s", dir, name);
+    if (k < 0 || (size_t)k >= sizeof path)
+        return ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0666);
+    if (fd < 0)
+        return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", tmp, strerror(errno));
+    const char *p = buf;
+    size_t left = len;
+    while (left > 0) {
+        ssize_t wr = write(fd, p, left);
+        if (wr < 0 && errno == EINTR)
+            continue;
+        if (wr <= 0) {
+            int e = wr < 0 ? errno : ENOSPC;
+            close(fd);
+            unlink(tmp);
+            return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                              strerror(e), path);
+        }
+        p += wr;
+        left -= (size_t)wr;
+    }
+    if (fsync(fd) != 0) {
+        int e = errno;
+        close(fd);
+        unlink(tmp);
+        return ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
+                          strerror(e), path);
+    }
+    if (close(fd) != 0) {
+        int e = errno;
+        unlink(tmp);
+        return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                          strerror(e), path);
+    }
+    if (rename(tmp, path) != 0) {
+        int e = errno;
+        unlink(tmp);
+        return ms_err_set(err, MS_ERR_IO, "cannot rename %s to %s: %s", tmp, path, strerror(e));
+    }
+    int dfd = open(dir, O_RDONLY | O_DIRECTORY);
+    if (dfd >= 0) { /* make the rename itself durable */
+        fsync(dfd);
+        close(dfd);
+    }
+    return MS_OK;
+}
+
+int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
+{
+    void *buf;
+    size_t len;
+    MS_TRY(ms_checkpoint_image(m, &buf, &len, err));
+    int rc = ms_checkpoint_write_bytes(dir, MS_CHECKPOINT_FILE, buf, len, err);
+    free(buf);
+    return rc;
+}
+
+/* ---- reading ------------------------------------------------------------- */
+
+typedef struct rctx {
+    const char *path;
+    ms_err *err;
+} rctx;
+
+static int r_fail(const rctx *r, const char *grp, const char *name, const char *why)
+{
+    return ms_err_set(r->err, MS_ERR_PARSE, "%s: %s%s%s: %s", r->path, grp, grp[1] ? "/" : "",
+                      name, why);
+}
+
+/* Read dataset grp/name (grp "/" or "/surface") of the given rank and
+ * shape into data. */
+static int r_ds(const rctx *r, hid_t loc, const char *grp, const char *name, hid_t mtype,
+                int rank, const hsize_t *dims, void *data)
+{
+    if (H5Lexists(loc, name, H5P_DEFAULT) <= 0)
+        return r_fail(r, grp, name, "dataset missing");
+    hid_t d = H5Dopen2(loc, name, H5P_DEFAULT);
+    if (d < 0)
+        return r_fail(r, grp, name, "cannot open the dataset (corrupt file?)");
+    hid_t sp = H5Dget_space(d);
+    int nd = sp >= 0 ? H5Sget_simple_extent_ndims(sp) : -1;
+    hsize_t got[8] = {0};
+    int rc = MS_OK;
+    if (nd < 0 || nd > 8 || H5Sget_simple_extent_dims(sp, got, NULL) < 0) {
+        rc = r_fail(r, grp, name, "cannot read the shape (corrupt file?)");
+    } else {
+        int same = nd == rank;
+        for (int k = 0; same && k < rank; ++k)
+            same = got[k] == dims[k];
+        if (!same) {
+            char why[200], *q = why;
+            q += snprintf(q, 60, "has shape [");
+            for (int k = 0; k < nd && k < 4; ++k)
+                q += snprintf(q, 30, k ? " x %llu" : "%llu", (unsigned long long)got[k]);
+            q += snprintf(q, 30, "], expected [");
+            for (int k = 0; k < rank && k < 4; ++k)
+                q += snprintf(q, 30, k ? " x %llu" : "%llu", (unsigned long long)dims[k]);
+            snprintf(q, 10, "]");
+            rc = r_fail(r, grp, name, why);
+        } else {
+            hsize_t count = 1;
+            for (int k = 0; k < rank; ++k)
+                count *= dims[k];
+            if (count > 0 && H5Dread(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+                rc = r_fail(r, grp, name, "cannot read the data (truncated or corrupt file?)");
+        }
+    }
+    if (sp >= 0)
+        H5Sclose(sp);
+    H5Dclose(d);
+    return rc;
+}
+
+static int r_d1(const rctx *r, hid_t loc, const char *grp, const char *name, hsize_t n,
+                double *x)
+{
+    return r_ds(r, loc, grp, name, H5T_NATIVE_DOUBLE, 1, &n, x);
+}
+
+static int r_d2(const rctx *r, hid_t loc, const char *grp, const char *name, hsize_t n,
+                hsize_t m, double *x)
+{
+    hsize_t dims[2] = {n, m};
+    return r_ds(r, loc, grp, name, H5T_NATIVE_DOUBLE, 2, dims, x);
+}
+
+static int r_i1(const rctx *r, hid_t loc, const char *grp, const char *name, hsize_t n, int *x)
+{
+    return r_ds(r, loc, grp, name, H5T_NATIVE_INT, 1, &n, x);
+}
+
+static int r_attr(const rctx *r, hid_t loc, const char *grp, const char *name, hid_t mtype,
+                  void *v)
+{
+    if (H5Aexists(loc, name) <= 0)
+        return r_fail(r, grp, name, "attribute missing");
+    hid_t a = H5Aopen(loc, name, H5P_DEFAULT);
+    if (a < 0)
+        return r_fail(r, grp, name, "cannot open the attribute (corrupt file?)");
+    hid_t sp = H5Aget_space(a);
+    int rc = MS_OK;
+    if (sp < 0 || H5Sget_simple_extent_npoints(sp) != 1)
+        rc = r_fail(r, grp, name, "attribute is not a scalar");
+    else if (H5Aread(a, mtype, v) < 0)
+        rc = r_fail(r, grp, name, "cannot read the attribute (wrong type or corrupt file?)");
+    if (sp >= 0)
+        H5Sclose(sp);
+    H5Aclose(a);
+    return rc;
+}
+
+static int r_ad(const rctx *r, hid_t loc, const char *grp, const char *name, double *v)
+{
+    return r_attr(r, loc, grp, name, H5T_NATIVE_DOUBLE, v);
+}
+
+static int r_al(const rctx *r, hid_t loc, const char *grp, const char *name, long *v)
+{
+    int64_t x = 0;
+    MS_TRY(r_attr(r, loc, grp, name, H5T_NATIVE_INT64, &x));
+    *v = (long)x;
+    return MS_OK;
+}
+
+static int r_ai(const rctx *r, hid_t loc, const char *grp, const char *name, int *v)
+{
+    long x = 0;
+    MS_TRY(r_al(r, loc, grp, name, &x));
+    *v = (int)x;
+    return MS_OK;
+}
+
+/* a string attribute or scalar string dataset into a malloc'ed buffer */
+static int r_string(const rctx *r, hid_t loc, const char *grp, const char *name, int dataset,
+                    char **out)
+{
+    *out = NULL;
+    if (dataset ? H5Lexists(loc, name, H5P_DEFAULT) <= 0 : H5Aexists(loc, name) <= 0)
+        return r_fail(r, grp, name, dataset ? "dataset missing" : "attribute missing");
+    hid_t o = dataset ? H5Dopen2(loc, name, H5P_DEFAULT) : H5Aopen(loc, name, H5P_DEFAULT);
+    if (o < 0)
+        return r_fail(r, grp, name, "cannot open (corrupt file?)");
+    hid_t t = dataset ? H5Dget_type(o) : H5Aget_type(o);
+    int rc = MS_OK;
+    size_t sz = t >= 0 ? H5Tget_size(t) : 0;
+    if (t < 0 || H5Tget_class(t) != H5T_STRING || H5Tis_variable_str(t) != 0 || sz == 0 ||
+        sz > ((size_t)1 << 24)) {
+        rc = r_fail(r, grp, name, "not a fixed-length string");
+    } else {
+        char *s = calloc(sz + 1, 1);
+        if (!s)
+            rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+        else if ((dataset ? H5Dread(o, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, s) : H5Aread(o, t, s)) <
+                 0) {
+            free(s);
+            rc = r_fail(r, grp, name, "cannot read (truncated or corrupt file?)");
+        } else {
+            *out = s;
+        }
+    }
+    if (t >= 0)
+        H5Tclose(t);
+    if (dataset)
+        H5Dclose(o);
+    else
+        H5Aclose(o);
+    return rc;
+}
+
+/* Open path as a checkpoint: HDF5, our program, our format version. */
+static int open_checkpoint(const rctx *r, hid_t *fout)
+{
+    *fout = -1;
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    struct stat st;
+    if (stat(r->path, &st) != 0)
+        return ms_err_set(r->err, MS_ERR_IO, "%s: cannot open: %s", r->path, strerror(errno));
+    htri_t is = H5Fis_hdf5(r->path);
+    if (is <= 0)
+        return ms_err_set(r->err, MS_ERR_PARSE, "%s: not an HDF5 file (or truncated)", r->path);
+    hid_t f = H5Fopen(r->path, H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (f < 0)
+        return ms_err_set(r->err, MS_ERR_PARSE, "%s: cannot open as HDF5 (truncated or corrupt)",
+                          r->path);
+    char *prog = NULL;
+    int fmt = 0, rc = r_string(r, f, "/", "program", 0, &prog);
+    if (rc >= 0 && strcmp(prog, "morphosurf") != 0)
+        rc = r_fail(r, "/", "program", "not a morphosurf checkpoint");
+    free(prog);
+    if (rc >= 0)
+        rc = r_attr(r, f, "/", "format_version", H5T_NATIVE_INT, &fmt);
+    if (rc >= 0 && fmt != MS_CHECKPOINT_FORMAT)
+        rc = ms_err_set(r->err, MS_ERR_PARSE,
+                        "%s: /format_version: format %d, this program reads format %d", r->path,
+                        fmt, MS_CHECKPOINT_FORMAT);
+    if (rc < 0) {
+        H5Fclose(f);
+        return rc;
+    }
+    *fout = f;
+    return MS_OK;
+}
+
+int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, size_t nversion,
+                              ms_err *err)
+{
+    rctx r = {path, err};
+    hid_t f;
+    MS_TRY(open_checkpoint(&r, &f));
+    char *ini = NULL, *ver = NULL;
+    int rc = r_string(&r, f, "/", "program_version", 0, &ver);
+    if (rc >= 0)
+        rc = r_string(&r, f, "/", "config_ini", 1, &ini);
+    H5Fclose(f);
+    if (rc >= 0 && version)
+        snprintf(version, nversion, "%s", ver);
+    if (rc >= 0) {
+        /* ms_config_load reads files: go through a private temporary file */
+        char tmp[] = "/tmp/morphosurf-restart-XXXXXX";
+        int fd = mkstemp(tmp);
+        size_t len = strlen(ini);
+        if (fd < 0 || write(fd, ini, len) != (ssize_t)len) {
+            rc = ms_err_set(err, MS_ERR_IO, "%s: cannot write a temporary file for /config_ini",
+                            path);
+        } else {
+            ms_err e;
+            ms_config_defaults(c);
+            if (ms_config_load(c, tmp, &e) < 0)
+                rc = ms_err_set(err, MS_ERR_PARSE, "%s: /config_ini: %s", path, e.msg);
+        }
+        if (fd >= 0) {
+            close(fd);
+            unlink(tmp);
+        }
+    }
+    free(ini);
+    free(ver);
+    return rc;
+}
+
+static int load_surface(const rctx *r, hid_t f, ms_model *m)
+{
+    ms_helfrich *h = &m->surf;
+    const hsize_t nv = (hsize_t)h->mesh.nv, nf = (hsize_t)h->mesh.nf;
+    hid_t g = H5Gopen2(f, "surface", H5P_DEFAULT);
+    if (g < 0)
+        return r_fail(r, "/", "surface", "group missing");
+    int rc = MS_OK;
+    int *tri = malloc((size_t)nf * 3 * sizeof(int));
+    double *x = malloc((size_t)nv * 3 * sizeof(double));
+    if (!tri || !x) {
+        rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+        goto done;
+    }
+    hsize_t td[2] = {nf, 3};
+    if ((rc = r_ds(r, g, "/surface", "triangles", H5T_NATIVE_INT, 2, td, tri)) < 0)
+        goto done;
+    if (memcmp(tri, h->mesh.f, (size_t)nf * 3 * sizeof(int)) != 0) {
+        rc = r_fail(r, "/surface", "triangles", "differ from the mesh of the configuration");
+        goto done;
+    }
+    if ((rc = r_d2(r, g, "/surface", "x", nv, 3, x)) < 0)
+        goto done;
+    hsize_t gd[3] = {3, nv, 4};
+    double *work = h->work + 4 * nv;
+    long ec = 0;
+    if ((rc = r_d1(r, g, "/surface", "kappa", nv, h->kappa)) < 0 ||
+        (rc = r_d1(r, g, "/surface", "H", nv, h->H)) < 0 ||
+        (rc = r_d1(r, g, "/surface", "vn", nv, h->vn)) < 0 ||
+        (rc = r_ds(r, g, "/surface", "gmres_guess", H5T_NATIVE_DOUBLE, 3, gd, work)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "t", &h->t)) < 0 ||
+        (rc = r_al(r, g, "/surface", "step", &h->step)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "lambda_A", &h->lambda_A)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "lambda_V", &h->lambda_V)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "energy", &h->energy)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "area_target", &h->opts.area_target)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "volume_start", &h->opts.volume_start)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "volume_end", &h->opts.volume_end)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "ramp_start", &h->opts.ramp_start)) < 0 ||
+        (rc = r_ad(r, g, "/surface", "ramp_time", &h->opts.ramp_time)) < 0 ||
+        (rc = r_al(r, g, "/surface", "exact_constraints", &ec)) < 0 ||
+        (rc = r_ai(r, g, "/surface", "newton_iters", &h->newton_iters)) < 0 ||
+        (rc = r_ai(r, g, "/surface", "gmres_iters", &h->gmres_iters)) < 0 ||
+        (rc = r_al(r, g, "/surface", "n_factor", &h->n_factor)) < 0)
+        goto done;
+    h->opts.exact_constraints = (int)ec;
+    memcpy(h->mesh.x, x, (size_t)nv * 3 * sizeof(double));
+    ms_err e;
+    if (ms_geom_refresh(&h->geom, &h->mesh, &e) < 0)
+        rc = r_fail(r, "/surface", "x", e.msg);
+done:
+    free(tri);
+    free(x);
+    H5Gclose(g);
+    return rc;
+}
+
+static int load_fine(const rctx *r, hid_t f, ms_model *m)
+{
+    hid_t g = H5Gopen2(f, "fine", H5P_DEFAULT);
+    if (g < 0)
+        return r_fail(r, "/", "fine", "group missing");
+    int levels = -1;
+    int rc = r_ai(r, g, "/fine", "levels", &levels);
+    if (rc >= 0 && levels != m->fm.levels)
+        rc = r_fail(r, "/fine", "levels", "differs from the configuration's fine mesh");
+    if (rc >= 0)
+        rc = r_d2(r, g, "/fine", "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
+    ms_err e;
+    if (rc >= 0 && ms_geom_refresh(&m->fm.geom, &m->fm.mesh, &e) < 0)
+        rc = r_fail(r, "/fine", "x", e.msg);
+    H5Gclose(g);
+    return rc;
+}
+
+/* per-cell and concatenated arrays of /cells */
+typedef struct cells_in {
+    int64_t *ptr;
+    int *vid, *hop, *have_old, *n_neigh, *updates;
+    double *phi, *mu, *phi_old, *mloc, *mold, *e, *centre, *com, *mass, *mass0, *prev_com;
+    uint64_t *rng;
+    int64_t *n_factor, *n_solves;
+} cells_in;
+
+static void cells_in_free(cells_in *a)
+{
+    free(a->ptr);
+    free(a->vid);
+    free(a->hop);
+    free(a->have_old);
+    free(a->n_neigh);
+    free(a->updates);
+    free(a->phi);
+    free(a->mu);
+    free(a->phi_old);
+    free(a->mloc);
+    free(a->mold);
+    free(a->e);
+    free(a->centre);
+    free(a->com);
+    free(a->mass);
+    free(a->mass0);
+    free(a->prev_com);
+    free(a->rng);
+    free(a->n_factor);
+    free(a->n_solves);
+}
+
+static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, double *ct,
+                      long *cstep)
+{
+    const char *G = "/cells";
+    hsize_t np = (hsize_t)n + 1, nn = (hsize_t)n;
+    a->ptr = malloc(np * sizeof(int64_t));
+    if (!a->ptr)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    MS_TRY(r_ds(r, g, G, "support_ptr", H5T_NATIVE_INT64, 1, &np, a->ptr));
+    if (a->ptr[0] != 0)
+        return r_fail(r, G, "support_ptr", "does not start at 0");
+    for (int i = 0; i < n; ++i)
+        if (a->ptr[i + 1] <= a->ptr[i] || a->ptr[i + 1] - a->ptr[i] > nvf)
+            return r_fail(r, G, "support_ptr", "support sizes out of range");
+    const size_t tot = (size_t)a->ptr[n];
+    const hsize_t nt = tot;
+    a->vid = malloc(tot * sizeof(int));
+    a->hop = malloc(tot * sizeof(int));
+    a->phi = malloc(tot * sizeof(double));
+    a->mu = malloc(tot * sizeof(double));
+    a->phi_old = malloc(tot * sizeof(double));
+    a->mloc = malloc(tot * sizeof(double));
+    a->mold = malloc(tot * sizeof(double));
+    a->have_old = malloc((size_t)n * sizeof(int));
+    a->n_neigh = malloc((size_t)n * sizeof(int));
+    a->updates = malloc((size_t)n * sizeof(int));
+    a->e = malloc((size_t)n * 3 * sizeof(double));
+    a->centre = malloc((size_t)n * 3 * sizeof(double));
+    a->com = malloc((size_t)n * 3 * sizeof(double));
+    a->prev_com = malloc((size_t)n * 3 * sizeof(double));
+    a->mass = malloc((size_t)n * sizeof(double));
+    a->mass0 = malloc((size_t)n * sizeof(double));
+    a->rng = malloc((size_t)n * 4 * sizeof(uint64_t));
+    a->n_factor = malloc((size_t)n * sizeof(int64_t));
+    a->n_solves = malloc((size_t)n * sizeof(int64_t));
+    if (!a->vid || !a->hop || !a->phi || !a->mu || !a->phi_old || !a->mloc || !a->mold ||
+        !a->have_old || !a->n_neigh || !a->updates || !a->e || !a->centre || !a->com ||
+        !a->prev_com || !a->mass || !a->mass0 || !a->rng || !a->n_factor || !a->n_solves)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    hsize_t rd[2] = {nn, 4};
+    MS_TRY(r_i1(r, g, G, "vid", nt, a->vid));
+    MS_TRY(r_i1(r, g, G, "hop", nt, a->hop));
+    MS_TRY(r_d1(r, g, G, "phi", nt, a->phi));
+    MS_TRY(r_d1(r, g, G, "mu", nt, a->mu));
+    MS_TRY(r_d1(r, g, G, "phi_old", nt, a->phi_old));
+    MS_TRY(r_d1(r, g, G, "mloc", nt, a->mloc));
+    MS_TRY(r_d1(r, g, G, "mold", nt, a->mold));
+    MS_TRY(r_i1(r, g, G, "have_old", nn, a->have_old));
+    MS_TRY(r_i1(r, g, G, "n_neigh", nn, a->n_neigh));
+    MS_TRY(r_i1(r, g, G, "support_updates", nn, a->updates));
+    MS_TRY(r_d2(r, g, G, "e", nn, 3, a->e));
+    MS_TRY(r_d2(r, g, G, "centre", nn, 3, a->centre));
+    MS_TRY(r_d2(r, g, G, "com", nn, 3, a->com));
+    MS_TRY(r_d1(r, g, G, "mass", nn, a->mass));
+    MS_TRY(r_d1(r, g, G, "mass0", nn, a->mass0));
+    MS_TRY(r_ds(r, g, G, "n_factor", H5T_NATIVE_INT64, 1, &nn, a->n_factor));
+    MS_TRY(r_ds(r, g, G, "n_solves", H5T_NATIVE_INT64, 1, &nn, a->n_solves));
+    MS_TRY(r_ds(r, g, G, "rng", H5T_NATIVE_UINT64, 2, rd, a->rng));
+    MS_TRY(r_ad(r, g, G, "t", ct));
+    MS_TRY(r_al(r, g, G, "step", cstep));
+    for (size_t k = 0; k < tot; ++k)
+        if (a->vid[k] < 0 || a->vid[k] >= nvf)
+            return r_fail(r, G, "vid", "fine vertex id out of range");
+    return MS_OK;
+}
+
+/* Rebuild the cells on the stored supports: ms_cells_add with margin 0 and
+ * phi = 0 exactly on the stored support builds that support (the core
+ * {phi > -1 + 1e-3} without dilation) with its triangles and matrix
+ * pattern; every stored field is then copied in. */
+static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, double ct,
+                         long cstep)
+{
+    ms_cell_params p = m->cells.p;
+    const int nvf = m->fm.mesh.nv;
+    ms_cells_free(&m->cells);
+    ms_err e;
+    if (ms_cells_init(&m->cells, &m->fm, &p, &e) < 0)
+        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    double *phi_all = malloc((size_t)nvf * sizeof(double));
+    if (!phi_all)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    for (int v = 0; v < nvf; ++v)
+        phi_all[v] = -1;
+    int rc = MS_OK;
+    m->cells.p.margin = 0;
+    for (int i = 0; i < n && rc >= 0; ++i) {
+        const int64_t o = a->ptr[i];
+        const int len = (int)(a->ptr[i + 1] - o);
+        for (int k = 0; k < len; ++k)
+            phi_all[a->vid[o + k]] = 0;
+        if (ms_cells_add(&m->cells, phi_all, &e) < 0) {
+            rc = ms_err_set(r->err, e.code, "%s: /cells/vid: cell %d: %s", r->path, i, e.msg);
+            break;
+        }
+        for (int k = 0; k < len; ++k)
+            phi_all[a->vid[o + k]] = -1;
+        ms_cell *cl = &m->cells.cell[i];
+        if (cl->n != len || memcmp(cl->vid, a->vid + o, (size_t)len * sizeof(int)) != 0) {
+            rc = r_fail(r, "/cells", "vid", "a support is not an ascending list of distinct "
+                                            "fine vertices");
+            break;
+        }
+        memcpy(cl->hop, a->hop + o, (size_t)len * sizeof(int));
+        memcpy(cl->phi, a->phi + o, (size_t)len * sizeof(double));
+        memcpy(cl->mu, a->mu + o, (size_t)len * sizeof(double));
+        memcpy(cl->phi_old, a->phi_old + o, (size_t)len * sizeof(double));
+        memcpy(cl->mloc, a->mloc + o, (size_t)len * sizeof(double));
+        memcpy(cl->mold, a->mold + o, (size_t)len * sizeof(double));
+        cl->have_old = a->have_old[i];
+        cl->n_neigh = a->n_neigh[i];
+        cl->support_updates = a->updates[i];
+        memcpy(cl->e, a->e + 3 * i, 3 * sizeof(double));
+        memcpy(cl->centre, a->centre + 3 * i, 3 * sizeof(double));
+        memcpy(cl->com, a->com + 3 * i, 3 * sizeof(double));
+        cl->mass = a->mass[i];
+        cl->mass0 = a->mass0[i];
+        memcpy(cl->rng.s, a->rng + 4 * i, 4 * sizeof(uint64_t));
+        cl->n_factor = (long)a->n_factor[i];
+        cl->n_solves = (long)a->n_solves[i];
+    }
+    m->cells.p.margin = p.margin;
+    free(phi_all);
+    if (rc < 0)
+        return rc;
+    m->cells.t = ct;
+    m->cells.step = cstep;
+    /* neighbour lists from phi: must reproduce the stored counts */
+    if (ms_cells_neighbours(&m->cells, &e) < 0)
+        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    for (int i = 0; i < n; ++i)
+        if (m->cells.cell[i].n_neigh != a->n_neigh[i])
+            return r_fail(r, "/cells", "n_neigh", "does not match the neighbours of phi");
+    return MS_OK;
+}
+
+static int load_cells(const rctx *r, hid_t f, ms_model *m)
+{
+    hid_t g = H5Gopen2(f, "cells", H5P_DEFAULT);
+    if (g < 0)
+        return r_fail(r, "/", "cells", "group missing");
+    int n = -1;
+    int rc = r_ai(r, g, "/cells", "n", &n);
+    if (rc >= 0 && n != m->cfg.cells.n)
+        rc = r_fail(r, "/cells", "n", "differs from [cells] n of the configuration");
+    cells_in a = {0};
+    double ct = 0;
+    long cstep = 0;
+    if (rc >= 0)
+        rc = read_cells(r, g, n, m->fm.mesh.nv, &a, &ct, &cstep);
+    H5Gclose(g);
+    if (rc >= 0)
+        rc = rebuild_cells(r, m, &a, n, ct, cstep);
+    cells_in_free(&a);
+    return rc;
+}
+
+static int load_model(const rctx *r, hid_t f, ms_model *m)
+{
+    hid_t g = H5Gopen2(f, "model", H5P_DEFAULT);
+    if (g < 0)
+        return r_fail(r, "/", "model", "group missing");
+    int rc = r_d2(r, g, "/model", "prev_com", (hsize_t)m->cells.n, 3, m->prev_com);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/model", "prev_t", &m->prev_t);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/model", "t", &m->t);
+    if (rc >= 0)
+        rc = r_al(r, g, "/model", "step", &m->step);
+    H5Gclose(g);
+    MS_TRY(rc);
+    if ((g = H5Gopen2(f, "run", H5P_DEFAULT)) < 0)
+        return r_fail(r, "/", "run", "group missing");
+    rc = r_ai(r, g, "/run", "frames", &m->frames);
+    if (rc >= 0 && (m->frames < 0 || m->frames > 100000000))
+        rc = r_fail(r, "/run", "frames", "out of range");
+    if (rc >= 0) {
+        free(m->frame_t);
+        m->frame_cap = m->frames > 16 ? m->frames : 16;
+        if (!(m->frame_t = malloc((size_t)m->frame_cap * sizeof(double))))
+            rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    }
+    if (rc >= 0)
+        rc = r_d1(r, g, "/run", "frame_times", (hsize_t)m->frames, m->frame_t);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_frame", &m->next_frame);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_row", &m->next_row);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_checkpoint", &m->next_ckpt);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "last_frame_t", &m->last_frame_t);
+    if (rc >= 0)
+        rc = r_al(r, g, "/run", "series_bytes", &m->series_bytes);
+    if (rc >= 0)
+        rc = r_al(r, g, "/run", "cells_bytes", &m->cells_bytes);
+    H5Gclose(g);
+    return rc;
+}
+
+int ms_checkpoint_load(ms_model *m, const char *path, ms_err *err)
+{
+    rctx r = {path, err};
+    hid_t f;
+    MS_TRY(open_checkpoint(&r, &f));
+    int rc = load_surface(&r, f, m);
+    if (rc >= 0)
+        rc = load_fine(&r, f, m);
+    if (rc >= 0)
+        rc = load_cells(&r, f, m);
+    if (rc >= 0)
+        rc = load_model(&r, f, m);
+    H5Fclose(f);
+    MS_TRY(rc);
+    ms_model_reset_solvers(m);
+    m->restarted = 1;
+    return MS_OK;
+}

@@ -1,0 +1,78 @@
+/*
+ * Checkpoints of a run with cells: the complete state of an ms_model in one
+ * HDF5 file, DIR/checkpoint.h5, from which `morphosurf run --restart DIR`
+ * continues bitwise identically to the uninterrupted run.  The layout
+ * (groups, datasets, shapes, types) is documented for h5py users in
+ * docs/checkpoint.md; MS_CHECKPOINT_FORMAT is bumped whenever it changes.
+ *
+ * What is stored (everything that influences a later step):
+ *   surface   positions, triangles (checked against the configuration),
+ *             kappa, the BGN curvature H, v_n, the multipliers, the energy,
+ *             the helfrich options (area and volume targets, ramp), t, step,
+ *             and the three previous GMRES solutions of the surface step
+ *             (its initial guesses, kept in ms_helfrich.work);
+ *   fine mesh positions (its barycentric structure is rebuilt from the
+ *             configuration, deterministically);
+ *   cells     per cell its support (vid, hop), phi, mu, phi_old/have_old,
+ *             the lumped masses mloc/mold, e, centre, com, mass, mass0,
+ *             n_neigh, its random stream, its solver counters; t, step;
+ *   model     t, step, prev_com/prev_t (angular momentum column), and the
+ *             output schedule of ms_model_run (next frame/row/checkpoint
+ *             times, the frame times for the .pvd collections, the lengths
+ *             of series.csv and cells.csv at the checkpoint);
+ *   the effective configuration as INI text, the program version and the
+ *   format version.
+ * What is recomputed on loading: geometry caches (a pure function of the
+ * positions), neighbour lists (from phi; n_neigh is checked against them),
+ * the cells' matrices and patterns (from the supports), the interaction
+ * sums, kappa_raw/nearest (recomputed at the start of every coupled step).
+ * What is reset in BOTH runs (ms_model_reset_solvers, called right after
+ * every checkpoint is written and after one is loaded): the UMFPACK
+ * factorisations kept as GMRES preconditioners (surface, cells, kappa
+ * smoothing) with their age and cost bookkeeping, so the continuing and
+ * the restarted run refactorise at the same step.  Timers are not stored.
+ *
+ * Writing: the file is built in memory (HDF5 core driver), written to
+ * DIR/checkpoint.h5.tmp, fsync'ed and renamed over DIR/checkpoint.h5 (the
+ * directory is fsync'ed too): a crash at any moment leaves either the
+ * previous or the new complete checkpoint.  Reading: every problem (not
+ * HDF5, truncated, missing or mis-sized dataset, other format version,
+ * state that does not fit the configuration) is a one-line error naming
+ * the file and the dataset; HDF5's own error printing is switched off.
+ */
+#ifndef MS_CHECKPOINT_H
+#define MS_CHECKPOINT_H
+
+#include <stddef.h>
+
+#include "config.h"
+#include "model.h"
+
+#define MS_CHECKPOINT_FORMAT 1
+#define MS_CHECKPOINT_FILE "checkpoint.h5"
+
+/* Serialise the state of m into a malloc'ed HDF5 file image (*buf, *len;
+ * the caller frees *buf).  The state is not changed. */
+int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err);
+
+/* Write len bytes to dir/name atomically: dir/name.tmp, fsync, rename,
+ * fsync of dir.  Errors (MS_ERR_IO) name the file; the previous dir/name is
+ * then untouched. */
+int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf, size_t len,
+                              ms_err *err);
+
+/* ms_checkpoint_image + ms_checkpoint_write_bytes to dir/checkpoint.h5. */
+int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
+
+/* The configuration stored in the checkpoint at path (parsed into *c,
+ * after ms_config_defaults) and its program version (may be NULL). */
+int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, size_t nversion,
+                              ms_err *err);
+
+/* Replace the state of m, freshly built by ms_model_init from the
+ * checkpoint's configuration, by the state in the checkpoint at path, and
+ * reset the solvers (see above).  Sets m->restarted.  On error m may be
+ * half-loaded: free it. */
+int ms_checkpoint_load(ms_model *m, const char *path, ms_err *err);
+
+#endif

@@ -1,0 +1,214 @@
+/*
+ * Checkpoint files (checkpoint.h): a written checkpoint loads back into a
+ * freshly initialised model with the same state, and every damaged file
+ * (missing dataset, missing attribute, wrong shape, other format version,
+ * truncated, not HDF5, missing) gives a one-line error naming the file and
+ * the dataset, never a crash.
+ */
+#include <hdf5.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "checkpoint.h"
+#include "harness.h"
+#include "status.h"
+
+static char dir[64];
+
+static void small_config(ms_config *c)
+{
+    ms_config_defaults(c);
+    c->surface.level = 2;
+    c->surface.evolve = false;
+    c->cells.n = 4;
+    c->cells.eps = 0.08;
+    c->cells.resolution = 4;
+    c->time.dt = 0.005;
+    c->time.t_end = 0.02;
+}
+
+/* a model after two steps, written to dir/checkpoint.h5 */
+static int make_checkpoint(ms_model *m)
+{
+    ms_config c;
+    small_config(&c);
+    ms_err err;
+    if (ms_model_init(m, &c, &err) < 0 || ms_model_step(m, 0.005, &err) < 0 ||
+        ms_model_step(m, 0.005, &err) < 0 || ms_checkpoint_write(m, dir, &err) < 0) {
+        ms_test_note("set-up failed: %s", err.msg);
+        return -1;
+    }
+    return 0;
+}
+
+static void test_roundtrip(void)
+{
+    ms_model a, b;
+    CHECK(make_checkpoint(&a) == 0);
+    ms_config c;
+    char path[128], ver[64];
+    snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
+    ms_err err;
+    CHECK_INT_EQ(ms_checkpoint_read_config(path, &c, ver, sizeof ver, &err), MS_OK);
+    CHECK(strcmp(ver, ms_version()) == 0);
+    CHECK_INT_EQ(c.cells.n, 4);
+    CHECK(ms_model_init(&b, &c, &err) == MS_OK);
+    int rc = ms_checkpoint_load(&b, path, &err);
+    if (rc < 0)
+        ms_test_note("load: %s", err.msg);
+    CHECK_INT_EQ(rc, MS_OK);
+    CHECK_INT_EQ((int)b.step, 2);
+    CHECK(b.t == a.t);
+    CHECK(memcmp(a.surf.mesh.x, b.surf.mesh.x, (size_t)a.surf.mesh.nv * 3 * sizeof(double)) == 0);
+    CHECK(memcmp(a.fm.mesh.x, b.fm.mesh.x, (size_t)a.fm.mesh.nv * 3 * sizeof(double)) == 0);
+    for (int i = 0; i < a.cells.n; ++i) {
+        const ms_cell *p = &a.cells.cell[i], *q = &b.cells.cell[i];
+        CHECK_INT_EQ(p->n, q->n);
+        CHECK_INT_EQ(p->nt, q->nt);
+        CHECK(memcmp(p->vid, q->vid, (size_t)p->n * sizeof(int)) == 0);
+        CHECK(memcmp(p->phi, q->phi, (size_t)p->n * sizeof(double)) == 0);
+        CHECK(memcmp(p->mu, q->mu, (size_t)p->n * sizeof(double)) == 0);
+        CHECK(memcmp(p->mloc, q->mloc, (size_t)p->n * sizeof(double)) == 0);
+        CHECK(memcmp(&p->rng, &q->rng, sizeof p->rng) == 0);
+        CHECK(memcmp(p->e, q->e, sizeof p->e) == 0);
+        CHECK_INT_EQ(p->n_neigh, q->n_neigh);
+    }
+    /* one more step in both: identical (a's solvers reset as after a checkpoint) */
+    ms_model_reset_solvers(&a);
+    CHECK(ms_model_step(&a, 0.005, &err) == MS_OK);
+    CHECK(ms_model_step(&b, 0.005, &err) == MS_OK);
+    for (int i = 0; i < a.cells.n; ++i)
+        CHECK(memcmp(a.cells.cell[i].phi, b.cells.cell[i].phi,
+                     (size_t)a.cells.cell[i].n * sizeof(double)) == 0);
+    ms_model_free(&a);
+    ms_model_free(&b);
+}
+
+/* damage a copy of the checkpoint with fn, then expect a load error whose
+ * message contains every string in want */
+typedef void (*damage_fn)(hid_t f);
+
+static void expect_error(const char *name, damage_fn fn, const char *want1, const char *want2)
+{
+    ms_model a, b;
+    CHECK(make_checkpoint(&a) == 0);
+    char path[128];
+    snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
+    if (fn) {
+        H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+        hid_t f = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
+        CHECK(f >= 0);
+        fn(f);
+        H5Fclose(f);
+    }
+    ms_config c;
+    small_config(&c);
+    ms_err err = {0};
+    CHECK(ms_model_init(&b, &c, &err) == MS_OK);
+    int rc = ms_checkpoint_load(&b, path, &err);
+    ms_test_note("%s: %s", name, err.msg);
+    CHECK(rc < 0);
+    CHECK(strstr(err.msg, path) != NULL);
+    CHECK(want1 == NULL || strstr(err.msg, want1) != NULL);
+    CHECK(want2 == NULL || strstr(err.msg, want2) != NULL);
+    CHECK(strchr(err.msg, '\n') == NULL);
+    ms_model_free(&a);
+    ms_model_free(&b);
+}
+
+static void drop_phi(hid_t f)
+{
+    H5Ldelete(f, "/cells/phi", H5P_DEFAULT);
+}
+
+static void drop_lambda(hid_t f)
+{
+    hid_t g = H5Gopen2(f, "surface", H5P_DEFAULT);
+    H5Adelete(g, "lambda_A");
+    H5Gclose(g);
+}
+
+static void short_kappa(hid_t f)
+{
+    H5Ldelete(f, "/surface/kappa", H5P_DEFAULT);
+    hsize_t n = 7;
+    double v[7] = {0};
+    hid_t sp = H5Screate_simple(1, &n, NULL);
+    hid_t d = H5Dcreate2(f, "/surface/kappa", H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT,
+                         H5P_DEFAULT);
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v);
+    H5Dclose(d);
+    H5Sclose(sp);
+}
+
+static void future_format(hid_t f)
+{
+    int v = 99;
+    hid_t a = H5Aopen(f, "format_version", H5P_DEFAULT);
+    H5Awrite(a, H5T_NATIVE_INT, &v);
+    H5Aclose(a);
+}
+
+static void test_damaged(void)
+{
+    expect_error("missing dataset", drop_phi, "/cells/phi", "missing");
+    expect_error("missing attribute", drop_lambda, "/surface/lambda_A", "missing");
+    expect_error("wrong shape", short_kappa, "/surface/kappa", "shape [7]");
+    expect_error("format version", future_format, "format_version", "format 99");
+}
+
+static void test_truncated_and_foreign(void)
+{
+    ms_model a, b;
+    CHECK(make_checkpoint(&a) == 0);
+    char path[128];
+    snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
+    FILE *fp = fopen(path, "rb");
+    CHECK(fp != NULL);
+    fseek(fp, 0, SEEK_END);
+    long len = ftell(fp);
+    fclose(fp);
+    ms_config c;
+    small_config(&c);
+    ms_err err;
+    CHECK(ms_model_init(&b, &c, &err) == MS_OK);
+    /* cut at several lengths: always an error, never a crash */
+    long cuts[] = {len / 2, len - 1000, 4000, 100};
+    for (size_t k = 0; k < sizeof cuts / sizeof cuts[0]; ++k) {
+        CHECK(ms_checkpoint_write(&a, dir, &err) == MS_OK);
+        CHECK(truncate(path, cuts[k]) == 0);
+        int rc = ms_checkpoint_load(&b, path, &err);
+        ms_test_note("cut at %ld of %ld bytes: %s", cuts[k], len, err.msg);
+        CHECK(rc < 0 && strstr(err.msg, path) != NULL);
+        ms_model_free(&b);
+        CHECK(ms_model_init(&b, &c, &err) == MS_OK);
+    }
+    fp = fopen(path, "w");
+    fputs("[surface]\nlevel = 2\n", fp);
+    fclose(fp);
+    CHECK(ms_checkpoint_load(&b, path, &err) == MS_ERR_PARSE);
+    CHECK(strstr(err.msg, "not an HDF5 file") != NULL);
+    unlink(path);
+    CHECK(ms_checkpoint_load(&b, path, &err) == MS_ERR_IO);
+    ms_test_note("missing: %s", err.msg);
+    CHECK(ms_checkpoint_read_config(path, &c, NULL, 0, &err) == MS_ERR_IO);
+    ms_model_free(&a);
+    ms_model_free(&b);
+}
+
+int main(void)
+{
+    snprintf(dir, sizeof dir, "/tmp/ms-restart-io-XXXXXX");
+    if (!mkdtemp(dir))
+        return 1;
+    RUN(test_roundtrip);
+    RUN(test_damaged);
+    RUN(test_truncated_and_foreign);
+    char p[128];
+    snprintf(p, sizeof p, "%s/checkpoint.h5", dir);
+    unlink(p);
+    rmdir(dir);
+    return ms_test_summary();
+}
