@@ -71,6 +71,9 @@
  * per entry, timestep in the shortest "%.{15,16,17}g" form that reads back
  * to the same double.  Names and file names are XML-escaped (& < > " ');
  * control characters are refused.
+ *
+ * VTP and PVD readers (ms_vtp_read, ms_pvd_read): see the block before
+ * them at the end of this file.
  */
 #include "meshio.h"
 
@@ -1507,4 +1510,1117 @@ void ms_pvd_free(ms_pvd *p)
     free(p->time);
     free(p->path);
     *p = empty;
+}
+
+/* ======================================================================== */
+/* VTP and PVD readers                                                      */
+/* ======================================================================== */
+/*
+ * The whole file is read into memory (at most XR_MAX_FILE bytes, no NUL
+ * byte) and scanned by a small XML tokenizer that knows start, end and
+ * empty-element tags, attributes in single or double quotes with the five
+ * predefined entities and numeric character references (ASCII only),
+ * "<?...?>" declarations and "<!-- -->" comments (skipped); DOCTYPE and
+ * CDATA are refused.  The element structure is checked against the VTK
+ * layout (VTKFile > PolyData > Piece > PointData | CellData | Points |
+ * Polys | Verts | Lines | Strips > DataArray); other elements (FieldData,
+ * ...) are skipped whole.  A DataArray's character data is base64 in
+ * groups of four characters (whitespace between characters allowed, '='
+ * padding at the end of any group, so concatenated streams decode too);
+ * anything else is "truncated or corrupt base64".  Its decoded bytes are a
+ * UInt64 (or UInt32 with header_type="UInt32") byte count N followed by
+ * exactly N data bytes, and N must be ntuple * ncomp * element size of the
+ * declared type.  Element types Float32/Float64 (read into double) and
+ * Int32/Int64 (read into int, range-checked); compressed, appended and
+ * ascii data and big-endian files are refused with a message.
+ */
+
+#define XR_MAX_FILE ((size_t)1 << 31) /* largest .vtp/.pvd read (2 GiB) */
+#define XR_MAX_ATTR 32                /* attributes per tag */
+#define XR_MAX_NCOMP 64               /* components per DataArray */
+#define XR_MAX_FIELDS 4096            /* point or cell fields per file */
+
+enum { XT_EOF, XT_START, XT_END, XT_EMPTY };
+
+typedef struct xattr {
+    const char *name, *val;
+    size_t nlen, vlen;
+} xattr;
+
+typedef struct xtag {
+    int kind;
+    const char *name;
+    size_t nlen;
+    int nattr;
+    xattr attr[XR_MAX_ATTR];
+    const char *text; /* character data between the previous tag and this one */
+    size_t tlen;
+    size_t at;        /* offset of '<' (for messages) */
+} xtag;
+
+typedef struct xreader {
+    const char *path;
+    ms_err *err;
+    char *buf;
+    size_t len, pos;
+} xreader;
+
+/* "path:line: reason" as MS_ERR_PARSE, line of byte offset `at`. */
+static int xr_err(const xreader *r, size_t at, const char *fmt, ...) MS_PRINTF(3, 4);
+static int xr_err(const xreader *r, size_t at, const char *fmt, ...)
+{
+    char reason[400];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(reason, sizeof reason, fmt, ap);
+    va_end(ap);
+    long line = 1;
+    for (size_t i = 0; i < at && i < r->len; ++i)
+        line += r->buf[i] == '\n';
+    return ms_err_set(r->err, MS_ERR_PARSE, "%s:%ld: %s", r->path, line, reason);
+}
+
+static int xr_open(xreader *r, const char *path, ms_err *err)
+{
+    memset(r, 0, sizeof *r);
+    r->path = path;
+    r->err = err;
+    errno = 0;
+    FILE *fp = fopen(path, "rb");
+    if (!fp) {
+        int e = errno;
+        return ms_err_set(err, MS_ERR_IO, "%s: cannot open for reading: %s", path, errstr(e));
+    }
+    size_t cap = 0;
+    for (;;) {
+        if (r->len + LR_CHUNK + 1 > cap) {
+            size_t nc = cap ? 2 * cap : (size_t)LR_CHUNK * 4;
+            if (nc > XR_MAX_FILE + LR_CHUNK + 1)
+                nc = XR_MAX_FILE + LR_CHUNK + 1;
+            char *nb = realloc(r->buf, nc);
+            if (!nb) {
+                fclose(fp);
+                free(r->buf);
+                r->buf = NULL;
+                return ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
+            }
+            r->buf = nb;
+            cap = nc;
+        }
+        errno = 0;
+        size_t got = fread(r->buf + r->len, 1, LR_CHUNK, fp);
+        r->len += got;
+        if (r->len > XR_MAX_FILE) {
+            fclose(fp);
+            free(r->buf);
+            r->buf = NULL;
+            return ms_err_set(err, MS_ERR_PARSE, "%s: file larger than %zu bytes (refusing "
+                              "oversized input)", path, XR_MAX_FILE);
+        }
+        if (got < LR_CHUNK) {
+            int e = errno, bad = ferror(fp);
+            fclose(fp);
+            if (bad) {
+                free(r->buf);
+                r->buf = NULL;
+                return ms_err_set(err, MS_ERR_IO, "%s: read error: %s", path, errstr(e));
+            }
+            break;
+        }
+    }
+    r->buf[r->len] = '\0';
+    const char *nul = memchr(r->buf, '\0', r->len);
+    if (nul) {
+        int rc = xr_err(r, (size_t)(nul - r->buf), "NUL byte in an XML file (binary data?)");
+        free(r->buf);
+        r->buf = NULL;
+        return rc;
+    }
+    return MS_OK;
+}
+
+static void xr_close(xreader *r)
+{
+    free(r->buf);
+    memset(r, 0, sizeof *r);
+}
+
+static int xml_ws(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
+
+static int xml_name_start(char c)
+{
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || c == '_' || c == ':';
+}
+
+static int xml_name_char(char c)
+{
+    return xml_name_start(c) || (c >= '0' && c <= '9') || c == '-' || c == '.';
+}
+
+/* Printable, bounded copy of n bytes for messages. */
+static const char *quote_n(const char *s, size_t n, char buf[QBUF])
+{
+    char tmp[QBUF];
+    size_t k = n < QBUF - 1 ? n : QBUF - 1;
+    memcpy(tmp, s, k);
+    tmp[k] = '\0';
+    quote_tok(tmp, buf);
+    if (n > k && strlen(buf) + 3 < QBUF)
+        strcat(buf, "...");
+    return buf;
+}
+
+static int name_is(const char *s, size_t n, const char *lit)
+{
+    return strlen(lit) == n && memcmp(s, lit, n) == 0;
+}
+
+static int tag_is(const xtag *t, const char *lit) { return name_is(t->name, t->nlen, lit); }
+
+static const xattr *tag_attr(const xtag *t, const char *name)
+{
+    for (int i = 0; i < t->nattr; ++i)
+        if (name_is(t->attr[i].name, t->attr[i].nlen, name))
+            return &t->attr[i];
+    return NULL;
+}
+
+/* Next tag; character data before it in t->text. */
+static int xr_next(xreader *r, xtag *t)
+{
+    char qb[QBUF], qb2[QBUF];
+    memset(t, 0, sizeof *t);
+    size_t text0 = r->pos;
+    for (;;) {
+        const char *lt = memchr(r->buf + r->pos, '<', r->len - r->pos);
+        if (!lt) {
+            t->kind = XT_EOF;
+            t->text = r->buf + text0;
+            t->tlen = r->len - text0;
+            t->at = r->len;
+            r->pos = r->len;
+            return MS_OK;
+        }
+        size_t at = (size_t)(lt - r->buf);
+        t->text = r->buf + text0;
+        t->tlen = at - text0;
+        t->at = at;
+        const char *p = lt + 1;
+        const char *end = r->buf + r->len;
+        if (*p == '?' || (*p == '!' && p[1] == '-' && p[2] == '-')) {
+            const char *close = *p == '?' ? "?>" : "-->";
+            const char *q = strstr(p, close);
+            if (!q)
+                return xr_err(r, at, "unterminated %s", *p == '?' ? "'<?' declaration"
+                                                                  : "comment");
+            r->pos = (size_t)(q - r->buf) + strlen(close);
+            text0 = r->pos;
+            continue;
+        }
+        if (*p == '!')
+            return xr_err(r, at, "DOCTYPE and CDATA sections are not supported");
+        t->kind = XT_START;
+        if (*p == '/') {
+            t->kind = XT_END;
+            ++p;
+        }
+        if (!xml_name_start(*p))
+            return xr_err(r, at, "malformed tag '%s'", quote_n(lt, (size_t)(end - lt), qb));
+        t->name = p;
+        while (xml_name_char(*p))
+            ++p;
+        t->nlen = (size_t)(p - t->name);
+        for (;;) {
+            const char *s = p;
+            while (xml_ws(*p))
+                ++p;
+            if (*p == '>') {
+                ++p;
+                break;
+            }
+            if (*p == '/' && p[1] == '>' && t->kind == XT_START) {
+                t->kind = XT_EMPTY;
+                p += 2;
+                break;
+            }
+            if (*p == '\0')
+                return xr_err(r, at, "unterminated tag <%s", quote_n(t->name, t->nlen, qb));
+            if (t->kind == XT_END || p == s || !xml_name_start(*p))
+                return xr_err(r, at, "malformed tag <%s%s", t->kind == XT_END ? "/" : "",
+                              quote_n(t->name, t->nlen, qb));
+            if (t->nattr == XR_MAX_ATTR)
+                return xr_err(r, at, "more than %d attributes in <%s>", XR_MAX_ATTR,
+                              quote_n(t->name, t->nlen, qb));
+            xattr *a = &t->attr[t->nattr++];
+            a->name = p;
+            while (xml_name_char(*p))
+                ++p;
+            a->nlen = (size_t)(p - a->name);
+            while (xml_ws(*p))
+                ++p;
+            if (*p != '=')
+                return xr_err(r, at, "attribute '%s' of <%s> has no value",
+                              quote_n(a->name, a->nlen, qb), quote_n(t->name, t->nlen, qb2));
+            ++p;
+            while (xml_ws(*p))
+                ++p;
+            char quote = *p;
+            if (quote != '"' && quote != '\'')
+                return xr_err(r, at, "attribute '%s' value is not quoted",
+                              quote_n(a->name, a->nlen, qb));
+            a->val = ++p;
+            while (*p && *p != quote && *p != '<')
+                ++p;
+            if (*p != quote)
+                return xr_err(r, at, "unterminated value of attribute '%s'",
+                              quote_n(a->name, a->nlen, qb));
+            a->vlen = (size_t)(p - a->val);
+            ++p;
+            for (int i = 0; i + 1 < t->nattr; ++i)
+                if (t->attr[i].nlen == a->nlen && !memcmp(t->attr[i].name, a->name, a->nlen))
+                    return xr_err(r, at, "duplicate attribute '%s'",
+                                  quote_n(a->name, a->nlen, qb));
+        }
+        r->pos = (size_t)(p - r->buf);
+        return MS_OK;
+    }
+}
+
+static int text_blank(const char *s, size_t n)
+{
+    for (size_t i = 0; i < n; ++i)
+        if (!xml_ws(s[i]))
+            return 0;
+    return 1;
+}
+
+/* Decoded copy of an attribute value (entities resolved), NUL-terminated,
+ * malloc'd into *out.  Control characters are refused. */
+static int attr_string(const xreader *r, const xtag *t, const xattr *a, char **out)
+{
+    char qb[QBUF];
+    char *s = malloc(a->vlen + 1);
+    if (!s)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    size_t k = 0;
+    for (size_t i = 0; i < a->vlen; ++i) {
+        char c = a->val[i];
+        if ((unsigned char)c < 0x20 || c == 0x7f) {
+            free(s);
+            return xr_err(r, t->at, "control character in attribute '%s'",
+                          quote_n(a->name, a->nlen, qb));
+        }
+        if (c != '&') {
+            s[k++] = c;
+            continue;
+        }
+        const char *e = memchr(a->val + i, ';', a->vlen - i);
+        size_t el = e ? (size_t)(e - (a->val + i)) + 1 : 0;
+        const char *ent = a->val + i;
+        long code = -1;
+        if (el == 5 && !memcmp(ent, "&amp;", 5))
+            code = '&';
+        else if (el == 4 && !memcmp(ent, "&lt;", 4))
+            code = '<';
+        else if (el == 4 && !memcmp(ent, "&gt;", 4))
+            code = '>';
+        else if (el == 6 && !memcmp(ent, "&quot;", 6))
+            code = '"';
+        else if (el == 6 && !memcmp(ent, "&apos;", 6))
+            code = '\'';
+        else if (el >= 4 && el <= 8 && ent[1] == '#') {
+            char num[8];
+            int hex = ent[2] == 'x';
+            size_t nd = el - 3 - (size_t)hex;
+            memcpy(num, ent + 2 + hex, nd);
+            num[nd] = '\0';
+            char *endp;
+            code = nd ? strtol(num, &endp, hex ? 16 : 10) : -1;
+            if (nd == 0 || *endp != '\0' || num[0] == '-' || num[0] == '+')
+                code = -1;
+        }
+        if (code < 0x20 || code > 0x7e) {
+            free(s);
+            return xr_err(r, t->at, "unsupported entity in attribute '%s'",
+                          quote_n(a->name, a->nlen, qb));
+        }
+        s[k++] = (char)code;
+        i += el - 1;
+    }
+    s[k] = '\0';
+    *out = s;
+    return MS_OK;
+}
+
+/* A whole integer attribute in [lo, hi]; a missing one gives dflt, or an
+ * error if dflt < lo. */
+static int attr_long(const xreader *r, const xtag *t, const char *name, long long lo,
+                     long long hi, long long dflt, long long *v)
+{
+    char qb[QBUF], vb[QBUF], nb[32];
+    const xattr *a = tag_attr(t, name);
+    if (!a) {
+        if (dflt < lo)
+            return xr_err(r, t->at, "<%s> has no %s attribute", quote_n(t->name, t->nlen, qb),
+                          name);
+        *v = dflt;
+        return MS_OK;
+    }
+    long long x = 0;
+    int pc = NUM_BAD;
+    if (a->vlen < sizeof nb) {
+        memcpy(nb, a->val, a->vlen);
+        nb[a->vlen] = '\0';
+        pc = parse_integer(nb, &x);
+    }
+    if (pc != NUM_OK || x < lo || x > hi)
+        return xr_err(r, t->at, "<%s> attribute %s=\"%s\" is not an integer in [%lld, %lld]",
+                      quote_n(t->name, t->nlen, qb), name, quote_n(a->val, a->vlen, vb), lo, hi);
+    *v = x;
+    return MS_OK;
+}
+
+/* An attribute that must be absent or have exactly one of the values. */
+static int attr_expect(const xreader *r, const xtag *t, const char *name, const char *want,
+                       int required)
+{
+    char qb[QBUF], vb[QBUF];
+    const xattr *a = tag_attr(t, name);
+    if (!a) {
+        if (required)
+            return xr_err(r, t->at, "<%s> has no %s attribute (expected \"%s\")",
+                          quote_n(t->name, t->nlen, qb), name, want);
+        return MS_OK;
+    }
+    if (!name_is(a->val, a->vlen, want))
+        return xr_err(r, t->at, "<%s> %s=\"%s\" is not supported (expected \"%s\")",
+                      quote_n(t->name, t->nlen, qb), name, quote_n(a->val, a->vlen, vb), want);
+    return MS_OK;
+}
+
+/* Skip the content of element t (a start tag) up to its end tag. */
+static int xr_skip(xreader *r, const xtag *t)
+{
+    char qb[QBUF], qb2[QBUF];
+    int depth = 1;
+    xtag u;
+    while (depth > 0) {
+        MS_TRY(xr_next(r, &u));
+        if (u.kind == XT_EOF)
+            return xr_err(r, t->at, "element <%s> is not closed", quote_n(t->name, t->nlen, qb));
+        if (u.kind == XT_START)
+            depth++;
+        else if (u.kind == XT_END)
+            depth--;
+    }
+    if (u.nlen != t->nlen || memcmp(u.name, t->name, t->nlen) != 0)
+        return xr_err(r, u.at, "</%s> closes <%s>", quote_n(u.name, u.nlen, qb),
+                      quote_n(t->name, t->nlen, qb2));
+    return MS_OK;
+}
+
+static int b64_value(char c)
+{
+    if (c >= 'A' && c <= 'Z')
+        return c - 'A';
+    if (c >= 'a' && c <= 'z')
+        return c - 'a' + 26;
+    if (c >= '0' && c <= '9')
+        return c - '0' + 52;
+    if (c == '+')
+        return 62;
+    if (c == '/')
+        return 63;
+    return -1;
+}
+
+/* Strict base64 decode of s[0..n) (whitespace skipped) into a new buffer. */
+static int b64_decode_text(const xreader *r, size_t at, const char *what, const char *s,
+                           size_t n, unsigned char **out, size_t *outlen)
+{
+    char qb[QBUF];
+    unsigned char *d = malloc(n / 4 * 3 + 3);
+    if (!d)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory decoding %s", r->path, what);
+    size_t k = 0, nchar = 0;
+    int q[4], nq = 0;
+    char qc[4];
+    for (size_t i = 0; i < n; ++i) {
+        char c = s[i];
+        if (xml_ws(c))
+            continue;
+        nchar++;
+        int v = c == '=' ? 64 : b64_value(c);
+        if (v < 0) {
+            free(d);
+            char cb[2] = {c, '\0'};
+            return xr_err(r, at, "%s: invalid base64 character '%s'", what, quote_tok(cb, qb));
+        }
+        qc[nq] = c;
+        q[nq++] = v;
+        if (nq < 4)
+            continue;
+        nq = 0;
+        int pad = (qc[3] == '=') + (qc[2] == '=');
+        if (q[0] == 64 || q[1] == 64 || (qc[2] == '=' && qc[3] != '=')) {
+            free(d);
+            return xr_err(r, at, "%s: corrupt base64 (misplaced '=' padding)", what);
+        }
+        unsigned long v24 = ((unsigned long)q[0] << 18) | ((unsigned long)q[1] << 12) |
+                            ((unsigned long)(q[2] & 63) << 6) | (unsigned long)(q[3] & 63);
+        d[k++] = (unsigned char)(v24 >> 16);
+        if (pad < 2)
+            d[k++] = (unsigned char)((v24 >> 8) & 0xff);
+        if (pad < 1)
+            d[k++] = (unsigned char)(v24 & 0xff);
+    }
+    if (nq != 0) {
+        free(d);
+        return xr_err(r, at, "%s: truncated or corrupt base64 (%zu characters, not a multiple "
+                      "of 4)", what, nchar);
+    }
+    *out = d;
+    *outlen = k;
+    return MS_OK;
+}
+
+enum { DT_F32, DT_F64, DT_I32, DT_I64 };
+
+typedef struct xarray {
+    char *name;     /* decoded Name (NULL if none) */
+    int type;       /* DT_* */
+    int ncomp;
+    double *d;      /* float types */
+    int *i;         /* integer types */
+} xarray;
+
+static void xarray_free(xarray *a)
+{
+    free(a->name);
+    free(a->d);
+    free(a->i);
+    memset(a, 0, sizeof *a);
+}
+
+static uint64_t rd_le(const unsigned char *p, int nbytes)
+{
+    uint64_t v = 0;
+    for (int b = nbytes - 1; b >= 0; --b)
+        v = (v << 8) | p[b];
+    return v;
+}
+
+/* Read the DataArray started by tag t with ntuple tuples, header of hsize
+ * bytes, into *a.  `where` names the section for messages. */
+static int xr_array(xreader *r, const xtag *t, int hsize, long long ntuple, const char *where,
+                    xarray *a)
+{
+    char qb[QBUF], what[160];
+    memset(a, 0, sizeof *a);
+    const xattr *an = tag_attr(t, "Name");
+    if (an)
+        MS_TRY(attr_string(r, t, an, &a->name));
+    snprintf(what, sizeof what, "%s DataArray '%s'", where,
+             a->name ? quote_tok(a->name, qb) : "(unnamed)");
+    int rc = MS_OK;
+    long long nc = 1;
+    const xattr *ty = tag_attr(t, "type");
+    const xattr *fm = tag_attr(t, "format");
+    if (!ty) {
+        rc = xr_err(r, t->at, "%s has no type", what);
+        goto fail;
+    }
+    if (name_is(ty->val, ty->vlen, "Float64"))
+        a->type = DT_F64;
+    else if (name_is(ty->val, ty->vlen, "Float32"))
+        a->type = DT_F32;
+    else if (name_is(ty->val, ty->vlen, "Int32"))
+        a->type = DT_I32;
+    else if (name_is(ty->val, ty->vlen, "Int64"))
+        a->type = DT_I64;
+    else {
+        rc = xr_err(r, t->at, "%s has unsupported type \"%s\" (Float32, Float64, Int32, Int64)",
+                    what, quote_n(ty->val, ty->vlen, qb));
+        goto fail;
+    }
+    if (!fm || !name_is(fm->val, fm->vlen, "binary")) {
+        rc = xr_err(r, t->at, "%s: format \"%s\" is not supported (only inline "
+                    "format=\"binary\", as morphosurf writes)", what,
+                    fm ? quote_n(fm->val, fm->vlen, qb) : "(none)");
+        goto fail;
+    }
+    if ((rc = attr_long(r, t, "NumberOfComponents", 1, XR_MAX_NCOMP, 1, &nc)) < 0)
+        goto fail;
+    a->ncomp = (int)nc;
+    if (t->kind == XT_EMPTY) {
+        rc = xr_err(r, t->at, "%s has no data", what);
+        goto fail;
+    }
+    xtag e;
+    if ((rc = xr_next(r, &e)) < 0)
+        goto fail;
+    if (e.kind != XT_END || !tag_is(&e, "DataArray")) {
+        rc = xr_err(r, e.at, "%s: expected </DataArray>%s", what,
+                    e.kind == XT_EOF ? " (file truncated?)" : "");
+        goto fail;
+    }
+    unsigned char *raw = NULL;
+    size_t nraw = 0;
+    if ((rc = b64_decode_text(r, t->at, what, e.text, e.tlen, &raw, &nraw)) < 0)
+        goto fail;
+    int esz = (a->type == DT_F64 || a->type == DT_I64) ? 8 : 4;
+    uint64_t nval = (uint64_t)ntuple * (uint64_t)nc;
+    uint64_t want = nval * (uint64_t)esz;
+    if (nraw < (size_t)hsize) {
+        free(raw);
+        rc = xr_err(r, t->at, "%s: truncated data (%zu bytes, shorter than the %d-byte "
+                    "header)", what, nraw, hsize);
+        goto fail;
+    }
+    uint64_t declared = rd_le(raw, hsize);
+    if (declared != nraw - (size_t)hsize) {
+        free(raw);
+        rc = xr_err(r, t->at, "%s: header declares %llu bytes but %zu follow (truncated or "
+                    "corrupt)", what, (unsigned long long)declared, nraw - (size_t)hsize);
+        goto fail;
+    }
+    if (declared != want) {
+        free(raw);
+        rc = xr_err(r, t->at, "%s: %llu bytes, expected %lld tuples x %d components x %d "
+                    "bytes = %llu", what, (unsigned long long)declared, ntuple, a->ncomp, esz,
+                    (unsigned long long)want);
+        goto fail;
+    }
+    size_t n = (size_t)nval;
+    const unsigned char *p = raw + hsize;
+    if (a->type == DT_F32 || a->type == DT_F64) {
+        a->d = malloc((n ? n : 1) * sizeof(double));
+        if (!a->d) {
+            free(raw);
+            rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+            goto fail;
+        }
+        for (size_t k = 0; k < n; ++k) {
+            if (a->type == DT_F64) {
+                uint64_t u = rd_le(p + 8 * k, 8);
+                memcpy(&a->d[k], &u, 8);
+            } else {
+                uint32_t u = (uint32_t)rd_le(p + 4 * k, 4);
+                float f;
+                memcpy(&f, &u, 4);
+                a->d[k] = (double)f;
+            }
+        }
+    } else {
+        a->i = malloc((n ? n : 1) * sizeof(int));
+        if (!a->i) {
+            free(raw);
+            rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+            goto fail;
+        }
+        for (size_t k = 0; k < n; ++k) {
+            int64_t v;
+            if (a->type == DT_I32)
+                v = (int32_t)(uint32_t)rd_le(p + 4 * k, 4);
+            else
+                v = (int64_t)rd_le(p + 8 * k, 8);
+            if (v < INT_MIN || v > INT_MAX) {
+                free(raw);
+                rc = xr_err(r, t->at, "%s: value %lld at index %zu does not fit a 32-bit int",
+                            what, (long long)v, k);
+                goto fail;
+            }
+            a->i[k] = (int)v;
+        }
+    }
+    free(raw);
+    return MS_OK;
+fail:
+    xarray_free(a);
+    return rc;
+}
+
+static void vtp_fields_free(ms_vtp_field *f, int n)
+{
+    for (int i = 0; i < n; ++i) {
+        free(f[i].name);
+        free(f[i].data);
+        free(f[i].idata);
+    }
+    free(f);
+}
+
+void ms_vtp_free(ms_vtp *v)
+{
+    static const ms_vtp empty = {0};
+    if (!v)
+        return;
+    ms_mesh_free(&v->mesh);
+    vtp_fields_free(v->pf, v->npf);
+    vtp_fields_free(v->cf, v->ncf);
+    free(v->path);
+    *v = empty;
+}
+
+/* The DataArrays of a PointData/CellData section t into *list. */
+static int xr_field_section(xreader *r, const xtag *t, int hsize, long long ntuple,
+                            ms_vtp_field **list, int *n)
+{
+    char qb[QBUF], qb2[QBUF];
+    const char *where = tag_is(t, "PointData") ? "point" : "cell";
+    if (*n > 0)
+        return xr_err(r, t->at, "second <%s> section", quote_n(t->name, t->nlen, qb));
+    int cap = 0;
+    for (;;) {
+        xtag u;
+        MS_TRY(xr_next(r, &u));
+        if (u.kind == XT_EOF)
+            return xr_err(r, t->at, "<%s> is not closed", quote_n(t->name, t->nlen, qb));
+        if (!text_blank(u.text, u.tlen))
+            return xr_err(r, u.at, "unexpected text in <%s>", quote_n(t->name, t->nlen, qb));
+        if (u.kind == XT_END) {
+            if (u.nlen != t->nlen || memcmp(u.name, t->name, t->nlen))
+                return xr_err(r, u.at, "</%s> closes <%s>", quote_n(u.name, u.nlen, qb),
+                              quote_n(t->name, t->nlen, qb2));
+            return MS_OK;
+        }
+        if (!tag_is(&u, "DataArray")) {
+            if (u.kind == XT_START)
+                MS_TRY(xr_skip(r, &u));
+            continue;
+        }
+        xarray a;
+        MS_TRY(xr_array(r, &u, hsize, ntuple, where, &a));
+        if (!a.name || !*a.name) {
+            xarray_free(&a);
+            return xr_err(r, u.at, "%s field without a Name", where);
+        }
+        for (int i = 0; i < *n; ++i)
+            if (!strcmp((*list)[i].name, a.name)) {
+                int rc = xr_err(r, u.at, "duplicate %s field '%s'", where, quote_tok(a.name, qb));
+                xarray_free(&a);
+                return rc;
+            }
+        if (*n == cap) {
+            if (cap >= XR_MAX_FIELDS) {
+                xarray_free(&a);
+                return xr_err(r, u.at, "more than %d %s fields", XR_MAX_FIELDS, where);
+            }
+            int nc = cap ? 2 * cap : 8;
+            ms_vtp_field *nl = realloc(*list, (size_t)nc * sizeof *nl);
+            if (!nl) {
+                xarray_free(&a);
+                return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+            }
+            *list = nl;
+            cap = nc;
+        }
+        ms_vtp_field *f = &(*list)[(*n)++];
+        f->name = a.name;
+        f->ncomp = a.ncomp;
+        f->is_int = a.i != NULL;
+        f->data = a.d;
+        f->idata = a.i;
+    }
+}
+
+/* Expect the next tag to be a start (or, with allow_empty, an empty) tag
+ * named `name`, only blank text before it. */
+static int xr_expect_start(xreader *r, xtag *t, const char *name)
+{
+    char qb[QBUF];
+    MS_TRY(xr_next(r, t));
+    if (!text_blank(t->text, t->tlen))
+        return xr_err(r, t->at, "unexpected text before <%s>", name);
+    if (t->kind == XT_EOF)
+        return xr_err(r, t->at, "missing <%s> (file truncated?)", name);
+    if (t->kind != XT_START || !tag_is(t, name))
+        return xr_err(r, t->at, "expected <%s>, found <%s%s>", name,
+                      t->kind == XT_END ? "/" : "", quote_n(t->name, t->nlen, qb));
+    return MS_OK;
+}
+
+static int xr_expect_end(xreader *r, const char *name)
+{
+    char qb[QBUF];
+    xtag t;
+    for (;;) {
+        MS_TRY(xr_next(r, &t));
+        if (t.kind == XT_EOF)
+            return xr_err(r, t.at, "missing </%s> (file truncated?)", name);
+        if (t.kind == XT_START && !tag_is(&t, name) && !tag_is(&t, "Piece")) {
+            MS_TRY(xr_skip(r, &t)); /* e.g. FieldData */
+            continue;
+        }
+        if (t.kind == XT_EMPTY && !tag_is(&t, "Piece"))
+            continue;
+        if (t.kind != XT_END || !tag_is(&t, name))
+            return xr_err(r, t.at, "expected </%s>, found <%s%s>%s", name,
+                          t.kind == XT_END ? "/" : "", quote_n(t.name, t.nlen, qb),
+                          tag_is(&t, "Piece") ? " (only one Piece is supported)" : "");
+        return MS_OK;
+    }
+}
+
+/* The VTKFile start tag: type, byte order, header type (-> hsize). */
+static int xr_vtkfile(xreader *r, const char *type, int *hsize)
+{
+    char qb[QBUF];
+    xtag t;
+    MS_TRY(xr_expect_start(r, &t, "VTKFile"));
+    MS_TRY(attr_expect(r, &t, "type", type, 1));
+    if (tag_attr(&t, "compressor"))
+        return xr_err(r, t.at, "compressed data (compressor attribute) is not supported");
+    MS_TRY(attr_expect(r, &t, "byte_order", "LittleEndian", 0));
+    if (hsize) {
+        const xattr *h = tag_attr(&t, "header_type");
+        if (!h || name_is(h->val, h->vlen, "UInt32"))
+            *hsize = 4;
+        else if (name_is(h->val, h->vlen, "UInt64"))
+            *hsize = 8;
+        else
+            return xr_err(r, t.at, "header_type=\"%s\" is not supported (UInt32 or UInt64)",
+                          quote_n(h->val, h->vlen, qb));
+    }
+    return MS_OK;
+}
+
+/* Triangles from Polys connectivity and offsets. */
+static int vtp_triangles(xreader *r, size_t at, const xarray *conn, const xarray *offs,
+                         long long nf, long long nv, ms_mesh *m)
+{
+    if (!conn->i || !offs->i)
+        return xr_err(r, at, "<Polys> needs integer 'connectivity' and 'offsets' arrays");
+    if (conn->ncomp != 1 || offs->ncomp != 1)
+        return xr_err(r, at, "<Polys> arrays must have one component");
+    long long prev = 0;
+    for (long long i = 0; i < nf; ++i) {
+        long long o = offs->i[i];
+        if (o - prev != 3)
+            return xr_err(r, at, "polygon %lld has %lld vertices: only triangles are supported",
+                          i, o - prev);
+        prev = o;
+    }
+    for (long long k = 0; k < 3 * nf; ++k) {
+        int v = conn->i[k];
+        if (v < 0 || v >= nv)
+            return xr_err(r, at, "triangle %lld has vertex index %d out of range [0, %lld]",
+                          k / 3, v, nv - 1);
+        m->f[k] = v;
+    }
+    return MS_OK;
+}
+
+/* The DataArrays of a <Points> or <Polys> section t: Points needs one
+ * Float array of nv tuples x 3, Polys 'connectivity' (3 nf) and 'offsets'
+ * (nf) integer arrays. */
+static int xr_geometry_section(xreader *r, const xtag *t, int hsize, long long nv,
+                               long long nf, xarray *pts, xarray *conn, xarray *offs)
+{
+    char qb[QBUF];
+    int is_pts = tag_is(t, "Points");
+    const char *sec = is_pts ? "Points" : "Polys";
+    for (;;) {
+        xtag u;
+        MS_TRY(xr_next(r, &u));
+        if (u.kind == XT_EOF)
+            return xr_err(r, t->at, "<%s> is not closed (file truncated?)", sec);
+        if (!text_blank(u.text, u.tlen))
+            return xr_err(r, u.at, "unexpected text in <%s>", sec);
+        if (u.kind == XT_END) {
+            if (!tag_is(&u, sec))
+                return xr_err(r, u.at, "</%s> closes <%s>", quote_n(u.name, u.nlen, qb), sec);
+            return MS_OK;
+        }
+        if (!tag_is(&u, "DataArray")) {
+            if (u.kind == XT_START)
+                MS_TRY(xr_skip(r, &u));
+            continue;
+        }
+        const xattr *an = tag_attr(&u, "Name");
+        xarray *dst;
+        long long n;
+        if (is_pts) {
+            dst = pts;
+            n = nv;
+        } else if (an && name_is(an->val, an->vlen, "connectivity")) {
+            dst = conn;
+            n = 3 * nf;
+        } else if (an && name_is(an->val, an->vlen, "offsets")) {
+            dst = offs;
+            n = nf;
+        } else {
+            return xr_err(r, u.at, "<Polys> DataArray '%s' is neither connectivity nor offsets",
+                          an ? quote_n(an->val, an->vlen, qb) : "(unnamed)");
+        }
+        if (dst->d || dst->i)
+            return xr_err(r, u.at, "second %s DataArray%s%s in <%s>", is_pts ? "points" : "",
+                          is_pts ? "" : " ", is_pts ? "" : quote_n(an->val, an->vlen, qb), sec);
+        MS_TRY(xr_array(r, &u, hsize, n, sec, dst));
+        if (is_pts && (dst->ncomp != 3 || !dst->d))
+            return xr_err(r, u.at, "<Points> must be a Float array with 3 components "
+                          "(found %d components of an %s type)", dst->ncomp,
+                          dst->d ? "float" : "integer");
+    }
+}
+
+int ms_vtp_read(const char *path, ms_vtp *out, ms_err *err)
+{
+    static const ms_vtp empty = {0};
+    char qb[QBUF];
+    if (!out)
+        return ms_err_set(err, MS_ERR_ARG, "ms_vtp_read: output is NULL");
+    *out = empty;
+    if (!path)
+        return ms_err_set(err, MS_ERR_ARG, "ms_vtp_read: path is NULL");
+    xreader r;
+    MS_TRY(xr_open(&r, path, err));
+    ms_vtp v = empty;
+    xarray pts = {0}, conn = {0}, offs = {0};
+    int hsize = 8, rc;
+    long long nv = 0, nf = 0, zero = 0;
+    size_t piece_at = 0;
+    xtag t;
+    if ((rc = xr_vtkfile(&r, "PolyData", &hsize)) < 0 ||
+        (rc = xr_expect_start(&r, &t, "PolyData")) < 0 ||
+        (rc = xr_expect_start(&r, &t, "Piece")) < 0)
+        goto done;
+    piece_at = t.at;
+    if ((rc = attr_long(&r, &t, "NumberOfPoints", 0, MS_MESHIO_MAX_COUNT, -1, &nv)) < 0 ||
+        (rc = attr_long(&r, &t, "NumberOfPolys", 0, MS_MESHIO_MAX_COUNT, 0, &nf)) < 0)
+        goto done;
+    static const char *const other[3] = {"NumberOfVerts", "NumberOfLines", "NumberOfStrips"};
+    for (int k = 0; k < 3; ++k) {
+        if ((rc = attr_long(&r, &t, other[k], 0, LLONG_MAX, 0, &zero)) < 0)
+            goto done;
+        if (zero != 0) {
+            rc = xr_err(&r, t.at, "%s=\"%lld\": only triangle surfaces (Polys) are supported",
+                        other[k], zero);
+            goto done;
+        }
+    }
+    for (;;) {
+        if ((rc = xr_next(&r, &t)) < 0)
+            goto done;
+        if (t.kind == XT_EOF) {
+            rc = xr_err(&r, t.at, "missing </Piece> (file truncated?)");
+            goto done;
+        }
+        if (!text_blank(t.text, t.tlen)) {
+            rc = xr_err(&r, t.at, "unexpected text in <Piece>");
+            goto done;
+        }
+        if (t.kind == XT_END) {
+            if (!tag_is(&t, "Piece")) {
+                rc = xr_err(&r, t.at, "</%s> closes <Piece>", quote_n(t.name, t.nlen, qb));
+                goto done;
+            }
+            break;
+        }
+        if (t.kind == XT_EMPTY)
+            continue; /* an empty section, e.g. <CellData/> */
+        if (tag_is(&t, "PointData"))
+            rc = xr_field_section(&r, &t, hsize, nv, &v.pf, &v.npf);
+        else if (tag_is(&t, "CellData"))
+            rc = xr_field_section(&r, &t, hsize, nf, &v.cf, &v.ncf);
+        else if (tag_is(&t, "Points") || tag_is(&t, "Polys"))
+            rc = xr_geometry_section(&r, &t, hsize, nv, nf, &pts, &conn, &offs);
+        else
+            rc = xr_skip(&r, &t); /* Verts, Lines, Strips (declared empty), unknown */
+        if (rc < 0)
+            goto done;
+    }
+    if ((rc = xr_expect_end(&r, "PolyData")) < 0 || (rc = xr_expect_end(&r, "VTKFile")) < 0)
+        goto done;
+    if ((rc = xr_next(&r, &t)) < 0)
+        goto done;
+    if (t.kind != XT_EOF || !text_blank(t.text, t.tlen)) {
+        rc = xr_err(&r, t.at, "content after </VTKFile>");
+        goto done;
+    }
+    if (!pts.d && nv > 0) {
+        rc = xr_err(&r, piece_at, "no <Points> array (NumberOfPoints=\"%lld\")", nv);
+        goto done;
+    }
+    if (nf > 0 && (!conn.i || !offs.i)) {
+        rc = xr_err(&r, piece_at, "NumberOfPolys=\"%lld\" but <Polys> lacks %s", nf,
+                    !conn.i ? "its connectivity array" : "its offsets array");
+        goto done;
+    }
+    for (long long k = 0; k < 3 * nv; ++k)
+        if (!isfinite(pts.d[k])) {
+            rc = xr_err(&r, piece_at, "point %lld has a non-finite coordinate", k / 3);
+            goto done;
+        }
+    if (ms_mesh_alloc(&v.mesh, (int)nv, (int)nf) < 0) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory for %lld points, %lld triangles",
+                        path, nv, nf);
+        goto done;
+    }
+    if (nv > 0)
+        memcpy(v.mesh.x, pts.d, (size_t)nv * 3 * sizeof(double));
+    if (nf > 0 && (rc = vtp_triangles(&r, piece_at, &conn, &offs, nf, nv, &v.mesh)) < 0)
+        goto done;
+    if (!(v.path = dup_str(path))) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    rc = MS_OK;
+done:
+    xarray_free(&pts);
+    xarray_free(&conn);
+    xarray_free(&offs);
+    xr_close(&r);
+    if (rc < 0) {
+        ms_vtp_free(&v);
+        return rc;
+    }
+    *out = v;
+    return MS_OK;
+}
+
+const ms_vtp_field *ms_vtp_find(const ms_vtp *v, int cell, const char *name)
+{
+    if (!v || !name)
+        return NULL;
+    const ms_vtp_field *f = cell ? v->cf : v->pf;
+    int n = cell ? v->ncf : v->npf;
+    for (int i = 0; i < n; ++i)
+        if (!strcmp(f[i].name, name))
+            return &f[i];
+    return NULL;
+}
+
+int ms_vtp_require(const ms_vtp *v, int cell, const char *name, int is_int, int ncomp,
+                   const ms_vtp_field **out, ms_err *err)
+{
+    char qb[QBUF];
+    const char *file = v && v->path ? v->path : "(vtp)";
+    const char *where = cell ? "cell" : "point";
+    const ms_vtp_field *f = ms_vtp_find(v, cell, name);
+    if (out)
+        *out = NULL;
+    if (!name)
+        return ms_err_set(err, MS_ERR_ARG, "%s: field name is NULL", file);
+    if (!f)
+        return ms_err_set(err, MS_ERR_PARSE, "%s: no %s field '%s' (%s, %d component%s)", file,
+                          where, quote_tok(name, qb), is_int ? "integer" : "Float", ncomp,
+                          ncomp == 1 ? "" : "s");
+    if (f->is_int != is_int || f->ncomp != ncomp)
+        return ms_err_set(err, MS_ERR_PARSE, "%s: %s field '%s' is %s with %d component%s, "
+                          "expected %s with %d", file, where, quote_tok(name, qb),
+                          f->is_int ? "integer" : "Float", f->ncomp, f->ncomp == 1 ? "" : "s",
+                          is_int ? "integer" : "Float", ncomp);
+    if (out)
+        *out = f;
+    return MS_OK;
+}
+
+int ms_pvd_read(const char *path, ms_pvd *p, ms_err *err)
+{
+    static const ms_pvd empty = {0};
+    char qb[QBUF];
+    if (!p)
+        return ms_err_set(err, MS_ERR_ARG, "ms_pvd_read: collection is NULL");
+    *p = empty;
+    if (!path)
+        return ms_err_set(err, MS_ERR_ARG, "ms_pvd_read: path is NULL");
+    MS_TRY(check_locale(err, path));
+    xreader r;
+    MS_TRY(xr_open(&r, path, err));
+    ms_pvd q = empty;
+    int rc;
+    xtag t;
+    char *tstr = NULL, *fstr = NULL;
+    if ((rc = xr_vtkfile(&r, "Collection", NULL)) < 0 ||
+        (rc = xr_expect_start(&r, &t, "Collection")) < 0)
+        goto done;
+    for (;;) {
+        if ((rc = xr_next(&r, &t)) < 0)
+            goto done;
+        if (t.kind == XT_EOF) {
+            rc = xr_err(&r, t.at, "missing </Collection> (file truncated?)");
+            goto done;
+        }
+        if (!text_blank(t.text, t.tlen)) {
+            rc = xr_err(&r, t.at, "unexpected text in <Collection>");
+            goto done;
+        }
+        if (t.kind == XT_END) {
+            if (!tag_is(&t, "Collection")) {
+                rc = xr_err(&r, t.at, "</%s> closes <Collection>", quote_n(t.name, t.nlen, qb));
+                goto done;
+            }
+            break;
+        }
+        if (!tag_is(&t, "DataSet")) {
+            if (t.kind == XT_START && (rc = xr_skip(&r, &t)) < 0)
+                goto done;
+            continue;
+        }
+        if (t.kind == XT_START && (rc = xr_skip(&r, &t)) < 0)
+            goto done;
+        const xattr *at = tag_attr(&t, "timestep"), *af = tag_attr(&t, "file");
+        if (!at || !af) {
+            rc = xr_err(&r, t.at, "<DataSet> without a %s attribute", at ? "file" : "timestep");
+            goto done;
+        }
+        if ((rc = attr_string(&r, &t, at, &tstr)) < 0 || (rc = attr_string(&r, &t, af, &fstr)) < 0)
+            goto done;
+        double time = 0;
+        if (parse_real(tstr, &time) != NUM_OK) {
+            rc = xr_err(&r, t.at, "<DataSet> timestep \"%s\" is not a finite number",
+                        quote_tok(tstr, qb));
+            goto done;
+        }
+        if (!*fstr) {
+            rc = xr_err(&r, t.at, "<DataSet> with an empty file name");
+            goto done;
+        }
+        if (q.n == q.cap) {
+            if (q.cap >= MS_MESHIO_MAX_COUNT) {
+                rc = xr_err(&r, t.at, "more than %d data sets", MS_MESHIO_MAX_COUNT);
+                goto done;
+            }
+            int nc = q.cap ? 2 * q.cap : 16;
+            double *nt = realloc(q.time, (size_t)nc * sizeof *nt);
+            if (nt)
+                q.time = nt;
+            char **nfl = nt ? realloc(q.file, (size_t)nc * sizeof *nfl) : NULL;
+            if (!nt || !nfl) {
+                rc = ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
+                goto done;
+            }
+            q.file = nfl;
+            q.cap = nc;
+        }
+        q.time[q.n] = time;
+        q.file[q.n++] = fstr;
+        fstr = NULL;
+        free(tstr);
+        tstr = NULL;
+    }
+    if ((rc = xr_expect_end(&r, "VTKFile")) < 0)
+        goto done;
+    if ((rc = xr_next(&r, &t)) < 0)
+        goto done;
+    if (t.kind != XT_EOF || !text_blank(t.text, t.tlen)) {
+        rc = xr_err(&r, t.at, "content after </VTKFile>");
+        goto done;
+    }
+    if (!(q.path = dup_str(path))) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    rc = MS_OK;
+done:
+    free(tstr);
+    free(fstr);
+    xr_close(&r);
+    if (rc < 0) {
+        ms_pvd_free(&q);
+        return rc;
+    }
+    *p = q;
+    return MS_OK;
 }

@@ -95,4 +95,54 @@ int ms_pvd_add(ms_pvd *p, double time, const char *relative_file, ms_err *err);
  * file stays on disk. */
 void ms_pvd_free(ms_pvd *p);
 
+/* ---- readers of our own .vtp / .pvd (see meshio.c for the dialect) ---- */
+
+/* A point or cell field read from a .vtp: Float32/Float64 arrays come as
+ * double (data), Int32/Int64 arrays as int (idata); the other pointer is
+ * NULL.  data/idata[i * ncomp + c]. */
+typedef struct ms_vtp_field {
+    char *name;
+    int ncomp;
+    int is_int;
+    double *data;
+    int *idata;
+} ms_vtp_field;
+
+/* A .vtp surface: the triangle mesh and its named fields (point fields
+ * have mesh.nv tuples, cell fields mesh.nf), in file order.  path is a copy
+ * of the file name, used in messages. */
+typedef struct ms_vtp {
+    char *path;
+    ms_mesh mesh;
+    int npf, ncf;
+    ms_vtp_field *pf, *cf;
+} ms_vtp;
+
+/* Read a VTK XML PolyData file as ms_vtp_write writes it (inline base64
+ * "binary" DataArrays, UInt64 or UInt32 headers, little endian; Float32/64
+ * and Int32/64 arrays; Polys triangles only; one Piece; no Verts, Lines or
+ * Strips).  Hostile input: every size is checked against the declared
+ * counts and MS_MESHIO_MAX_COUNT, base64 must be well formed, indices in
+ * range, coordinates finite.  Field values are returned as stored (NaN
+ * included).  Errors: MS_ERR_IO (cannot open/read), MS_ERR_PARSE ("file:line:
+ * reason", one line), MS_ERR_NOMEM, MS_ERR_ARG; *out is then empty ({0}).
+ * Success: *out owns everything; free with ms_vtp_free().  The mesh is not
+ * validated (ms_mesh_validate is the caller's choice). */
+int ms_vtp_read(const char *path, ms_vtp *out, ms_err *err);
+/* Free and reset to {0}; accepts NULL and an empty *v. */
+void ms_vtp_free(ms_vtp *v);
+/* The point (cell = 0) or cell (cell = 1) field of that name, or NULL. */
+const ms_vtp_field *ms_vtp_find(const ms_vtp *v, int cell, const char *name);
+/* The same, but a missing field or one of another kind (integer or float)
+ * or component count is an MS_ERR_PARSE naming the file and the field. */
+int ms_vtp_require(const ms_vtp *v, int cell, const char *name, int is_int, int ncomp,
+                   const ms_vtp_field **out, ms_err *err);
+
+/* Read a .pvd collection into *p (path, n, time[], file[] in file order;
+ * file names as written, relative to the .pvd's directory).  Every
+ * <DataSet> needs a finite timestep and a non-empty file; other attributes
+ * are ignored.  Same error conventions as ms_vtp_read; free with
+ * ms_pvd_free().  (ms_pvd_add on a read collection rewrites the file.) */
+int ms_pvd_read(const char *path, ms_pvd *p, ms_err *err);
+
 #endif
