@@ -36,6 +36,8 @@ find_library(INIH_LIB inih REQUIRED)
 find_path(PNG_INCLUDE_DIR png.h REQUIRED)
 find_library(PNG_LIB png REQUIRED)
 find_library(M_LIB m)
+# HDF5 (checkpoints, src/checkpoint.c): Debian libhdf5-dev
+find_package(HDF5 REQUIRED COMPONENTS C)
 
 configure_file(src/version.h.in ${CMAKE_BINARY_DIR}/generated/ms_version.h @ONLY)
 
@@ -48,6 +50,9 @@ target_include_directories(morphosurf_lib
 target_compile_options(morphosurf_lib PRIVATE ${MS_WARNINGS})
 target_link_libraries(morphosurf_lib PUBLIC ${UMFPACK_LIB} ${CHOLMOD_LIB} ${AMD_LIB}
   ${SSCONFIG_LIB} ${INIH_LIB} ${PNG_LIB} ${M_LIB})
+target_include_directories(morphosurf_lib PUBLIC ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(morphosurf_lib PRIVATE ${HDF5_C_DEFINITIONS})
+target_link_libraries(morphosurf_lib PUBLIC ${HDF5_C_LIBRARIES})
 if(OpenMP_C_FOUND)
   target_link_libraries(morphosurf_lib PUBLIC OpenMP::OpenMP_C)
 endif()
@@ -91,3 +96,9 @@ foreach(src ${MS_BENCHES})
   target_compile_options(${name} PRIVATE ${MS_WARNINGS})
   target_link_libraries(${name} PRIVATE ms_test_support)
 endforeach()
+
+# --- fuzz harnesses (fuzz/, docs/robustness.md "Fuzzing") --------------------
+# fuzz_quick_* tests always; libFuzzer binaries with -DMS_FUZZ_LIBFUZZER=ON.
+if(EXISTS ${CMAKE_SOURCE_DIR}/fuzz/CMakeLists.txt)
+  add_subdirectory(fuzz)
+endif()

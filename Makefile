@@ -10,9 +10,9 @@ JOBS       ?= 2
 CMAKE_ARGS ?= -DCMAKE_BUILD_TYPE=Release
 
 # Debian packages the build and the tests need (see README "Dependencies").
-DEB_PACKAGES = build-essential cmake pkg-config libsuitesparse-dev libopenblas0-openmp libinih-dev libpng-dev gnuplot-nox
+DEB_PACKAGES = build-essential cmake pkg-config libsuitesparse-dev libopenblas0-openmp libinih-dev libpng-dev gnuplot-nox libhdf5-dev hdf5-tools
 
-.PHONY: all deps build demo check check-sanitize bench docs clean
+.PHONY: all deps build demo check check-sanitize bench docs clean fuzz
 
 all: build
 
@@ -31,15 +31,20 @@ build: deps
 	@cmake --build $(BUILD) -j $(JOBS)
 
 demo: build
-	@echo "== morphosurf demo: relax a closed surface to the prolate Helfrich shape at V_r = 0.8"
-	./$(BUILD)/morphosurf shape --vr 0.8 --level 4 --out demo --frames 0.02 --t-end 5
+	@echo "== morphosurf demo: 12 cells on a vesicle whose volume is lowered to V_r = 0.9 at fixed"
+	@echo "   area; the rigidity comes from each cell's neighbour count (all five-fold here, so it"
+	@echo "   is uniform).  About 3 minutes on 2 cores (examples/coupled_n12_uniform.ini, quick)."
+	./$(BUILD)/morphosurf run examples/coupled_n12_uniform.ini --set time.t_end=2 \
+	  --set output.frame_interval=0.25 --out demo --force
 	@echo
 	@echo "== done. Output in demo/:"
-	@echo "   demo/summary.json        final energy F/(8 pi), area, volume, steps, timings"
-	@echo "   demo/series.csv          energy, area, volume, multipliers per step"
-	@echo "   demo/final.vtp           the relaxed surface (fields H, kappa, v_n, K): open in ParaView"
-	@echo "   demo/surface.pvd         the time series for ParaView"
-	@echo "   demo/final.png           a picture of the relaxed shape, coloured by H"
+	@echo "   demo/final.png           a picture of the cells on the final surface"
+	@echo "   demo/surface.pvd         the surface over time for ParaView (H, kappa, nearest cell, ...)"
+	@echo "   demo/cells.pvd           the cells on the fine mesh over time (cell id, phi, neighbours)"
+	@echo "   demo/series.csv          energy, area, volume, V_r, multipliers, neighbour histogram per step"
+	@echo "   demo/summary.json        the final numbers; compare energy_over_8pi with the plain"
+	@echo "                            Helfrich shape: build/morphosurf shape --vr 0.9 --level 3 (1.1756)"
+	@echo "   then: build/morphosurf analyze demo   (tables and figures in demo/analysis/)"
 
 check: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
@@ -51,6 +56,37 @@ check-sanitize: deps
 
 bench: build
 	./$(BUILD)/bench_surface
+
+# Deep fuzz campaign with libFuzzer + ASan/UBSan (docs/robustness.md "Fuzzing").
+# Needs clang and libclang-rt-14-dev (not in DEB_PACKAGES: CI runs only the
+# quick fuzz_quick_* tests).  One harness after the other, one process each
+# (fuzz_args with -close_fd_mask=3: the CLI prints its messages):
+#   make fuzz                        every harness for FUZZ_SECONDS (60) seconds
+#   make fuzz FUZZ_RUNS=1000000      a fixed number of executions instead
+#   make fuzz FUZZ_TARGETS="off ply" some harnesses only
+# New inputs go to $(FUZZ_BUILD)/corpus/<name>, crashes to $(FUZZ_BUILD)/crashes/<name>/.
+FUZZ_BUILD   ?= $(BUILD)-fuzz-clang
+FUZZ_SECONDS ?= 60
+FUZZ_RUNS    ?=
+FUZZ_TARGETS ?= off ply config args
+FUZZ_LIMIT    = $(if $(FUZZ_RUNS),-runs=$(FUZZ_RUNS),-max_total_time=$(FUZZ_SECONDS))
+
+fuzz:
+	@command -v clang >/dev/null || { echo "make fuzz needs clang (apt-get install clang libclang-rt-14-dev)"; exit 2; }
+	@cmake -S . -B $(FUZZ_BUILD) -DCMAKE_C_COMPILER=clang -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DMS_SANITIZE=ON -DMS_FUZZ_LIBFUZZER=ON >/dev/null
+	@cmake --build $(FUZZ_BUILD) -j $(JOBS) --target $(addprefix fuzz_,$(FUZZ_TARGETS))
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p $(FUZZ_BUILD)/corpus/$$t $(FUZZ_BUILD)/crashes/$$t; \
+	  echo "== fuzz_$$t $(FUZZ_LIMIT)"; \
+	  quiet=; if [ $$t = args ]; then quiet=-close_fd_mask=3; fi; \
+	  $(FUZZ_BUILD)/fuzz/fuzz_$$t $(FUZZ_LIMIT) $$quiet -print_final_stats=1 \
+	    -dict=fuzz/dict/$$t.dict -artifact_prefix=$(FUZZ_BUILD)/crashes/$$t/ \
+	    $(FUZZ_BUILD)/corpus/$$t fuzz/corpus/$$t >$(FUZZ_BUILD)/fuzz_$$t.log 2>&1; rc=$$?; \
+	  grep -E '^#[0-9]+[[:space:]]+(INITED|DONE)|^stat::(number_of_executed_units|peak_rss)|^Done' $(FUZZ_BUILD)/fuzz_$$t.log; \
+	  if [ $$rc -ne 0 ]; then tail -n 60 $(FUZZ_BUILD)/fuzz_$$t.log; \
+	    echo "fuzz_$$t failed (exit $$rc): input in $(FUZZ_BUILD)/crashes/$$t/, log $(FUZZ_BUILD)/fuzz_$$t.log"; exit 1; fi; \
+	done
 
 docs: build
 	./$(BUILD)/morphosurf config --markdown > docs/config.md

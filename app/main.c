@@ -20,10 +20,14 @@ static void usage(FILE *fp)
             "  diagram   both branches of the energy / reduced-volume diagram\n"
             "  run       general run from an INI configuration file\n"
             "  config    print the configuration reference or the defaults\n"
+            "  analyze   measure run directories: shape descriptors, curvature, neighbours,\n"
+            "            velocity field; CSV tables and gnuplot figures\n"
             "\n"
             "options: --help, --version\n"
-            "exit codes: 0 ok, 1 numerical failure (last good state kept), 2 bad input,\n"
-            "            3 file system error, 4 equilibrium not reached\n",
+            "exit codes: 0 ok, 1 numerical failure (last good state kept), 2 bad input\n"
+            "            (or an output directory with results, without --force),\n"
+            "            3 file system error, 4 equilibrium not reached,\n"
+            "            5 interrupted by SIGINT/SIGTERM (checkpoint written; run --restart)\n",
             ms_version());
 }
 
@@ -50,6 +54,8 @@ int main(int argc, char **argv)
         return cmd_run(argc - 1, argv + 1);
     if (!strcmp(c, "config"))
         return cmd_config(argc - 1, argv + 1);
+    if (!strcmp(c, "analyze"))
+        return cmd_analyze(argc - 1, argv + 1);
     cli_error("unknown command '%s' (see morphosurf --help)", c);
     return EXIT_USAGE;
 }

@@ -1,7 +1,7 @@
 /*
  * Benchmark of the cell step on a fixed unit sphere.
  *
- *   bench_cells [--steps S] [--quick] [--threads T]
+ *   bench_cells [--steps S] [--quick] [--threads T] [--scaling]
  *
  * For N = 12, 32, 92 cells (paper parameters, eps = 0.01, Thomson seeds) at
  * the default resolution (4 fine-mesh points across the interface) and the
@@ -10,7 +10,8 @@
  * factorisation, GMRES), interaction sums, neighbours and support updates,
  * throughput in degrees of freedom x steps per second, and the peak
  * resident memory.  Then the thread speed-up for N = 32 at the default
- * resolution.  Self-check: every cell's area is conserved to 1e-10 and the
+ * resolution.  --scaling: the cost per step against N = 12 ... 512 at a
+ * fixed cell size (the sphere grows with N).  Self-check: every cell's area is conserved to 1e-10 and the
  * fields stay finite; a checksum of the final fields is printed (the 1- and
  * 2-thread runs of N = 32 must print the same one).  --quick: N = 12 and 32 at the default resolution, 3 steps.
  */
@@ -45,11 +46,13 @@ static long peak_kb(void)
     return kb;
 }
 
-static int run_case(int n, double resolution, int steps, int threads, double *sec_per_step)
+static int run_case_r(int n, double radius, int level, double resolution, int steps, int threads,
+                      double *sec_per_step)
 {
     ms_config c;
     ms_config_defaults(&c);
-    c.surface.level = n >= 92 ? 4 : 3;
+    c.surface.level = level;
+    c.surface.radius = radius;
     c.surface.evolve = false;
     c.cells.n = n;
     c.cells.resolution = resolution;
@@ -97,11 +100,11 @@ static int run_case(int n, double resolution, int steps, int threads, double *se
     }
     int hist[32];
     ms_model_neighbour_histogram(&m, hist);
-    printf("N %3d  res %.0f  fine %7d vertices (h %.4f, %.1f pts)  support %8ld (%.2f x fine)  "
+    printf("N %3d  R %.2f  res %.0f  fine %7d vertices (h %.4f, %.1f pts)  support %8ld (%.2f x fine)  "
            "set-up %.1f s  %d thr  step %7.3f s [solve %.3f interaction %.4f neighbours %.4f "
            "support %.4f]  %.3g dof*steps/s  factorisations/cell/step %.2f solves/cell/step %.1f  "
            "peak %ld MB  max mass drift %.1e  checksum %.10e\n",
-           n, resolution, m.fm.mesh.nv, m.fm.h, 4.16 * 0.01 / m.fm.h, support,
+           n, radius, resolution, m.fm.mesh.nv, m.fm.h, 4.16 * 0.01 / m.fm.h, support,
            (double)support / m.fm.mesh.nv, tset, threads, tt, T->solve / steps,
            T->interaction / steps, T->neighbours / steps, T->support / steps, 2.0 * (double)support / tt,
            (double)nf / (double)((steps + 1) * n), (double)ns / (double)((steps + 1) * n), peak_kb() / 1024,
@@ -113,9 +116,37 @@ static int run_case(int n, double resolution, int steps, int threads, double *se
     return bad;
 }
 
+static int run_case(int n, double resolution, int steps, int threads, double *sec_per_step)
+{
+    return run_case_r(n, 1.0, n >= 92 ? 4 : 3, resolution, steps, threads, sec_per_step);
+}
+
+/* Cost per step against N at a fixed cell size: the sphere radius grows as
+ * sqrt(N / 92), so every cell has the area of the N = 92 cells on the unit
+ * sphere; the fine mesh has the same h.  Prints the time per cell and step,
+ * which is constant for linear scaling. */
+static int scaling(int steps, int threads)
+{
+    const int ns[5] = {12, 32, 92, 252, 512};
+    double base = 0;
+    int bad = 0;
+    for (int k = 0; k < 5; ++k) {
+        double R = sqrt(ns[k] / 92.0), t = 0;
+        int level = R < 0.7 ? 3 : R < 1.5 ? 4 : 5;
+        bad |= run_case_r(ns[k], R, level, 4, steps, threads, &t);
+        double per_cell = t / ns[k];
+        if (ns[k] == 92)
+            base = per_cell;
+        printf("scaling N %3d: %.3f s/step, %.4f s per cell and step\n", ns[k], t, per_cell);
+        fflush(stdout);
+    }
+    printf("scaling: per-cell cost relative to N = 92 printed above (base %.4f s)\n", base);
+    return bad;
+}
+
 int main(int argc, char **argv)
 {
-    int steps = 10, quick = 0, threads = 2;
+    int steps = 10, quick = 0, threads = 2, scal = 0;
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--steps") && i + 1 < argc)
             steps = atoi(argv[++i]);
@@ -123,13 +154,20 @@ int main(int argc, char **argv)
             threads = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--quick"))
             quick = 1;
+        else if (!strcmp(argv[i], "--scaling"))
+            scal = 1;
         else {
-            fprintf(stderr, "usage: bench_cells [--steps S] [--threads T] [--quick]\n");
+            fprintf(stderr, "usage: bench_cells [--steps S] [--threads T] [--quick] [--scaling]\n");
             return 2;
         }
     }
     if (quick)
         steps = 3;
+    if (scal) {
+        int bad = scaling(steps, threads);
+        printf("%s\n", bad ? "BENCH FAILED" : "bench ok");
+        return bad;
+    }
     int bad = 0;
     double s1, s2;
     const int ns[3] = {12, 32, 92};

@@ -4,29 +4,45 @@
  * Each cell i is a phase field phi_i in [-1, 1] (1 inside) obeying, on the
  * current surface (held fixed within a step),
  *   (phi^{n+1} - phi^n)/tau + v0 div(e_i (phi^{n+1} + 1)) = Delta_Gamma mu^{n+1}
- *   mu = (1/Ca) [ b W'/eps - eps div(b grad phi) + b' (W/eps + eps |grad phi|^2/2) ] + I_i
+ *   mu = (1/Ca) b (W'/eps - eps Delta phi) + I_i                 (paper eq. varch)
  *   I_i = (1/In) [ 4 a_rep (phi_i + 1) S1_i - 1/2 a_att phi_i (phi_i^2 - 1) S2_i ]
- * with W = (1 - phi^2)^2/4, the de Gennes factor b = 1/(G + delta),
- * G = 3/2 |1 - phi^2| (regularised by delta; b' = db/dphi), and the
- * interaction sums over the other cells S1_i = sum_{j!=i} (phi_j + 1)^2,
- * S2_i = sum_{j!=i} (phi_j^2 - 1)^2 taken at t^n.  This is the full
- * variational derivative of F_CH (MODEL.md s.5: the simplified form blew
- * up at practical resolutions).
+ * with W = (1 - phi^2)^2/4, the de Gennes factor b = 1/g, g = G + delta,
+ * G = 3/2 |1 - phi^2| (regularised by delta), and the interaction sums over
+ * the other cells S1_i = sum_{j!=i} (phi_j + 1)^2, S2_i = sum_{j!=i}
+ * (phi_j^2 - 1)^2 taken at t^n.
  *
- * The gradient part of the b' term, eps |grad phi|^2 / 2, is by default
- * replaced by its equilibrium value W/eps (bprime_full = 0): near phi = +-1
- * the nodal b' ~ 3/delta^2 is huge while the P1 gradient of a steep tanh
- * is not small there, and their product kicked N = 32 cells at eps = 0.01
- * unstable within three steps at both 4.4 and 8.8 points across the
- * interface; the equilibrium form 2 b' W/eps is a smooth function of phi
- * (-> 2 phi / (3 eps) for delta -> 0) and is exact for the tanh profile.
- * bprime_full = 1 keeps the full variational derivative.
+ * Three forms of mu (mu_form):
+ *  - MS_MU_MULTIPLIED (default): the equation for mu multiplied through by
+ *    g, g mu = (W'/eps - eps Delta phi)/Ca + g I, discretised with nodal
+ *    (lumped) g.  The stiff factor b (up to 1/delta) never multiplies a
+ *    derivative, so the linearised operator keeps the translation mode of
+ *    a moving interface: a free active cell moves at 0.96 v0 at tau =
+ *    0.005 (tests/test_cells.c).
+ *  - MS_MU_FULL: the variational derivative of F = int b (W/eps + eps
+ *    |grad phi|^2 / 2), Ca mu = b W'/eps - eps div(b grad phi) + b' (W/eps
+ *    + eps |grad phi|^2 / 2), b and b' at t^n.  A gradient flow of that
+ *    energy (tested), but b and b' lagging behind a moving interface pin it
+ *    (b varies by 1/delta across the tail): a free cell moves at 0.57 v0.
+ *  - MS_MU_EQUILIBRIUM: the same with eps |grad phi|^2 / 2 replaced by its
+ *    equilibrium value W/eps (the nodal b' ~ 3/delta^2 times a P1 gradient
+ *    of a steep tanh kicked N = 32 cells at eps = 0.01 unstable); a free
+ *    cell moves at 0.39 v0.
+ * (Measured for one cell, eps = 0.02, 4.4 points across the interface.)
  *
- * Time discretisation (linear, one solve per cell and step): b, b', the
- * gradient term of b' and S1, S2 at t^n; W' Newton-linearised,
- * W'(phi^{n+1}) ~ W'(phi^n) + W''(phi^n)(phi^{n+1} - phi^n); the repulsion
- * implicit in phi_i (it is linear in it), the attraction explicit;
- * advection implicit.  Self-propulsion is transport of phi + 1 with the
+ * Time discretisation (linear, one solve per cell and step): b, g and S1,
+ * S2 at t^n; W' Newton-linearised, W'(phi^{n+1}) ~ W'(phi^n) +
+ * W''(phi^n)(phi^{n+1} - phi^n); the repulsion implicit in phi_i (it is
+ * linear in it), the attraction explicit; advection implicit.  Where the
+ * Newton linearisation is anti-diffusive (W'' < 0, |phi| < 1/sqrt 3) a
+ * rough field (the corners of the Voronoi start at 4.4 points across the
+ * interface) can leave the physical range in one step; a cell whose
+ * solution leaves |phi| <= MS_CELL_PHI_LIMIT is solved again from phi^n
+ * with the concave part of W explicit (W'' replaced by max(W'', 0): the
+ * convex splitting, unconditionally stable for the double well; it costs
+ * speed of moving interfaces, 0.49 v0 for the free cell), and counted in
+ * n_convex.  Only if that fails too the step fails.
+ *
+ * Self-propulsion is transport of phi + 1 with the
  * tangential velocity v0 e_i in conservative form: the paper's
  * non-conservative v0 e_i . grad phi differs by v0 (phi + 1) div e_i, which
  * on a curved surface (e_i a fixed vector, its tangential part not
@@ -41,16 +57,20 @@
  * of its corners for the div(b grad phi) term.  Weak form per support
  * vertex k (unknowns (phi_k, mu_k) interleaved):
  *   m_k/tau phi_k + v0 sum_l C_kl phi_l + sum_l S_kl mu_l = m_k/tau phi_k^n
- *   m_k mu_k - m_k (b W''/(eps Ca) + 4 a_rep S1/In)_k phi_k - (eps/Ca) sum_l S^b_kl phi_l
- *       = m_k [ b (W' - W'' phi)/(eps Ca) + b'(W/eps + eps g/2)/Ca + 4 a_rep S1/In
- *               - a_att phi (phi^2 - 1) S2 / (2 In) ]_k
+ *   m_k g_k mu_k - m_k (W''/(eps Ca) + g_k 4 a_rep S1/In)_k phi_k - (eps/Ca) sum_l S_kl phi_l
+ *       = m_k [ (W' - W'' phi)/(eps Ca) + g_k (4 a_rep S1/In
+ *               - a_att phi (phi^2 - 1) S2 / (2 In)) ]_k         (multiplied form)
+ * (the other forms: the mu row not multiplied by g, the stiffness weighted
+ * per triangle by the mean b of its corners, b' terms on the right)
  * with C_kl = -sum_T |T|/3 (v0 e_T . grad psi_k|_T) (the conservative
- * transport, applied to phi + 1) and g_k the lumped |grad phi^n|^2.  With
+ * transport, applied to phi + 1) and (full form) the lumped |grad phi^n|^2.  With
  * psi = 1 the first row conserves sum_k m_k (phi_k + 1) on the support
- * exactly.  The support follows the cell: it is rebuilt when the
- * region phi > -1 + 1e-3 comes within margin/2 hops of its edge; vertices
- * are only dropped where phi + 1 < 1e-9, so rebuilding changes the mass by
- * at most that much per dropped vertex (measured and reported by the tests).
+ * exactly.  The support follows the cell: it is rebuilt when its core, the
+ * region phi + 1 > core_level (1e-3, or more where the cell's outside sits
+ * above -1), comes within margin/2 hops of its edge; the new support is the
+ * core dilated by margin hops, and the mass of the dropped vertices is put
+ * back as a constant shift on the interface band |phi| < 0.9, so every
+ * cell's area is conserved to round-off across rebuilds (tests).
  *
  * Moving surface (the coupled step): with the fine vertices moving at
  * u = (X^{n+1} - X^n)/tau and w = v_n n - u = -(u - (u.n) n) the relative
@@ -100,7 +120,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->delta = 1e-2;
     p->margin = 8;
     p->seed = 1;
-    p->bprime_full = 0;
+    p->mu_form = MS_MU_MULTIPLIED;
     p->extrapolate = 0;
 }
 
@@ -211,13 +231,31 @@ static int cmp_i64(const void *a, const void *b)
 }
 
 /*
+ * The level above which a vertex belongs to the core of a cell: phi + 1 >
+ * max(1e-3, 4 (phi_floor + 1)), phi_floor the smallest phi on the support.
+ * The bulk of a relaxed cell's outside is not at -1 exactly but at -1 +
+ * O(Ca eps delta mu) (the regularised de Gennes factor; measured 1.5e-4 at
+ * eps = 0.02 and 1e-3 at eps = 0.04 for N = 12): a fixed level of 1e-3
+ * would make such a support cover the whole surface.  A function of the
+ * current field only, so restarts reproduce it.
+ */
+static double core_level(const ms_cell *cl)
+{
+    double fl = INFINITY;
+    for (int k = 0; k < cl->n; ++k)
+        fl = fmin(fl, cl->phi[k] + 1);
+    return fmax(1e-3, 4 * fmax(fl, 0.0));
+}
+
+/*
  * (Re)build the support of a cell from the field values phi_all (global,
- * one per fine vertex, -1 outside): core = {phi > -1 + 1e-3}, dilated by
- * margin hops, plus every vertex with phi + 1 > 1e-9 (never dropped).
- * Builds local triangles, lumped mass, the matrix pattern and slots.
+ * one per fine vertex, -1 outside): core = {phi > -1 + level}, dilated by
+ * margin hops; vertices outside are dropped (the caller restores the mass
+ * they carried).  Builds local triangles, lumped mass, the matrix pattern
+ * and slots.
  */
 static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const double *mu_all,
-                         ms_err *err)
+                         double level, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     const ms_topo *tp = &fm->topo;
@@ -232,14 +270,14 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     /* BFS from the core; c->loc holds the hop distance while marked */
     int nsrc = 0;
     for (int v = 0; v < fm->mesh.nv; ++v)
-        if (phi_all[v] > -1 + 1e-3) {
+        if (phi_all[v] > -1 + level) {
             c->mark[v] = stamp;
             c->loc[v] = 0;
             c->queue[nq++] = v;
             nsrc++;
         }
     if (nsrc == 0)
-        return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + 1e-3");
+        return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + %g", level);
     for (int q = 0; q < nq; ++q) {
         int v = c->queue[q], d = c->loc[v];
         if (d >= margin)
@@ -253,12 +291,6 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
             }
         }
     }
-    for (int v = 0; v < fm->mesh.nv; ++v)
-        if (c->mark[v] != stamp && phi_all[v] + 1 > 1e-9) {
-            c->mark[v] = stamp;
-            c->loc[v] = margin;
-            c->queue[nq++] = v;
-        }
     qsort(c->queue, (size_t)nq, sizeof(int), cmp_int);
     int n = nq;
     vid = malloc((size_t)n * sizeof(int));
@@ -532,7 +564,7 @@ int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err)
     }
     ms_cell *cl = &c->cell[c->n];
     memset(cl, 0, sizeof *cl);
-    MS_TRY(build_support(c, cl, phi_all, NULL, err));
+    MS_TRY(build_support(c, cl, phi_all, NULL, 1e-3, err));
     ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)c->n);
     double nrm[3];
     cell_centre(c, cl, nrm);
@@ -588,7 +620,40 @@ static void accumulate(ms_cells *c)
 }
 
 /* assemble, factor and solve one cell; returns status */
-static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
+/* Transport weights of triangle tt: wg[a] = -|T|/3 (V . grad psi_a) with V
+ * the tangential part of the relative material velocity -u plus the
+ * self-propulsion v0 e; the transport of u = phi + 1 contributes
+ * sum_b wg[a] u_b to row a.  Returns 0 (and zeros) when nothing moves. */
+static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3])
+{
+    const ms_finemesh *fm = c->fm;
+    wg[0] = wg[1] = wg[2] = 0;
+    if (!c->mesh_velocity && c->p.v0 == 0)
+        return 0;
+    const double *nT = fm->geom.face_normal + 3 * tt;
+    double V[3] = {0, 0, 0};
+    if (c->mesh_velocity) {
+        const int *q = fm->mesh.f + 3 * tt;
+        for (int a = 0; a < 3; ++a)
+            for (int d = 0; d < 3; ++d)
+                V[d] -= c->mesh_velocity[3 * q[a] + d] / 3;
+    }
+    for (int d = 0; d < 3; ++d)
+        V[d] += c->p.v0 * cl->e[d];
+    double vn = V[0] * nT[0] + V[1] * nT[1] + V[2] * nT[2];
+    for (int d = 0; d < 3; ++d)
+        V[d] -= vn * nT[d];
+    double area = fm->geom.face_area[tt];
+    for (int a = 0; a < 3; ++a) {
+        double e3[3] = {0, 0, 0}, ga[3];
+        e3[a] = 1;
+        tri_grad(fm, tt, e3, ga);
+        wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
+    }
+    return 1;
+}
+
+static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
                       ms_gmres_ws *ws, ms_err *err)
 {
     const ms_cell_params *p = &c->p;
@@ -610,6 +675,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
         }
         lin[k] = f;
     }
+    const int mult = p->mu_form == MS_MU_MULTIPLIED;
     ms_csr *A = &cl->A;
     ms_csr_zero(A);
     memset(g, 0, (size_t)n * sizeof(double));
@@ -639,40 +705,17 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
          * = -sum_b |T|/3 (V . grad psi_a) u_b, with the velocity V on this
          * triangle the relative material velocity w = -(tangential part of
          * the mesh velocity) plus the self-propulsion v0 e (tangential part) */
-        double wg[3] = {0, 0, 0};
-        if (c->mesh_velocity || p->v0 != 0) {
-            const double *nT = fm->geom.face_normal + 3 * tt;
-            double V[3] = {0, 0, 0};
-            if (c->mesh_velocity) {
-                const int *q = fm->mesh.f + 3 * tt;
-                double uT[3] = {0, 0, 0};
-                for (int a = 0; a < 3; ++a)
-                    for (int d = 0; d < 3; ++d)
-                        uT[d] += c->mesh_velocity[3 * q[a] + d] / 3;
-                for (int d = 0; d < 3; ++d)
-                    V[d] -= uT[d];
-            }
-            for (int d = 0; d < 3; ++d)
-                V[d] += p->v0 * cl->e[d];
-            double vn = V[0] * nT[0] + V[1] * nT[1] + V[2] * nT[2];
-            for (int d = 0; d < 3; ++d)
-                V[d] -= vn * nT[d];
-            for (int a = 0; a < 3; ++a) {
-                double e3[3] = {0, 0, 0}, ga[3];
-                e3[a] = 1;
-                tri_grad(fm, tt, e3, ga);
-                wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
-                /* the constant part of u = phi + 1 goes to the right-hand side */
-                wadv[lq[a]] += 3 * wg[a];
-            }
-        }
+        double wg[3];
+        if (tri_transport(c, cl, tt, wg))
+            for (int a = 0; a < 3; ++a)
+                wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         for (int a = 0; a < 3; ++a) {
             g[lq[a]] += area / 3 * g2;
             for (int b = 0; b < 3; ++b) {
                 int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
                 A->val[pp] += wg[a];                            /* (phi row, phi col) */
                 A->val[pp + 1] += S[a][b];                      /* (phi row, mu col) */
-                A->val[mp] -= p->eps / p->Ca * bT * S[a][b];   /* (mu row, phi col) */
+                A->val[mp] -= p->eps / p->Ca * (mult ? 1.0 : bT) * S[a][b]; /* (mu row, phi col) */
             }
         }
     }
@@ -688,6 +731,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
         }
         double f = lin[k], gk = g[k] / m, fn = cl->phi[k];
         double W = 0.25 * (1 - f * f) * (1 - f * f), W1 = f * f * f - f, W2 = 3 * f * f - 1;
+        if (convex && W2 < 0)
+            W2 = 0; /* the concave part of W explicit */
         double s1 = c->S1[cl->vid[k]] - (fn + 1) * (fn + 1);
         double s2 = c->S2[cl->vid[k]] - (fn * fn - 1) * (fn * fn - 1);
         if (s1 < 0)
@@ -697,14 +742,21 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
         int dpp = ms_csr_slot(A, 2 * k, 2 * k), dmm = ms_csr_slot(A, 2 * k + 1, 2 * k + 1),
             dmp = ms_csr_slot(A, 2 * k + 1, 2 * k);
         A->val[dpp] += m / dt;
-        A->val[dmm] += m;
-        A->val[dmp] -= m * (bn[k] * W2 / (p->eps * p->Ca) + 4 * p->a_rep * s1 / p->In);
         /* (m_new (phi^{n+1} + 1) - m_old (phi^n + 1))/tau + w-advection of (phi + 1) */
         rhs[2 * k] = (cl->mold[k] * (fn + 1) - m) / dt - wadv[k];
+        double inter = 4 * p->a_rep * s1 / p->In - 0.5 * p->a_att * f * (f * f - 1) * s2 / p->In;
+        if (mult) { /* the mu row multiplied by g = 1/b = G + delta */
+            double gk_ = 1 / bn[k];
+            A->val[dmm] += m * gk_;
+            A->val[dmp] -= m * (W2 / (p->eps * p->Ca) + gk_ * 4 * p->a_rep * s1 / p->In);
+            rhs[2 * k + 1] = m * ((W1 - W2 * f) / (p->eps * p->Ca) + gk_ * inter);
+            continue;
+        }
+        A->val[dmm] += m;
+        A->val[dmp] -= m * (bn[k] * W2 / (p->eps * p->Ca) + 4 * p->a_rep * s1 / p->In);
+        double gpart = p->mu_form == MS_MU_FULL ? 0.5 * p->eps * gk : W / p->eps;
         rhs[2 * k + 1] = m * (bn[k] * (W1 - W2 * f) / (p->eps * p->Ca) +
-                              dbn[k] * (W / p->eps + (p->bprime_full ? 0.5 * p->eps * gk : W / p->eps)) / p->Ca +
-                              4 * p->a_rep * s1 / p->In -
-                              0.5 * p->a_att * f * (f * f - 1) * s2 / p->In);
+                              dbn[k] * (W / p->eps + gpart) / p->Ca + inter);
     }
     /* GMRES preconditioned with the factorisation of an earlier step (the
      * same renewal rule as the surface step: refactor when this step's
@@ -760,6 +812,12 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
             band += cl->mloc[k];
     }
     double shift = band > 0 ? -defect / band : 0;
+    for (int k = 0; k < n; ++k) /* out of the physical range: leave phi^n, say so */
+        if (!isfinite(x[2 * k]) || fabs(x[2 * k]) > MS_CELL_PHI_LIMIT) {
+            cl->bad_value = x[2 * k];
+            cl->bad_vertex = cl->vid[k];
+            return 1;
+        }
     memcpy(cl->phi_old, cl->phi, (size_t)n * sizeof(double));
     cl->have_old = 1;
     for (int k = 0; k < n; ++k) {
@@ -774,8 +832,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, double *work,
 static int needs_rebuild(const ms_cells *c, const ms_cell *cl)
 {
     int lim = c->p.margin / 2;
+    double level = core_level(cl);
     for (int k = 0; k < cl->n; ++k)
-        if (cl->hop[k] > lim && cl->phi[k] > -1 + 1e-3)
+        if (cl->hop[k] > lim && cl->phi[k] > -1 + level)
             return 1;
     return 0;
 }
@@ -789,17 +848,16 @@ static double support_mass(const ms_cell *cl)
 }
 
 /*
- * A rebuilt support has more triangles: the lumped mass of former edge
- * vertices grows, and a dropped vertex takes its (phi + 1 < 1e-9) with it,
- * so sum m_k (phi_k + 1) changes by ~1e-7 relative.  Restore it exactly by
- * shifting phi by one constant delta on the interface band |phi| < 0.9
- * (delta ~ 1e-7, far below the discretisation error), so the cell's area is
- * conserved to round-off.
+ * A rebuilt support has other triangles: the lumped mass of former edge
+ * vertices grows, and a dropped vertex takes its phi + 1 (below the core
+ * level) with it, so sum m_k (phi_k + 1) changes by ~1e-5 relative or
+ * less.  Restore it exactly by shifting phi by one constant on the
+ * interface band |phi| < 0.9, so the cell's area is conserved to round-off.
  */
 static int rebuild(ms_cells *c, ms_cell *cl, double *phi_all, double *mu_all, ms_err *err)
 {
     const int nv = c->fm->mesh.nv;
-    double before = support_mass(cl);
+    double before = support_mass(cl), level = core_level(cl);
     for (int v = 0; v < nv; ++v) {
         phi_all[v] = -1.0;
         mu_all[v] = 0.0;
@@ -808,7 +866,7 @@ static int rebuild(ms_cells *c, ms_cell *cl, double *phi_all, double *mu_all, ms
         phi_all[cl->vid[k]] = cl->phi[k];
         mu_all[cl->vid[k]] = cl->mu[k];
     }
-    MS_TRY(build_support(c, cl, phi_all, mu_all, err));
+    MS_TRY(build_support(c, cl, phi_all, mu_all, level, err));
     double after = support_mass(cl), band = 0;
     for (int k = 0; k < cl->n; ++k)
         if (fabs(cl->phi[k]) < 0.9)
@@ -846,8 +904,19 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         for (int i = 0; i < c->n; ++i) {
             ms_err e;
             ws.n = 2 * c->cell[i].n;
-            int r = work && wok ? cell_solve(c, &c->cell[i], dt, work, &ws, &e)
+            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &e)
                                 : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");
+            if (r == 1) { /* Newton linearisation left the range: convex splitting */
+                c->cell[i].n_convex++;
+                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &e);
+                if (r == 1)
+                    r = ms_err_set(&e, MS_ERR_NUMERIC,
+                                   "phi = %g at fine vertex %d left [-%g, %g] also with the "
+                                   "convex splitting (time step too large or interface "
+                                   "under-resolved)",
+                                   c->cell[i].bad_value, c->cell[i].bad_vertex,
+                                   MS_CELL_PHI_LIMIT, MS_CELL_PHI_LIMIT);
+            }
             if (r < 0) {
 #pragma omp critical
                 {
@@ -867,15 +936,6 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     c->timers.solve += t2 - t1;
     if (rc < 0)
         return ms_err_set(err, rc, "cell %d, step %ld: %s", bad, c->step + 1, msg);
-    for (int i = 0; i < c->n; ++i) {
-        ms_cell *cl = &c->cell[i];
-        for (int k = 0; k < cl->n; ++k)
-            if (!isfinite(cl->phi[k]) || fabs(cl->phi[k]) > 1.5)
-                return ms_err_set(err, MS_ERR_NUMERIC,
-                                  "cell %d, step %ld: phi = %g at fine vertex %d left [-1.5, 1.5] "
-                                  "(time step too large or interface under-resolved)",
-                                  i, c->step + 1, cl->phi[k], cl->vid[k]);
-    }
     /* supports follow the cells */
     double *phi_all = NULL, *mu_all = NULL;
     for (int i = 0; i < c->n && rc >= 0; ++i) {

@@ -17,6 +17,11 @@
 #include "sparse.h"
 #include "thomson.h"
 
+/* How mu is discretised (cells.c): the variational derivative with the
+ * gradient part of the b' term at its equilibrium value, the full one, or
+ * the de Gennes form multiplied through by g = 1/b. */
+enum { MS_MU_EQUILIBRIUM = 0, MS_MU_FULL = 1, MS_MU_MULTIPLIED = 2 };
+
 typedef struct ms_cell_params {
     double eps;     /* interface width parameter epsilon */
     double Ca;      /* capillary number */
@@ -31,8 +36,7 @@ typedef struct ms_cell_params {
     int extrapolate; /* 1: coefficients at phi* = 2 phi^n - phi^{n-1} (clipped to [-1, 1]):
                         free cells then move at 0.97 v0 instead of 0.39 v0 at tau = 0.005,
                         but relaxing packings blow up within ~40 steps; 0 (default): phi^n */
-    int bprime_full; /* 1: b' (W/eps + eps |grad phi|^2 / 2) (full variational
-                        derivative); 0 (default): b' 2 W/eps (its equilibrium value) */
+    int mu_form;     /* MS_MU_EQUILIBRIUM (default), MS_MU_FULL or MS_MU_MULTIPLIED (cells.c) */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,
@@ -67,7 +71,13 @@ typedef struct ms_cell {
     int lu_age;
     long n_factor, n_solves;
     int support_updates;
+    long n_convex;      /* steps redone with the convex splitting (cells.c) */
+    double bad_value;   /* the out-of-range value of the last rejected solve, and where */
+    int bad_vertex;
 } ms_cell;
+
+/* |phi| beyond this is a failed step (cells.c) */
+#define MS_CELL_PHI_LIMIT 1.5
 
 typedef struct ms_cells_timers {
     double assemble, solve, interaction, neighbours, support;

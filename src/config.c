@@ -59,7 +59,7 @@ _Static_assert(INI_MAX_LINE >= LINE_MAX_CHARS + 3, "inih line buffer too small")
 static const char *const branch_names[] = {"prolate", "oblate", NULL};
 static const char *const placement_names[] = {"thomson", "random", NULL};
 static const char *const kappa_mode_names[] = {"constant", "neighbours", NULL};
-static const char *const degennes_names[] = {"equilibrium", "full", NULL};
+static const char *const degennes_names[] = {"equilibrium", "full", "multiplied", NULL};
 
 static const ms_config_section sections[] = {
     {"surface", "The closed membrane surface: start shape, volume target, bending."},
@@ -140,7 +140,9 @@ static const ms_config_entry entries[] = {
      LE(20000), .unit = "", .doc = "number of cells (0 = surface only)"},
     {.section = "cells", .key = "placement", .type = MS_CFG_ENUM, FIELD(cells, placement),
      .def = "thomson", .choices = placement_names, .unit = "",
-     .doc = "seed points of the cells: Thomson-problem minimum or uniformly random"},
+     .doc = "seed points of the cells: thomson = the lowest of 64 local minima of the Thomson "
+            "energy; random = the local minimum reached from one set of uniform random points "
+            "(equal enough Voronoi areas for the packing, keeps that start's defects)"},
     {.section = "cells", .key = "packing", .type = MS_CFG_DOUBLE, FIELD(cells, packing),
      .def = "0.94", GT(0), LT(1), .unit = "",
      .doc = "total cell area / surface area; each cell gets packing * |Gamma| / n"},
@@ -164,9 +166,12 @@ static const ms_config_entry entries[] = {
      .def = "0.01", GT(0), LE(1), .unit = "",
      .doc = "regularisation of the de Gennes factor, b = 1/(G + delta)"},
     {.section = "cells", .key = "degennes_form", .type = MS_CFG_ENUM,
-     FIELD(cells, degennes_form), .def = "equilibrium", .choices = degennes_names, .unit = "",
-     .doc = "the b' term of mu: b' (W/eps + eps|grad phi|^2/2) with the gradient part at its "
-            "equilibrium value W/eps (stable), or the full variational derivative"},
+     FIELD(cells, degennes_form), .def = "multiplied", .choices = degennes_names, .unit = "",
+     .doc = "how mu carries the de Gennes factor b = 1/(G + delta): multiplied (the mu equation "
+            "multiplied through by G + delta; moving cells keep their speed), full (the "
+            "variational derivative of int b (W/eps + eps|grad phi|^2/2), b lagged: pins moving "
+            "interfaces) or equilibrium (full with the gradient part of the b' term at its "
+            "equilibrium value); src/cells.c"},
     {.section = "cells", .key = "resolution", .type = MS_CFG_DOUBLE, FIELD(cells, resolution),
      .def = "4", GE(4), LE(20), .unit = "",
      .doc = "fine-mesh points across the interface (4.16 eps / h); the fine mesh is the "
@@ -187,6 +192,10 @@ static const ms_config_entry entries[] = {
     {.section = "output", .key = "series_interval", .type = MS_CFG_DOUBLE,
      FIELD(output, series_interval), .def = "0.0", GE(0), .unit = "time",
      .doc = "time between rows of series.csv; 0 = every step"},
+    {.section = "output", .key = "checkpoint_interval", .type = MS_CFG_DOUBLE,
+     FIELD(output, checkpoint_interval), .def = "0.0", GE(0), .unit = "time",
+     .doc = "time between checkpoints (checkpoint.h5, runs with cells; see docs/checkpoint.md); "
+            "0 = only at the end"},
 };
 
 #define N_SECTIONS (sizeof sections / sizeof sections[0])
@@ -530,7 +539,7 @@ static int string_problem(const ms_config_entry *e, const char *s, size_t maxlen
             snprintf(why, n, "contains a control character (code %u)", (unsigned)ch);
             return MS_ERR_PARSE;
         }
-        if (ch == ';' && i > 0 && isspace((unsigned char)s[i - 1])) {
+        if (ch == ';' && (i == 0 || isspace((unsigned char)s[i - 1]))) {
             snprintf(why, n, "contains \" ;\", which would start a comment in an INI file");
             return MS_ERR_ARG;
         }
@@ -607,7 +616,7 @@ static int parse_value(const ms_config_entry *e, const char *text, cfg_value *ou
             snprintf(why, n, "must be a finite number (not NaN or Inf)");
             return MS_ERR_ARG;
         }
-        if (errno == ERANGE) {
+        if (errno == ERANGE || fpclassify(v) == FP_SUBNORMAL) {
             snprintf(why, n, "too small in magnitude for a double (underflow)");
             return MS_ERR_ARG;
         }

@@ -116,6 +116,7 @@ typedef struct ms_config_output {
     char dir[MS_CONFIG_STRLEN]; /* output directory */
     double frame_interval;      /* time between .vtp frames, >= 0; 0 = final state only */
     double series_interval;     /* time between series.csv rows, >= 0; 0 = every step */
+    double checkpoint_interval; /* time between checkpoints (runs with cells), >= 0; 0 = at the end only */
 } ms_config_output;
 
 /* Seed points of the cells ([cells] placement). */
@@ -132,7 +133,7 @@ typedef struct ms_config_cells {
     double a_rep, a_att;
     double D_r;        /* rotational diffusion */
     double delta;      /* de Gennes regularisation */
-    int degennes_form; /* 0 equilibrium, 1 full (cells.h bprime_full) */
+    int degennes_form; /* cells.h mu_form: 0 equilibrium, 1 full, 2 multiplied */
     double resolution; /* fine-mesh points across the interface */
     int margin;        /* support margin (hops) */
     int seed;          /* run seed */

@@ -32,9 +32,12 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "cellinit.h"
+#include "checkpoint.h"
 #include "meshio.h"
 #include "render.h"
 #include "simulation.h"
@@ -67,6 +70,7 @@ void ms_model_free(ms_model *m)
     free(m->smooth_slots);
     ms_lu_free(&m->smooth_lu);
     free(m->prev_com);
+    free(m->frame_t);
     ms_cells_free(&m->cells);
     ms_finemesh_free(&m->fm);
     ms_helfrich_free(&m->surf);
@@ -159,7 +163,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     p.delta = cc->delta;
     p.margin = cc->margin;
     p.seed = (uint64_t)cc->seed;
-    p.bprime_full = cc->degennes_form;
+    p.mu_form = cc->degennes_form;
     if ((rc = ms_cells_init(&m->cells, &m->fm, &p, err)) < 0) {
         ms_model_free(m);
         return rc;
@@ -169,10 +173,19 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         ms_model_free(m);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for seed points");
     }
-    if (cc->placement == MS_PLACEMENT_THOMSON)
-        rc = ms_thomson(cc->n, (uint64_t)cc->seed, 64, x, NULL, err);
-    else
-        rc = ms_points_random(cc->n, (uint64_t)cc->seed, x, err);
+    /* thomson: the lowest of 64 local minima of the Thomson energy (the
+     * global one for N = 12, 32, 92).  random: the local minimum reached
+     * from one set of uniform random points.  Raw random points cannot be
+     * used: their Voronoi regions are very unequal (for N = 92 the smallest
+     * holds ~0.4 of the mean area, and even 200 Lloyd steps leave 0.885)
+     * while every region must hold a cell of 0.94 of the mean; a single
+     * local minimisation equalises the areas but keeps the defects its
+     * random start falls into (for N = 92, 73 % of starts end away from the
+     * global minimum) */
+    rc = ms_thomson(cc->n, (uint64_t)cc->seed, cc->placement == MS_PLACEMENT_THOMSON ? 64 : 1, x,
+                    NULL, err);
+    if (rc == MS_WARN_NOT_CONVERGED)
+        rc = MS_OK;
     if (rc >= 0) {
         double R = sqrt(m->surf.geom.area / (4 * M_PI));
         for (int i = 0; i < 3 * cc->n; ++i)
@@ -476,88 +489,182 @@ static int cells_rows(const ms_model *m, FILE *fp, ms_err *err)
     return MS_OK;
 }
 
-static int frame(ms_model *m, const char *dir, int *count, ms_pvd *pvd, ms_pvd *spvd,
-                 ms_err *err)
+static int frame(ms_model *m, const char *dir, ms_pvd *pvd, ms_pvd *spvd, ms_err *err)
 {
     char name[64], p[4200];
-    snprintf(name, sizeof name, "cells_%06d.vtp", *count);
+    if (m->frames == m->frame_cap) {
+        int cap = m->frame_cap ? 2 * m->frame_cap : 16;
+        double *q = realloc(m->frame_t, (size_t)cap * sizeof(double));
+        if (!q)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame list");
+        m->frame_t = q;
+        m->frame_cap = cap;
+    }
+    snprintf(name, sizeof name, "cells_%06d.vtp", m->frames);
     MS_TRY(join(p, sizeof p, dir, name, err));
     MS_TRY(ms_model_write_cells_vtp(m, p, err));
     MS_TRY(ms_pvd_add(pvd, m->t, name, err));
-    snprintf(name, sizeof name, "surface_%06d.vtp", *count);
+    snprintf(name, sizeof name, "surface_%06d.vtp", m->frames);
     MS_TRY(join(p, sizeof p, dir, name, err));
     MS_TRY(ms_model_write_surface_vtp(m, p, err));
     MS_TRY(ms_pvd_add(spvd, m->t, name, err));
-    (*count)++;
+    m->frame_t[m->frames++] = m->t;
+    return MS_OK;
+}
+
+void ms_model_reset_solvers(ms_model *m)
+{
+    ms_cells_reset_solvers(&m->cells);
+    ms_helfrich_reset_solver(&m->surf);
+    /* also the symbolic analyses (UMFPACK may look at the values when it
+     * orders), so that both runs start from nothing */
+    ms_lu_free(&m->surf.lu);
+    ms_lu_free(&m->smooth_lu);
+}
+
+/* Open series.csv or cells.csv: new with its header, or (restart) cut back
+ * to its length at the checkpoint and opened for appending. */
+static int open_csv(const ms_model *m, const char *dir, const char *name, const char *header,
+                    long keep, FILE **fp, ms_err *err)
+{
+    char p[4200];
+    *fp = NULL;
+    MS_TRY(join(p, sizeof p, dir, name, err));
+    if (m->restarted) {
+        struct stat st;
+        if (stat(p, &st) != 0)
+            return ms_err_set(err, MS_ERR_IO, "cannot continue %s: %s", p, strerror(errno));
+        if ((long long)st.st_size < (long long)keep)
+            return ms_err_set(err, MS_ERR_IO,
+                              "cannot continue %s: %lld bytes, shorter than at the checkpoint "
+                              "(%ld bytes)",
+                              p, (long long)st.st_size, keep);
+        if (truncate(p, (off_t)keep) != 0)
+            return ms_err_set(err, MS_ERR_IO, "cannot truncate %s: %s", p, strerror(errno));
+        *fp = fopen(p, "a");
+    } else {
+        *fp = fopen(p, "w");
+        if (*fp && fputs(header, *fp) < 0) {
+            fclose(*fp);
+            *fp = NULL;
+        }
+    }
+    if (!*fp)
+        return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", p, strerror(errno));
+    return MS_OK;
+}
+
+/* flush and sync a csv file, return its length */
+static int sync_csv(FILE *fp, const char *dir, const char *name, long *len, ms_err *err)
+{
+    struct stat st;
+    if (fflush(fp) != 0 || fsync(fileno(fp)) != 0 || fstat(fileno(fp), &st) != 0)
+        return ms_err_set(err, MS_ERR_IO, "cannot write %s/%s: %s", dir, name, strerror(errno));
+    *len = (long)st.st_size;
+    return MS_OK;
+}
+
+/* a checkpoint of the current state, then the solver reset (checkpoint.h) */
+static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells, ms_err *err)
+{
+    MS_TRY(sync_csv(series, dir, "series.csv", &m->series_bytes, err));
+    MS_TRY(sync_csv(cells, dir, "cells.csv", &m->cells_bytes, err));
+    MS_TRY(ms_checkpoint_write(m, dir, err));
+    ms_model_reset_solvers(m);
     return MS_OK;
 }
 
 int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
 {
     const ms_config *c = &m->cfg;
+    const ms_config_output *o = &c->output;
     double t0 = wall(), last = t0;
+    const long step0 = m->step;
     char p[4200];
-    MS_TRY(ms_mkdir_p(dir, err));
-    MS_TRY(join(p, sizeof p, dir, "series.csv", err));
-    FILE *series = fopen(p, "w");
-    if (!series)
-        return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", p, strerror(errno));
-    MS_TRY(join(p, sizeof p, dir, "cells.csv", err));
-    FILE *cells = fopen(p, "w");
-    if (!cells) {
-        fclose(series);
-        return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", p, strerror(errno));
-    }
-    fprintf(series, "step,time,energy_over_8pi,energy_kappa1_over_8pi,area,volume,reduced_volume,lambda_A,lambda_V,"
-                    "kappa_min,kappa_max,cell_energy_ch,cell_energy_int,cell_area_min,"
-                    "cell_area_max,n3,n4,n5,n6,n7,n8,n9,n_other,angular_momentum\n");
-    fprintf(cells, "time,cell,cx,cy,cz,area,n_neigh,ex,ey,ez\n");
-    ms_pvd pvd, spvd;
-    int frames = 0, rc;
-    MS_TRY(join(p, sizeof p, dir, "cells.pvd", err));
-    if ((rc = ms_pvd_init(&pvd, p, err)) < 0) {
-        fclose(series);
-        fclose(cells);
-        return rc;
-    }
-    MS_TRY(join(p, sizeof p, dir, "surface.pvd", err));
-    if ((rc = ms_pvd_init(&spvd, p, err)) < 0) {
-        ms_pvd_free(&pvd);
-        fclose(series);
-        fclose(cells);
-        return rc;
-    }
-    rc = series_row(m, series, err);
+    FILE *series = NULL, *cells = NULL;
+    ms_pvd pvd = {0}, spvd = {0};
+    void *good = NULL; /* checkpoint image of the last completed step */
+    size_t good_len = 0;
+    int rc = ms_mkdir_p(dir, err);
     if (rc >= 0)
-        rc = cells_rows(m, cells, err);
+        rc = open_csv(m, dir, "series.csv",
+                      "step,time,energy_over_8pi,energy_kappa1_over_8pi,area,volume,"
+                      "reduced_volume,lambda_A,lambda_V,kappa_min,kappa_max,cell_energy_ch,"
+                      "cell_energy_int,cell_area_min,cell_area_max,n3,n4,n5,n6,n7,n8,n9,"
+                      "n_other,angular_momentum\n",
+                      m->series_bytes, &series, err);
     if (rc >= 0)
-        rc = frame(m, dir, &frames, &pvd, &spvd, err);
-    double last_frame_t = m->t;
-    double next_frame = m->t + c->output.frame_interval, next_row = m->t + c->output.series_interval;
+        rc = open_csv(m, dir, "cells.csv", "time,cell,cx,cy,cz,area,n_neigh,ex,ey,ez\n",
+                      m->cells_bytes, &cells, err);
+    if (rc >= 0 && (rc = join(p, sizeof p, dir, "cells.pvd", err)) >= 0)
+        rc = ms_pvd_init(&pvd, p, err);
+    if (rc >= 0 && (rc = join(p, sizeof p, dir, "surface.pvd", err)) >= 0)
+        rc = ms_pvd_init(&spvd, p, err);
+    if (m->restarted) { /* the collections of the frames before the checkpoint */
+        for (int k = 0; k < m->frames && rc >= 0; ++k) {
+            char name[64];
+            snprintf(name, sizeof name, "cells_%06d.vtp", k);
+            rc = ms_pvd_add(&pvd, m->frame_t[k], name, err);
+            snprintf(name, sizeof name, "surface_%06d.vtp", k);
+            if (rc >= 0)
+                rc = ms_pvd_add(&spvd, m->frame_t[k], name, err);
+        }
+    } else {
+        m->frames = 0;
+        if (rc >= 0)
+            rc = series_row(m, series, err);
+        if (rc >= 0)
+            rc = cells_rows(m, cells, err);
+        if (rc >= 0)
+            rc = frame(m, dir, &pvd, &spvd, err);
+        m->last_frame_t = m->t;
+        m->next_frame = m->t + o->frame_interval;
+        m->next_row = m->t + o->series_interval;
+        m->next_ckpt = m->t + o->checkpoint_interval;
+    }
     const double dt = c->time.dt;
-    while (rc >= 0 && m->t < c->time.t_end * (1 - 1e-12) && m->step < c->time.max_steps) {
+#define MS_RUN_GOES_ON (m->t < c->time.t_end * (1 - 1e-12) && m->step < c->time.max_steps)
+    while (rc >= 0 && MS_RUN_GOES_ON && !(m->stop && *m->stop)) {
+        free(good);
+        struct stat st1, st2; /* the image records the csv lengths of this state */
+        if (fflush(series) == 0 && fflush(cells) == 0 && fstat(fileno(series), &st1) == 0 &&
+            fstat(fileno(cells), &st2) == 0) {
+            m->series_bytes = (long)st1.st_size;
+            m->cells_bytes = (long)st2.st_size;
+        }
+        if ((rc = ms_checkpoint_image(m, &good, &good_len, err)) < 0)
+            break;
         double step_dt = fmin(dt, c->time.t_end - m->t);
         rc = ms_model_step(m, step_dt, err);
         if (rc < 0)
             break;
-        if (c->output.series_interval <= 0 || m->t >= next_row - 1e-12) {
+        if (o->series_interval <= 0 || m->t >= m->next_row - 1e-12) {
             rc = series_row(m, series, err);
-            next_row += c->output.series_interval;
+            m->next_row += o->series_interval;
         }
-        if (rc >= 0 && c->output.frame_interval > 0 && m->t >= next_frame - 1e-12) {
-            rc = frame(m, dir, &frames, &pvd, &spvd, err);
-            last_frame_t = m->t;
+        if (rc >= 0 && o->frame_interval > 0 && m->t >= m->next_frame - 1e-12) {
+            rc = frame(m, dir, &pvd, &spvd, err);
+            m->last_frame_t = m->t;
             if (rc >= 0)
                 rc = cells_rows(m, cells, err);
-            while (next_frame <= m->t + 1e-12)
-                next_frame += c->output.frame_interval;
+            while (m->next_frame <= m->t + 1e-12)
+                m->next_frame += o->frame_interval;
+        }
+        /* periodic checkpoints (the schedule advances first, so that the
+         * stored one is the continuation's); at the last step the one at
+         * the end, below, takes its place */
+        if (rc >= 0 && o->checkpoint_interval > 0 && m->t >= m->next_ckpt - 1e-12) {
+            while (m->next_ckpt <= m->t + 1e-12)
+                m->next_ckpt += o->checkpoint_interval;
+            if (MS_RUN_GOES_ON && !(m->stop && *m->stop))
+                rc = checkpoint(m, dir, series, cells, err);
         }
         double tw = wall();
         if (!quiet && tw - last > 2.0) {
             int hist[32];
             ms_model_neighbour_histogram(m, hist);
             fprintf(stderr, "  step %ld  t = %.4g  %.2f steps/s  neighbours:", m->step, m->t,
-                    (double)m->step / (tw - t0));
+                    (double)(m->step - step0) / (tw - t0));
             for (int q = 0; q < 32; ++q)
                 if (hist[q])
                     fprintf(stderr, " %d:%d", q, hist[q]);
@@ -565,22 +672,34 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             last = tw;
         }
     }
+    m->interrupted = rc >= 0 && m->stop && *m->stop && MS_RUN_GOES_ON;
+#undef MS_RUN_GOES_ON
     if (rc < 0 && (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE)) {
+        /* the state before the failing step, and the failed state itself */
         ms_err e2;
-        if (join(p, sizeof p, dir, "cells_last_state.vtp", &e2) == MS_OK)
+        if (good)
+            ms_checkpoint_write_bytes(dir, "last_good.h5", good, good_len, &e2);
+        if (join(p, sizeof p, dir, "cells_failed.vtp", &e2) == MS_OK)
             ms_model_write_cells_vtp(m, p, &e2);
     }
-    if (rc >= 0 && m->t > last_frame_t) { /* the final state is always a frame */
-        rc = frame(m, dir, &frames, &pvd, &spvd, err);
+    free(good);
+    /* the checkpoint at the end comes before the end frame, which is not on
+     * the frame schedule: a continuation overwrites it and so writes the
+     * same frames as the uninterrupted run */
+    if (rc >= 0)
+        rc = checkpoint(m, dir, series, cells, err);
+    if (rc >= 0 && m->t > m->last_frame_t) { /* the final state is always a frame */
+        rc = frame(m, dir, &pvd, &spvd, err);
+        m->last_frame_t = m->t;
         if (rc >= 0)
             rc = cells_rows(m, cells, err);
     }
     if (rc >= 0 && (rc = join(p, sizeof p, dir, "final.png", err)) >= 0)
         rc = ms_model_write_png(m, p, err);
-    if (fclose(series) != 0 && rc >= 0)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write series.csv");
-    if (fclose(cells) != 0 && rc >= 0)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write cells.csv");
+    if (series && fclose(series) != 0 && rc >= 0)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s/series.csv: %s", dir, strerror(errno));
+    if (cells && fclose(cells) != 0 && rc >= 0)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s/cells.csv: %s", dir, strerror(errno));
     ms_pvd_free(&pvd);
     ms_pvd_free(&spvd);
     m->wall_seconds = wall() - t0;

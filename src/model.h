@@ -14,6 +14,7 @@
 #ifndef MS_MODEL_H
 #define MS_MODEL_H
 
+#include <signal.h>
 #include <stdio.h>
 
 #include "cells.h"
@@ -39,7 +40,23 @@ typedef struct ms_model {
     int *smooth_slots;
     ms_lu smooth_lu;
     double smooth_time;    /* s, the smoothing pseudo time */
+    /* output schedule of ms_model_run (kept in checkpoints, checkpoint.h) */
+    double next_frame, next_row, next_ckpt; /* times of the next frame, row, checkpoint */
+    double last_frame_t;   /* time of the last frame */
+    int frames, frame_cap; /* frames written so far */
+    double *frame_t;       /* [frames] their times (to rebuild the .pvd collections) */
+    long series_bytes, cells_bytes; /* lengths of series.csv, cells.csv at the last checkpoint */
+    int restarted;         /* loaded from a checkpoint: ms_model_run continues its outputs */
+    const volatile sig_atomic_t *stop; /* optional (borrowed): when *stop becomes nonzero,
+                                          ms_model_run finishes the step, writes a checkpoint
+                                          and the end outputs and returns MS_OK */
+    int interrupted;       /* ms_model_run returned because of *stop */
 } ms_model;
+
+/* Drop every factorisation kept as a preconditioner or for reuse (surface,
+ * cells, kappa smoothing), so the next step factorises afresh; called after
+ * every checkpoint is written and after one is loaded (checkpoint.h). */
+void ms_model_reset_solvers(ms_model *m);
 
 /* One step of the model: on a fixed surface the cell step; with a moving
  * surface the coupled step (neighbours -> kappa -> surface -> fine mesh ->
@@ -61,9 +78,18 @@ double ms_model_angular_momentum(ms_model *m);
 int ms_model_init(ms_model *m, const ms_config *c, ms_err *err);
 void ms_model_free(ms_model *m);
 
-/* Run until [time] t_end or max_steps, writing the outputs into outdir
- * (progress lines on stderr unless quiet).  On failure the state of the
- * last completed step is written as cells_last_good.vtp. */
+/* Run until [time] t_end or max_steps (or *m->stop), writing the outputs
+ * into outdir (progress lines on stderr unless quiet), a checkpoint every
+ * [output] checkpoint_interval and at the end (checkpoint.h).  With
+ * m->restarted the outputs of the checkpoint are continued: series.csv and
+ * cells.csv are cut back to their length at the checkpoint and appended,
+ * the .pvd collections rebuilt with the earlier frames.
+ * On a numerical failure (MS_ERR_NUMERIC, MS_ERR_SOLVE) the state of the
+ * last completed step, kept in memory as a checkpoint image before every
+ * step, is written as last_good.h5 (checkpoint layout; restartable when
+ * copied to checkpoint.h5), and the state at the failure as
+ * cells_failed.vtp for diagnosis; checkpoint.h5 stays the last periodic
+ * one.  File errors (MS_ERR_IO) name the file. */
 int ms_model_run(ms_model *m, const char *outdir, int quiet, ms_err *err);
 
 /* Histogram of neighbour counts: hist[k] cells with k neighbours, k < 32

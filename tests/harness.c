@@ -9,6 +9,12 @@ static const char *current;
 static int current_failed;
 static int n_passed, n_failed;
 
+int ms_test_selected(const char *name)
+{
+    const char *only = getenv("MS_TEST_ONLY");
+    return !only || !*only || strstr(name, only) != NULL;
+}
+
 void ms_test_begin(const char *name)
 {
     current = name;

@@ -17,6 +17,7 @@
 #include <math.h>
 #include <stdio.h>
 
+int ms_test_selected(const char *name);
 void ms_test_begin(const char *name);
 void ms_test_end(void);
 void ms_test_fail(const char *file, int line, const char *fmt, ...)
@@ -25,11 +26,15 @@ int ms_test_summary(void);
 /* Print a diagnostic line "  [name] ..." that belongs to the current test. */
 void ms_test_note(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 
+/* Runs one test function; with MS_TEST_ONLY=substring in the environment
+ * only the tests whose names contain it. */
 #define RUN(fn)                                                               \
     do {                                                                      \
-        ms_test_begin(#fn);                                                   \
-        fn();                                                                 \
-        ms_test_end();                                                        \
+        if (ms_test_selected(#fn)) {                                          \
+            ms_test_begin(#fn);                                               \
+            fn();                                                             \
+            ms_test_end();                                                    \
+        }                                                                     \
     } while (0)
 
 #define CHECK(cond)                                                           \

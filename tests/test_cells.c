@@ -18,6 +18,7 @@
 
 #include "cellinit.h"
 #include "harness.h"
+#include "model.h"
 #include "thomson.h"
 
 static int make_fine(ms_finemesh *fm, int L, int levels)
@@ -61,14 +62,15 @@ static double perimeter(const ms_finemesh *fm, const ms_cell *cl)
  * (bprime_full = 1) the scheme decreases F_CH + F_INT at every step; the
  * default equilibrium form of the b' term (cells.c) is not exactly a
  * gradient flow of that energy: its rises are reported and bounded. */
-static void one_cell(int full)
+static void one_cell(int form)
 {
+    const int full = form == MS_MU_FULL;
     ms_finemesh fm;
     ms_err e;
     CHECK_INT_EQ(make_fine(&fm, 3, 4), MS_OK);
     ms_cell_params p;
     ms_cell_params_default(&p);
-    p.bprime_full = full;
+    p.mu_form = form;
     ms_cells c;
     CHECK_INT_EQ(ms_cells_init(&c, &fm, &p, &e), MS_OK);
     /* an elongated cell (semi-axes 0.35 x 0.175 rad) at the north pole */
@@ -107,20 +109,23 @@ static void one_cell(int full)
     ms_test_note("one cell (%s b' term), 1000 steps (t = 5): max rel. mass change %.2e, F %.6f "
                  "-> %.6f, energy rises %d (largest %.1e), support %d vertices rebuilt %d times, "
                  "perimeter %.5f vs geodesic disk %.5f (%+.2f %%)",
-                 full ? "full" : "equilibrium", worst, F0, F, ups, rise, cl->n,
+                 full ? "full" : form == MS_MU_EQUILIBRIUM ? "equilibrium" : "multiplied", worst, F0, F, ups, rise, cl->n,
                  cl->support_updates, P, Pd, 100 * (P / Pd - 1));
     CHECK_LE(worst, 1e-10);
     if (full)
-        CHECK_INT_EQ(ups, 0);
-    else
+        CHECK_INT_EQ(ups, 0); /* a gradient flow of F */
+    else if (form == MS_MU_EQUILIBRIUM)
         CHECK_LE(rise, 1e-6);
+    else
+        CHECK(F < F0); /* not a gradient flow of F: relaxes overall */
     CHECK_LE(fabs(P / Pd - 1), 0.01);
     ms_cells_free(&c);
     ms_finemesh_free(&fm);
 }
 
-static void test_one_cell_full(void) { one_cell(1); }
-static void test_one_cell_default(void) { one_cell(0); }
+static void test_one_cell_full(void) { one_cell(MS_MU_FULL); }
+static void test_one_cell_equilibrium(void) { one_cell(MS_MU_EQUILIBRIUM); }
+static void test_one_cell_multiplied(void) { one_cell(MS_MU_MULTIPLIED); }
 
 /* Interaction energy per contact length of two cells whose zero level sets
  * are a gap d apart along the equator, against the 1D integral of the same
@@ -193,7 +198,7 @@ static void test_interaction_profile(void)
 
 /* A free active cell (v0 = 0.16, no noise): moves along e and keeps its
  * area (conservative transport of phi + 1); its speed is reported. */
-static void test_moving_cell(void)
+static double moving_cell(int form)
 {
     ms_finemesh fm;
     ms_err e;
@@ -203,6 +208,7 @@ static void test_moving_cell(void)
     p.eps = 0.02;
     p.v0 = 0.16;
     p.D_r = 0;
+    p.mu_form = form;
     ms_cells c;
     CHECK_INT_EQ(ms_cells_init(&c, &fm, &p, &e), MS_OK);
     double *phi = malloc((size_t)fm.mesh.nv * sizeof(double));
@@ -225,14 +231,60 @@ static void test_moving_cell(void)
     double d[3] = {cl->com[0] - c0[0], cl->com[1] - c0[1], cl->com[2] - c0[2]};
     double dl = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     double cosang = (d[0] * e0[0] + d[1] * e0[1] + d[2] * e0[2]) / dl;
-    ms_test_note("free cell, v0 = 0.16, t = 1: moved %.4f (speed %.2f v0) along e (cos %.4f), "
-                 "area drift %.1e, %d support rebuilds",
-                 dl, dl / 0.16, cosang, (cl->mass - m0) / m0, cl->support_updates);
+    /* the centre moves on a sphere of radius < 1: the chord of the arc
+     * 0.16 at radius ~0.96 is within 0.1 % of the arc */
+    ms_test_note("free cell (mu form %d), v0 = 0.16, t = 1: moved %.4f (speed %.2f v0) along e "
+                 "(cos %.4f), area drift %.1e, %d support rebuilds, %ld convex steps",
+                 form, dl, dl / 0.16, cosang, (cl->mass - m0) / m0, cl->support_updates,
+                 cl->n_convex);
     CHECK_LE(fabs(cl->mass - m0) / m0, 1e-10);
     CHECK(cosang > 0.99);
-    CHECK(dl > 0.02);
     ms_cells_free(&c);
     ms_finemesh_free(&fm);
+    return dl / 0.16;
+}
+
+/* A free active cell (v0 = 0.16, no noise): moves along e at nearly v0
+ * with the default (multiplied) form of mu and keeps its area
+ * (conservative transport of phi + 1).  The lagged-b forms pin the
+ * interface (their speeds are reported). */
+static void test_moving_cell(void)
+{
+    double s_mult = moving_cell(MS_MU_MULTIPLIED);
+    double s_eq = moving_cell(MS_MU_EQUILIBRIUM);
+    CHECK(s_mult >= 0.9 && s_mult <= 1.05);
+    CHECK(s_eq > 0.1); /* moves, slowly: the documented artefact of that form */
+}
+
+/* N = 92 at the default resolution (4.4 points): from the Voronoi start
+ * the Newton linearisation leaves the physical range in some cells at the
+ * first steps (the shrunk regions' corners); those steps are redone with
+ * the convex splitting and the run goes on. */
+static void test_n92_start(void)
+{
+    ms_config cfg;
+    ms_config_defaults(&cfg);
+    cfg.surface.level = 4;
+    cfg.surface.evolve = false;
+    cfg.cells.n = 92;
+    ms_model m;
+    ms_err e;
+    CHECK_INT_EQ(ms_model_init(&m, &cfg, &e), MS_OK);
+    long conv = 0;
+    int k, rc = MS_OK;
+    for (k = 0; k < 4 && rc == MS_OK; ++k)
+        if ((rc = ms_model_step(&m, 0.005, &e)) < 0)
+            ms_test_note("step %d: %s", k, e.msg);
+    double worst = 0;
+    for (int i = 0; i < m.cells.n; ++i) {
+        conv += m.cells.cell[i].n_convex;
+        worst = fmax(worst, fabs(m.cells.cell[i].mass / m.cells.cell[i].mass0 - 1));
+    }
+    ms_test_note("N = 92, 4.4 points, 4 steps: %ld cell steps redone with the convex splitting, "
+                 "worst area change %.1e", conv, worst);
+    CHECK_INT_EQ(rc, MS_OK);
+    CHECK_LE(worst, 1e-10);
+    ms_model_free(&m);
 }
 
 static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_finemesh *fm)
@@ -407,8 +459,10 @@ int main(void)
     RUN(test_bad_input);
     RUN(test_interaction_profile);
     RUN(test_one_cell_full);
-    RUN(test_one_cell_default);
+    RUN(test_one_cell_equilibrium);
+    RUN(test_one_cell_multiplied);
     RUN(test_moving_cell);
+    RUN(test_n92_start);
     RUN(test_packing_n12);
     RUN(test_packing_n32);
     RUN(test_threads_and_rerun);
