@@ -17,7 +17,9 @@
 #endif
 
 #include "cellinit.h"
+#include "analysis.h"
 #include "harness.h"
+#include "minkowski.h"
 #include "model.h"
 #include "thomson.h"
 
@@ -339,6 +341,25 @@ static void test_packing_n12(void)
                  "(a_c = %.6f)",
                  fives, amin, amax, 0.94 * 4 * M_PI / 12);
     CHECK_INT_EQ(fives, 12);
+    /* every cell's largest surface Minkowski measure is mu_5 (paper s.3.2) */
+    int best5 = 0;
+    double mu5 = 0;
+    for (int i = 0; i < c.n; ++i) {
+        double mu[9];
+        int loops = 0;
+        ms_err e;
+        if (ms_cell_minkowski(&fm, &c.cell[i], 8, mu, &loops, &e) != MS_OK || loops != 1)
+            continue;
+        int best = 2;
+        for (int q = 3; q <= 8; ++q)
+            if (mu[q] > mu[best])
+                best = q;
+        best5 += best == 5;
+        mu5 += mu[5] / 12;
+    }
+    ms_test_note("N = 12: %d of 12 cells have their largest mu_p at p = 5 (mean mu_5 %.3f)", best5,
+                 mu5);
+    CHECK_INT_EQ(best5, 12);
     ms_cells_free(&c);
     ms_finemesh_free(&fm);
 }
@@ -355,6 +376,43 @@ static void test_packing_n32(void)
                  hist[6], 32 - hist[5] - hist[6]);
     CHECK_INT_EQ(hist[5], 12);
     CHECK_INT_EQ(hist[6], 20);
+    /* the analysis on this relaxed packing (paper s.3.2): the largest
+     * surface Minkowski measure mu_p of a five-neighbour cell is at p = 5,
+     * of a six-neighbour cell at p = 6; the six axes joining opposite
+     * five-neighbour cells meet at arccos(1/sqrt 5) = 63.43 degrees */
+    int match = 0;
+    double mu5 = 0, mu6 = 0, pos[12][3];
+    int n5 = 0;
+    for (int i = 0; i < c.n; ++i) {
+        double mu[9];
+        int loops = 0;
+        ms_err e;
+        if (ms_cell_minkowski(&fm, &c.cell[i], 8, mu, &loops, &e) != MS_OK || loops != 1)
+            continue;
+        int best = 2;
+        for (int q = 3; q <= 8; ++q)
+            if (mu[q] > mu[best])
+                best = q;
+        match += best == c.cell[i].n_neigh;
+        if (c.cell[i].n_neigh == 5) {
+            mu5 += mu[5] / 12;
+            if (n5 < 12)
+                memcpy(pos[n5], c.cell[i].com, sizeof pos[0]);
+            n5++;
+        } else {
+            mu6 += mu[6] / 20;
+        }
+    }
+    ms_anl_axes ax;
+    ms_err e;
+    CHECK_INT_EQ(n5, 12);
+    CHECK_INT_EQ(ms_anl_axes12(&pos[0][0], &ax, &e), MS_OK);
+    ms_test_note("N = 32: %d of 32 cells have their largest mu_p at p = their neighbour count; "
+                 "mean mu_5 of the 5-cells %.3f, mean mu_6 of the 6-cells %.3f; axes meet at "
+                 "%.2f degrees (icosahedron 63.43)",
+                 match, mu5, mu6, ax.mean_angle_all);
+    CHECK_INT_EQ(match, 32);
+    CHECK_NEAR(ax.mean_angle_all, 63.4349, 0.5);
     ms_cells_free(&c);
     ms_finemesh_free(&fm);
 }
