@@ -480,6 +480,91 @@ static void test_sphere_polygons(void)
     }
 }
 
+/* Regular geodesic p-gons that are no faces of a platonic solid: corners on
+ * the circle of polar angle th0, joined by great-circle arcs.  mu_p = 1 for
+ * every p and th0 (hexagon and heptagon of several sizes); the measures do
+ * not change under rotations of the sphere (two rotations compared to
+ * 1e-12), and they are robust: random displacements of the contour points
+ * by up to eta times the point spacing turn each edge normal by ~eta, the
+ * phases p theta_e by ~p eta, so mu_p changes by O((p eta)^2); bounded here
+ * by p eta.  (Relative to the polygon's side the same displacement is 64 x
+ * smaller: noise at the scale of the point spacing is what the 7-point
+ * smoothing of the cell contours removes.) */
+static void test_sphere_regular_any(void)
+{
+    double R1[9], R2[9];
+    rotation(0.4, 2.1, -1.3, R1);
+    rotation(-1.7, 0.3, 2.9, R2);
+    const int ps[2] = {6, 7};
+    const double th0s[3] = {0.2, 0.6, 1.2};
+    double worst = 0, worst_rot = 0;
+    for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 3; ++b) {
+            int p = ps[a], m = 16;
+            double u[7 * 3];
+            for (int k = 0; k < p; ++k) {
+                double ang = 2 * M_PI * k / p;
+                u[3 * k] = sin(th0s[b]) * cos(ang);
+                u[3 * k + 1] = sin(th0s[b]) * sin(ang);
+                u[3 * k + 2] = cos(th0s[b]);
+            }
+            double x1[7 * 16 * 3], n1[7 * 16 * 3], x2[7 * 16 * 3], n2[7 * 16 * 3];
+            double mu1[PMAX + 1], mu2[PMAX + 1];
+            int n = geodesic_polygon(u, p, m, R1, 1.0, x1, n1);
+            geodesic_polygon(u, p, m, R2, 1.0, x2, n2);
+            ms_err e;
+            CHECK_INT_EQ(ms_minkowski(n, x1, n1, PMAX, 0, mu1, NULL, &e), MS_OK);
+            CHECK_INT_EQ(ms_minkowski(n, x2, n2, PMAX, 0, mu2, NULL, &e), MS_OK);
+            CHECK_NEAR(mu1[p], 1.0, 1e-12);
+            worst = fmax(worst, fabs(mu1[p] - 1));
+            for (int q = 1; q <= PMAX; ++q) {
+                CHECK_NEAR(mu1[q], mu2[q], 1e-12);
+                worst_rot = fmax(worst_rot, fabs(mu1[q] - mu2[q]));
+            }
+        }
+    ms_test_note("regular geodesic hexagons and heptagons (polar radius 0.2, 0.6, 1.2): "
+                 "max |mu_p - 1| %.1e; two rotations of the sphere differ by at most %.1e",
+                 worst, worst_rot);
+    /* robustness: hexagon of polar radius 0.6, 64 points per side */
+    double u[6 * 3];
+    for (int k = 0; k < 6; ++k) {
+        u[3 * k] = sin(0.6) * cos(M_PI * k / 3);
+        u[3 * k + 1] = sin(0.6) * sin(M_PI * k / 3);
+        u[3 * k + 2] = cos(0.6);
+    }
+    static double x[6 * 64 * 3], nrm[6 * 64 * 3], y[6 * 64 * 3];
+    double I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    int n = geodesic_polygon(u, 6, 64, I, 1.0, x, nrm);
+    double side = 0;
+    for (int k = 0; k < n; ++k) {
+        const double *pa = x + 3 * k, *pb = x + 3 * ((k + 1) % n);
+        side += sqrt((pa[0] - pb[0]) * (pa[0] - pb[0]) + (pa[1] - pb[1]) * (pa[1] - pb[1]) +
+                     (pa[2] - pb[2]) * (pa[2] - pb[2]));
+    }
+    side /= n; /* the point spacing */
+    const double etas[2] = {1e-3, 1e-2};
+    uint64_t st = 12345;
+    for (int ie = 0; ie < 2; ++ie) {
+        for (int k = 0; k < 3 * n; ++k) {
+            st = st * 6364136223846793005ULL + 1442695040888963407ULL;
+            double r = (double)(st >> 11) / 9007199254740992.0 - 0.5;
+            y[k] = x[k] + 2 * etas[ie] * side * r;
+        }
+        for (int k = 0; k < n; ++k) { /* back onto the sphere */
+            double *q = y + 3 * k, r = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+            for (int d = 0; d < 3; ++d)
+                q[d] /= r;
+        }
+        double mu[PMAX + 1];
+        ms_err e;
+        CHECK_INT_EQ(ms_minkowski(n, y, y, PMAX, 0, mu, NULL, &e), MS_OK);
+        ms_test_note("hexagon, points displaced by up to %.0e x their spacing: mu_6 = %.6f "
+                     "(change %.1e)",
+                     etas[ie], mu[6], 1 - mu[6]);
+        CHECK_LE(fabs(1 - mu[6]), 6 * etas[ie]);
+    }
+}
+
 /* ---- marching triangles on icospheres ------------------------------------------- */
 
 typedef struct sphere {
@@ -1053,6 +1138,7 @@ int main(void)
     RUN(test_circle);
     RUN(test_ellipse);
     RUN(test_sphere_polygons);
+    RUN(test_sphere_regular_any);
     RUN(test_latitude);
     RUN(test_two_blobs);
     RUN(test_zero_vertices);
