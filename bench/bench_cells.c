@@ -10,7 +10,7 @@
  * factorisation, GMRES), interaction sums, neighbours and support updates,
  * throughput in degrees of freedom x steps per second, and the peak
  * resident memory.  Then the thread speed-up for N = 32 at the default
- * resolution.  --scaling: the cost per step against N = 12 ... 512 at a
+ * resolution.  --scaling: the cost per step against N = 23 ... 512 at a
  * fixed cell size (the sphere grows with N).  Self-check: every cell's area is conserved to 1e-10 and the
  * fields stay finite; a checksum of the final fields is printed (the 1- and
  * 2-thread runs of N = 32 must print the same one).  --quick: N = 12 and 32 at the default resolution, 3 steps.
@@ -47,7 +47,7 @@ static long peak_kb(void)
 }
 
 static int run_case_r(int n, double radius, int level, double resolution, int steps, int threads,
-                      double *sec_per_step)
+                      double *sec_per_step, long *support_out)
 {
     ms_config c;
     ms_config_defaults(&c);
@@ -87,6 +87,7 @@ static int run_case_r(int n, double radius, int level, double resolution, int st
     }
     double tt = (wall() - t0) / steps;
     *sec_per_step = tt;
+    *support_out = support;
     const ms_cells_timers *T = &m.cells.timers;
     double worst = 0, sum = 0;
     long nf = 0, ns = 0;
@@ -118,29 +119,31 @@ static int run_case_r(int n, double radius, int level, double resolution, int st
 
 static int run_case(int n, double resolution, int steps, int threads, double *sec_per_step)
 {
-    return run_case_r(n, 1.0, n >= 92 ? 4 : 3, resolution, steps, threads, sec_per_step);
+    long sup;
+    return run_case_r(n, 1.0, n >= 92 ? 4 : 3, resolution, steps, threads, sec_per_step, &sup);
 }
 
 /* Cost per step against N at a fixed cell size: the sphere radius grows as
  * sqrt(N / 92), so every cell has the area of the N = 92 cells on the unit
- * sphere; the fine mesh has the same h.  Prints the time per cell and step,
- * which is constant for linear scaling. */
+ * sphere.  The fine mesh is a dyadic refinement of the icosphere, so its h
+ * is the same only where R 2^-level is: N = 23, 92, 368 (R = 1/2, 1, 2 at
+ * levels 3, 4, 5); N = 512 (R = 2.36, level 5) has a 1.18 x coarser fine
+ * mesh.  Printed: time per cell and step, and per support vertex and step
+ * (the work measure that is independent of h). */
 static int scaling(int steps, int threads)
 {
-    const int ns[5] = {12, 32, 92, 252, 512};
-    double base = 0;
+    const int ns[4] = {23, 92, 368, 512};
+    const int levels[4] = {3, 4, 5, 5};
     int bad = 0;
-    for (int k = 0; k < 5; ++k) {
+    for (int k = 0; k < 4; ++k) {
         double R = sqrt(ns[k] / 92.0), t = 0;
-        int level = R < 0.7 ? 3 : R < 1.5 ? 4 : 5;
-        bad |= run_case_r(ns[k], R, level, 4, steps, threads, &t);
-        double per_cell = t / ns[k];
-        if (ns[k] == 92)
-            base = per_cell;
-        printf("scaling N %3d: %.3f s/step, %.4f s per cell and step\n", ns[k], t, per_cell);
+        long support = 0;
+        bad |= run_case_r(ns[k], R, levels[k], 4, steps, threads, &t, &support);
+        printf("scaling N %3d: R %.2f  %.3f s/step  %.4f s per cell and step  %.3g s per support "
+               "vertex and step\n",
+               ns[k], R, t, t / ns[k], t / (double)support);
         fflush(stdout);
     }
-    printf("scaling: per-cell cost relative to N = 92 printed above (base %.4f s)\n", base);
     return bad;
 }
 
