@@ -57,5 +57,6 @@ int cmd_diagram(int argc, char **argv);
 int cmd_run(int argc, char **argv);
 int cmd_config(int argc, char **argv);
 int cmd_analyze(int argc, char **argv);
+int cmd_render(int argc, char **argv);
 
 #endif

@@ -22,6 +22,7 @@ static void usage(FILE *fp)
             "  config    print the configuration reference or the defaults\n"
             "  analyze   measure run directories: shape descriptors, curvature, neighbours,\n"
             "            velocity field; CSV tables and gnuplot figures\n"
+            "  render    PNG pictures (and movies) of frames or run directories, no display\n"
             "\n"
             "options: --help, --version\n"
             "exit codes: 0 ok, 1 numerical failure (last good state kept), 2 bad input\n"
@@ -56,6 +57,8 @@ int main(int argc, char **argv)
         return cmd_config(argc - 1, argv + 1);
     if (!strcmp(c, "analyze"))
         return cmd_analyze(argc - 1, argv + 1);
+    if (!strcmp(c, "render"))
+        return cmd_render(argc - 1, argv + 1);
     cli_error("unknown command '%s' (see morphosurf --help)", c);
     return EXIT_USAGE;
 }
