@@ -3,7 +3,8 @@
 #   make demo    install missing Debian packages, build, run the default job
 #   make check   the same set-up, then the whole test suite (what CI runs)
 #
-# Other targets: build, deps, bench, check-sanitize, docs, clean.
+# Other targets: build, deps, bench, check-sanitize (every test under ASan+UBSan),
+# check-sanitize-quick (the fast ones; part of check), fuzz, docs, clean.
 
 BUILD      ?= build
 JOBS       ?= 2
@@ -12,7 +13,7 @@ CMAKE_ARGS ?= -DCMAKE_BUILD_TYPE=Release
 # Debian packages the build and the tests need (see README "Dependencies").
 DEB_PACKAGES = build-essential cmake pkg-config libsuitesparse-dev libopenblas0-openmp libinih-dev libpng-dev gnuplot-nox libhdf5-dev hdf5-tools
 
-.PHONY: all deps build demo check check-sanitize bench docs clean fuzz
+.PHONY: all deps build demo check check-sanitize check-sanitize-quick sanitize-build bench docs clean fuzz
 
 all: build
 
@@ -46,12 +47,22 @@ demo: build
 	@echo "                            Helfrich shape: build/morphosurf shape --vr 0.9 --level 3 (1.1756)"
 	@echo "   then: build/morphosurf analyze demo   (tables and figures in demo/analysis/)"
 
+# the whole suite, then the fast tests again under AddressSanitizer and
+# UndefinedBehaviorSanitizer (the long physics tests only in check-sanitize)
 check: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+	@$(MAKE) --no-print-directory check-sanitize-quick
 
-check-sanitize: deps
+SANITIZE_SLOW = test_cells|test_flow|test_coupled|test_restart$$|test_examples
+
+sanitize-build: deps
 	@cmake -S . -B $(BUILD)-sanitize -DCMAKE_BUILD_TYPE=Debug -DMS_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-sanitize -j $(JOBS)
+
+check-sanitize-quick: sanitize-build
+	cd $(BUILD)-sanitize && ctest --output-on-failure -j $(JOBS) -E '$(SANITIZE_SLOW)'
+
+check-sanitize: sanitize-build
 	cd $(BUILD)-sanitize && ctest --output-on-failure -j $(JOBS)
 
 bench: build
