@@ -579,6 +579,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     const ms_config *c = &m->cfg;
     const ms_config_output *o = &c->output;
     double t0 = wall(), last = t0;
+    int printed_tty = 0;
     const long step0 = m->step;
     char p[4200];
     FILE *series = NULL, *cells = NULL;
@@ -660,18 +661,34 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 rc = checkpoint(m, dir, series, cells, err);
         }
         double tw = wall();
-        if (!quiet && tw - last > 2.0) {
+        /* progress: on a terminal one line rewritten twice a second, otherwise a
+         * plain line every 10 s; step, time, speed, remaining wall time, and
+         * a few live observables */
+        const int tty = isatty(fileno(stderr));
+        if (!quiet && tw - last > (tty ? 0.5 : 10.0)) {
             int hist[32];
             ms_model_neighbour_histogram(m, hist);
-            fprintf(stderr, "  step %ld  t = %.4g  %.2f steps/s  neighbours:", m->step, m->t,
-                    (double)(m->step - step0) / (tw - t0));
-            for (int q = 0; q < 32; ++q)
+            double rate = (double)(m->step - step0) / (tw - t0);
+            double tleft = c->time.t_end - m->t, eta = rate > 0 ? tleft / (rate * dt) : 0;
+            char line[320];
+            int len = snprintf(line, sizeof line,
+                               "  step %ld  t = %.4g/%.4g  %.2f steps/s  ETA %.0f:%02.0f:%02.0f  "
+                               "F/8pi %.5g  V_r %.4f  neighbours",
+                               m->step, m->t, c->time.t_end, rate, floor(eta / 3600),
+                               floor(fmod(eta, 3600) / 60), floor(fmod(eta, 60)),
+                               m->surf.energy / (8 * M_PI),
+                               ms_reduced_volume(m->surf.geom.area, m->surf.geom.volume));
+            for (int q = 0; q < 32 && len < (int)sizeof line - 12; ++q)
                 if (hist[q])
-                    fprintf(stderr, " %d:%d", q, hist[q]);
-            fprintf(stderr, "\n");
+                    len += snprintf(line + len, sizeof line - (size_t)len, " %d:%d", q, hist[q]);
+            fprintf(stderr, tty ? "\r%s\033[K" : "%s\n", line);
+            fflush(stderr);
             last = tw;
+            printed_tty = tty;
         }
     }
+    if (printed_tty)
+        fprintf(stderr, "\n"); /* end the updating line */
     m->interrupted = rc >= 0 && m->stop && *m->stop && MS_RUN_GOES_ON;
 #undef MS_RUN_GOES_ON
     if (rc < 0 && (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE)) {
