@@ -66,7 +66,8 @@ static int parse_vec3(const char *s, double v[3])
     return *s ? -1 : 0;
 }
 
-/* one picture of one frame; fit (if non-NULL) fixes the framing */
+/* one picture of one frame (field NULL: the frame's default); fit (if
+ * non-NULL) fixes the framing */
 static int render_frame(const char *vtp, const char *field, const ms_render_opts *base,
                         const char *title, const char *png, ms_render_opts *fit_out)
 {
@@ -76,6 +77,8 @@ static int render_frame(const char *vtp, const char *field, const ms_render_opts
         cli_error("%s", e.msg);
         return EXIT_USAGE;
     }
+    if (!field) /* cell frames have 'cell', surface frames 'H' */
+        field = ms_vtp_find(&v, 0, "cell") ? "cell" : "H";
     const ms_vtp_field *f = ms_vtp_find(&v, 0, field);
     if (!f || f->ncomp != 1) {
         cli_error("render: %s has no scalar point field '%s'", vtp, field);
@@ -211,16 +214,6 @@ int cmd_render(int argc, char **argv)
         if (movie) {
             cli_error("render: --movie needs a run directory, not a file");
             return EXIT_USAGE;
-        }
-        if (!field) { /* cell frames have 'cell', surface frames 'H' */
-            ms_vtp v;
-            ms_err e;
-            if (ms_vtp_read(in, &v, &e) < 0) {
-                cli_error("%s", e.msg);
-                return EXIT_USAGE;
-            }
-            field = ms_vtp_find(&v, 0, "cell") ? "cell" : "H";
-            ms_vtp_free(&v);
         }
         snprintf(ttl, sizeof ttl, "%s", in);
         return render_frame(in, field, &o, title ? title : ttl, out, NULL);

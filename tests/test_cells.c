@@ -325,6 +325,21 @@ static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_
     return rc;
 }
 
+/* The p in 2..8 of a cell's largest surface Minkowski measure mu_p (mu
+ * filled), or -1 if its contour is not one closed loop. */
+static int largest_mu_p(const ms_finemesh *fm, const ms_cell *cl, double mu[9])
+{
+    int loops = 0;
+    ms_err e;
+    if (ms_cell_minkowski(fm, cl, 8, mu, &loops, &e) != MS_OK || loops != 1)
+        return -1;
+    int best = 2;
+    for (int q = 3; q <= 8; ++q)
+        if (mu[q] > mu[best])
+            best = q;
+    return best;
+}
+
 static void test_packing_n12(void)
 {
     ms_cells c;
@@ -346,14 +361,9 @@ static void test_packing_n12(void)
     double mu5 = 0;
     for (int i = 0; i < c.n; ++i) {
         double mu[9];
-        int loops = 0;
-        ms_err e;
-        if (ms_cell_minkowski(&fm, &c.cell[i], 8, mu, &loops, &e) != MS_OK || loops != 1)
+        int best = largest_mu_p(&fm, &c.cell[i], mu);
+        if (best < 0)
             continue;
-        int best = 2;
-        for (int q = 3; q <= 8; ++q)
-            if (mu[q] > mu[best])
-                best = q;
         best5 += best == 5;
         mu5 += mu[5] / 12;
     }
@@ -385,14 +395,9 @@ static void test_packing_n32(void)
     int n5 = 0;
     for (int i = 0; i < c.n; ++i) {
         double mu[9];
-        int loops = 0;
-        ms_err e;
-        if (ms_cell_minkowski(&fm, &c.cell[i], 8, mu, &loops, &e) != MS_OK || loops != 1)
+        int best = largest_mu_p(&fm, &c.cell[i], mu);
+        if (best < 0)
             continue;
-        int best = 2;
-        for (int q = 3; q <= 8; ++q)
-            if (mu[q] > mu[best])
-                best = q;
         match += best == c.cell[i].n_neigh;
         if (c.cell[i].n_neigh == 5) {
             mu5 += mu[5] / 12;
