@@ -41,26 +41,78 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 
 configure_file(src/version.h.in ${CMAKE_BINARY_DIR}/generated/ms_version.h @ONLY)
 
+# The library.  In the build tree it carries the src/ headers and its link
+# dependencies as found above; the installed copy (`make install`, below)
+# has only include/morphosurf.h, and its dependencies are found again by
+# morphosurfConfig.cmake (target morphosurf::dependencies) or listed in
+# morphosurf.pc.
 file(GLOB MS_LIB_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 add_library(morphosurf_lib STATIC ${MS_LIB_SOURCES})
-set_target_properties(morphosurf_lib PROPERTIES OUTPUT_NAME morphosurf)
+set_target_properties(morphosurf_lib PROPERTIES OUTPUT_NAME morphosurf EXPORT_NAME morphosurf)
+include(GNUInstallDirs)
 target_include_directories(morphosurf_lib
-  PUBLIC ${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/src ${CMAKE_BINARY_DIR}/generated
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include> $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/src>
+         $<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>
+         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${SUITESPARSE_INCLUDE_DIR} ${INIH_INCLUDE_DIR} ${PNG_INCLUDE_DIR})
 target_compile_options(morphosurf_lib PRIVATE ${MS_WARNINGS})
-target_link_libraries(morphosurf_lib PUBLIC ${UMFPACK_LIB} ${CHOLMOD_LIB} ${AMD_LIB}
-  ${SSCONFIG_LIB} ${INIH_LIB} ${PNG_LIB} ${M_LIB})
-target_include_directories(morphosurf_lib PUBLIC ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
-target_compile_definitions(morphosurf_lib PRIVATE ${HDF5_C_DEFINITIONS})
-target_link_libraries(morphosurf_lib PUBLIC ${HDF5_C_LIBRARIES})
+set(MS_LINK_DEPS ${UMFPACK_LIB} ${CHOLMOD_LIB} ${AMD_LIB} ${SSCONFIG_LIB} ${INIH_LIB} ${PNG_LIB}
+    ${M_LIB} ${HDF5_C_LIBRARIES})
 if(OpenMP_C_FOUND)
-  target_link_libraries(morphosurf_lib PUBLIC OpenMP::OpenMP_C)
+  list(APPEND MS_LINK_DEPS OpenMP::OpenMP_C)
 endif()
+foreach(dep ${MS_LINK_DEPS})
+  target_link_libraries(morphosurf_lib PUBLIC $<BUILD_INTERFACE:${dep}>)
+endforeach()
+target_link_libraries(morphosurf_lib PUBLIC $<INSTALL_INTERFACE:morphosurf::dependencies>)
+foreach(dir ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
+  target_include_directories(morphosurf_lib PUBLIC $<BUILD_INTERFACE:${dir}>)
+endforeach()
+target_compile_definitions(morphosurf_lib PRIVATE ${HDF5_C_DEFINITIONS})
 
 file(GLOB MS_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.c)
 add_executable(morphosurf ${MS_APP_SOURCES})
 target_compile_options(morphosurf PRIVATE ${MS_WARNINGS})
 target_link_libraries(morphosurf PRIVATE morphosurf_lib)
+
+# --- installation (`make install`, `cmake --install BUILD [--prefix P]`) ------
+# The static library, the public header, the program, a pkg-config file and
+# a CMake package (imported target morphosurf::morphosurf).  The .pc file
+# finds its prefix from its own place (${pcfiledir}), so a tree installed
+# with --prefix elsewhere works as it is.
+include(CMakePackageConfigHelpers)
+install(TARGETS morphosurf_lib EXPORT morphosurfTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS morphosurf RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES ${CMAKE_SOURCE_DIR}/include/morphosurf.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+set(MS_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/morphosurf)
+install(EXPORT morphosurfTargets NAMESPACE morphosurf:: DESTINATION ${MS_CMAKE_DIR})
+set(MS_HAVE_OPENMP ${OpenMP_C_FOUND})
+configure_package_config_file(${CMAKE_SOURCE_DIR}/cmake/morphosurfConfig.cmake.in
+  ${CMAKE_BINARY_DIR}/generated/morphosurfConfig.cmake INSTALL_DESTINATION ${MS_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/generated/morphosurfConfigVersion.cmake
+  VERSION ${PROJECT_VERSION} COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/generated/morphosurfConfig.cmake
+              ${CMAKE_BINARY_DIR}/generated/morphosurfConfigVersion.cmake
+        DESTINATION ${MS_CMAKE_DIR})
+# pkg-config: the prefix relative to lib/pkgconfig, the private link flags of
+# the static library (SuiteSparse 5 has no .pc files: plain -l flags)
+if(IS_ABSOLUTE "${CMAKE_INSTALL_LIBDIR}")
+  set(MS_PC_PREFIX "${CMAKE_INSTALL_PREFIX}")
+else()
+  file(RELATIVE_PATH MS_PC_UP "/ms/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/ms")
+  string(REGEX REPLACE "/$" "" MS_PC_UP "${MS_PC_UP}")
+  set(MS_PC_PREFIX "\${pcfiledir}/${MS_PC_UP}")
+endif()
+set(MS_PC_LIBS_PRIVATE "-lumfpack -lcholmod -lamd -lsuitesparseconfig -lm")
+if(OpenMP_C_FOUND)
+  string(APPEND MS_PC_LIBS_PRIVATE " ${OpenMP_C_FLAGS}")
+endif()
+configure_file(${CMAKE_SOURCE_DIR}/cmake/morphosurf.pc.in ${CMAKE_BINARY_DIR}/generated/morphosurf.pc
+               @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/generated/morphosurf.pc
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
 # --- tests -------------------------------------------------------------------
 enable_testing()

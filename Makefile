@@ -3,17 +3,18 @@
 #   make demo    install missing Debian packages, build, run the default job
 #   make check   the same set-up, then the whole test suite (what CI runs)
 #
-# Other targets: build, deps, bench, check-sanitize (every test under ASan+UBSan),
-# check-sanitize-quick (the fast ones; part of check), fuzz, docs, clean.
+# Other targets: build, deps, install, bench, check-sanitize (every test under
+# ASan+UBSan), check-sanitize-quick (the fast ones; part of check), fuzz, docs, clean.
 
 BUILD      ?= build
 JOBS       ?= 2
 CMAKE_ARGS ?= -DCMAKE_BUILD_TYPE=Release
+PREFIX     ?= /usr/local
 
 # Debian packages the build and the tests need (see README "Dependencies").
 DEB_PACKAGES = build-essential cmake pkg-config libsuitesparse-dev libopenblas0-openmp libinih-dev libpng-dev gnuplot-nox libhdf5-dev hdf5-tools
 
-.PHONY: all deps build demo check check-sanitize check-sanitize-quick sanitize-build bench docs clean fuzz
+.PHONY: all deps build install demo check check-sanitize check-sanitize-quick sanitize-build bench docs clean fuzz
 
 all: build
 
@@ -30,6 +31,15 @@ deps:
 build: deps
 	@cmake -S . -B $(BUILD) $(CMAKE_ARGS) >/dev/null
 	@cmake --build $(BUILD) -j $(JOBS)
+
+# Install the static library, include/morphosurf.h, the program, morphosurf.pc
+# and the CMake package into $(PREFIX) (lib/ and include/ as GNUInstallDirs
+# chooses); DESTDIR=... stages the tree for packaging.  Use from C: README.md
+# "Using morphosurf from C".
+install: deps
+	@cmake -S . -B $(BUILD) $(CMAKE_ARGS) -DCMAKE_INSTALL_PREFIX=$(PREFIX) >/dev/null
+	@cmake --build $(BUILD) -j $(JOBS)
+	cmake --install $(BUILD)
 
 demo: build
 	@echo "== morphosurf demo: 12 cells on a vesicle whose volume is lowered to V_r = 0.9 at fixed"

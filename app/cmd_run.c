@@ -1,6 +1,7 @@
 /*
  * morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR] [--force]
- * morphosurf run --restart DIR [--set time.t_end=T]...
+ *                           [--quiet | --verbose]
+ * morphosurf run --restart DIR [--set time.t_end=T]... [--quiet | --verbose]
  *
  * The general entry point: read the configuration (defaults < file < --set),
  * validate it, build the surface, run, and write the run directory with the
@@ -11,12 +12,23 @@
  * only the keys in `restart_keys` may be changed.  SIGINT/SIGTERM finish
  * the current step, write a checkpoint and the end outputs, and exit with
  * EXIT_INTERRUPTED; the handler only sets a flag.
+ *
+ * --verbose (runs with cells): one diagnostic line per step on stderr
+ * instead of the progress line, from the model's counters and timers
+ * (ms_model.on_step): the step's differences of the cumulative counts
+ * (convex-splitting fallbacks, solves, factorisations of the cells) and
+ * of the phase timers (cells.h, helfrich.h).
+ *
+ * --restart DIR reads DIR/checkpoint.h5: a missing directory or checkpoint,
+ * or one that cannot be read, is bad input (exit 2, like a missing
+ * configuration file); exit 3 stays for the outputs that cannot be written.
  */
 #include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "checkpoint.h"
@@ -30,14 +42,25 @@
 static void usage(FILE *fp)
 {
     fprintf(fp, "usage: morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR] "
-                "[--force] [--quiet]\n"
-                "       morphosurf run --restart DIR [--set time.t_end=T]... [--quiet]\n"
+                "[--force] [--quiet | --verbose]\n"
+                "       morphosurf run --restart DIR [--set time.t_end=T]... "
+                "[--quiet | --verbose]\n"
                 "  CONFIG.ini may be '-' for the built-in defaults.\n"
                 "  Every key is documented in docs/config.md (morphosurf config --markdown).\n"
                 "  --force        overwrite a directory that holds the results of a run\n"
                 "  --restart DIR  continue the run with cells in DIR from DIR/checkpoint.h5\n"
                 "                 (its configuration; only time.t_end, time.max_steps and\n"
                 "                 output.checkpoint_interval may be changed with --set)\n"
+                "  --quiet        no progress lines\n"
+                "  --verbose      runs with cells: one line per step on stderr instead of the\n"
+                "                 progress line: step, t, dt, F/8pi, V_r, lambda_A, lambda_V,\n"
+                "                 convex (cell steps redone with the convex splitting), solves\n"
+                "                 and factorisations of the cells in the step, and wall seconds\n"
+                "                 of the step and of its phases (cells: solve, interaction,\n"
+                "                 neighbours, support, and the thread-seconds of assembly,\n"
+                "                 factorisation and GMRES inside solve; a moving surface:\n"
+                "                 assemble, factor, solve, constraints, geometry, and its GMRES\n"
+                "                 iterations)\n"
                 "  SIGINT/SIGTERM: the step is finished, a checkpoint and the end outputs are\n"
                 "  written, exit code 5 (docs/checkpoint.md).\n");
 }
@@ -152,10 +175,60 @@ static int model_summary(const ms_model *m, ms_err *err)
     return ms_json_close(&j, err);
 }
 
+/* --verbose: the cumulative counters and timers at the previous step */
+typedef struct verbose_state {
+    long convex, solves, factor;
+    ms_cells_timers cells;
+    ms_helfrich_timers surf;
+} verbose_state;
+
+static void verbose_take(const ms_model *m, verbose_state *v)
+{
+    v->convex = v->solves = v->factor = 0;
+    for (int i = 0; i < m->cells.n; ++i) {
+        v->convex += m->cells.cell[i].n_convex;
+        v->solves += m->cells.cell[i].n_solves;
+        v->factor += m->cells.cell[i].n_factor;
+    }
+    v->cells = m->cells.timers;
+    v->surf = m->surf.timers;
+}
+
+/* one line per step (ms_model.on_step) */
+static void verbose_step(const ms_model *m, double dt, double seconds, void *user)
+{
+    verbose_state *prev = user, now;
+    verbose_take(m, &now);
+    const ms_cells_timers *c = &now.cells, *pc = &prev->cells;
+    fprintf(stderr,
+            "step=%ld t=%.10g dt=%.6g F/8pi=%.10g V_r=%.8f lambda_A=%.6g lambda_V=%.6g "
+            "convex=%ld solves=%ld factorisations=%ld wall=%.4f cells[solve=%.4f "
+            "interaction=%.4f neighbours=%.4f support=%.4f; thread-seconds assemble=%.4f "
+            "factor=%.4f gmres=%.4f]",
+            m->step, m->t, dt, m->surf.energy / (8 * M_PI),
+            ms_reduced_volume(m->surf.geom.area, m->surf.geom.volume), m->surf.lambda_A,
+            m->surf.lambda_V, now.convex - prev->convex, now.solves - prev->solves,
+            now.factor - prev->factor, seconds, c->solve - pc->solve,
+            c->interaction - pc->interaction, c->neighbours - pc->neighbours,
+            c->support - pc->support, c->assemble - pc->assemble, c->factor - pc->factor,
+            c->gmres - pc->gmres);
+    if (m->cfg.surface.evolve) {
+        const ms_helfrich_timers *h = &now.surf, *ph = &prev->surf;
+        fprintf(stderr,
+                " surface[assemble=%.4f factor=%.4f solve=%.4f constraints=%.4f "
+                "geometry=%.4f gmres=%d]",
+                h->assemble - ph->assemble, h->factor - ph->factor, h->solve - ph->solve,
+                h->constraints - ph->constraints, h->geometry - ph->geometry,
+                m->surf.gmres_iters);
+    }
+    fputc('\n', stderr);
+    *prev = now;
+}
+
 /* A run with cells: fresh (restart == NULL) or continued from restart's
  * checkpoint (c is then the checkpoint's configuration with the allowed
  * changes). */
-static int run_cells(const ms_config *c, const char *restart, int quiet)
+static int run_cells(const ms_config *c, const char *restart, int quiet, int verbose)
 {
     ms_err err = {0};
     ms_model m;
@@ -168,9 +241,9 @@ static int run_cells(const ms_config *c, const char *restart, int quiet)
         char p[4200];
         snprintf(p, sizeof p, "%s/%s", restart, MS_CHECKPOINT_FILE);
         if ((rc = ms_checkpoint_load(&m, p, &err)) < 0) {
-            cli_error("%s", err.msg);
+            cli_error("--restart: %s", err.msg);
             ms_model_free(&m);
-            return cli_exit_code(rc);
+            return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE; /* bad input */
         }
         if (c->output.checkpoint_interval > 0 && !(m.next_ckpt > m.t))
             m.next_ckpt = m.t + c->output.checkpoint_interval;
@@ -189,8 +262,14 @@ static int run_cells(const ms_config *c, const char *restart, int quiet)
         return EXIT_IO;
     }
     m.stop = &stop_flag;
+    verbose_state vs;
+    if (verbose) {
+        verbose_take(&m, &vs);
+        m.on_step = verbose_step;
+        m.on_step_user = &vs;
+    }
     install_handlers();
-    rc = ms_model_run(&m, c->output.dir, quiet, &err);
+    rc = ms_model_run(&m, c->output.dir, quiet || verbose, &err);
     if (rc < 0) {
         cli_error("%s", err.msg);
         if (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE)
@@ -238,12 +317,26 @@ static int restart_config(const char *dir, char **sets, int nsets, ms_config *c,
         cli_error("--restart: directory name too long");
         return EXIT_USAGE;
     }
+    /* the checkpoint is the input of a restart: missing or unreadable is
+     * bad input (exit 2, as a missing configuration file) */
+    struct stat st;
+    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        cli_error("--restart %s: %s (give the directory of a run with cells)", dir,
+                  stat(dir, &st) != 0 ? "no such directory" : "not a directory");
+        return EXIT_USAGE;
+    }
     snprintf(p, sizeof p, "%s/%s", dir, MS_CHECKPOINT_FILE);
+    if (stat(p, &st) != 0) {
+        cli_error("--restart %s: %s does not exist (not the directory of a run with cells, "
+                  "or the run has written no checkpoint yet)",
+                  dir, p);
+        return EXIT_USAGE;
+    }
     ms_config orig;
     int rc = ms_checkpoint_read_config(p, &orig, ver, sizeof ver, &err);
     if (rc < 0) {
         cli_error("--restart: %s", err.msg);
-        return rc == MS_ERR_IO ? EXIT_IO : EXIT_USAGE;
+        return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE;
     }
     if (!quiet && strcmp(ver, ms_version()) != 0)
         cli_error("warning: %s was written by morphosurf %s, this is %s: the continuation "
@@ -304,7 +397,7 @@ int cmd_run(int argc, char **argv)
     ms_config_defaults(&c);
     ms_err err = {0};
     const char *path = NULL, *out = NULL, *restart = NULL;
-    int quiet = 0, force = 0, nsets = 0;
+    int quiet = 0, verbose = 0, force = 0, nsets = 0;
     char **sets = calloc((size_t)argc + 1, sizeof *sets);
     if (!sets) {
         cli_error("out of memory");
@@ -318,6 +411,8 @@ int cmd_run(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "--quiet")) {
             quiet = 1;
+        } else if (!strcmp(a, "--verbose")) {
+            verbose = 1;
         } else if (!strcmp(a, "--force")) {
             force = 1;
         } else if (!strcmp(a, "--set") || !strcmp(a, "--out") || !strcmp(a, "--restart")) {
@@ -347,6 +442,11 @@ int cmd_run(int argc, char **argv)
             return EXIT_USAGE;
         }
     }
+    if (quiet && verbose) {
+        cli_error("run: --quiet and --verbose exclude each other");
+        free(sets);
+        return EXIT_USAGE;
+    }
     int rc;
     if (restart) {
         if (path || out) {
@@ -363,7 +463,7 @@ int cmd_run(int argc, char **argv)
             cli_error("%s", err.msg);
             return EXIT_USAGE;
         }
-        return run_cells(&c, restart, quiet);
+        return run_cells(&c, restart, quiet, verbose);
     }
     if (!path) {
         free(sets);
@@ -400,6 +500,17 @@ int cmd_run(int argc, char **argv)
                   c.surface.reduced_volume);
         return EXIT_USAGE;
     }
+    /* a surface-only run (ms_relax) has neither of these */
+    if (c.cells.n == 0 && verbose) {
+        cli_error("run: --verbose reports the steps of runs with cells ([cells] n >= 2); a "
+                  "surface-only run prints a progress line every 2 s");
+        return EXIT_USAGE;
+    }
+    if (c.cells.n == 0 && c.output.frame_times.n > 0) {
+        cli_error("[output] frame_times is for runs with cells ([cells] n >= 2); a "
+                  "surface-only run writes its frames every frame_interval");
+        return EXIT_USAGE;
+    }
     if ((rc = cli_check_outdir(c.output.dir, force)) != 0)
         return rc;
     if (c.cells.n > 0) {
@@ -409,7 +520,7 @@ int cmd_run(int argc, char **argv)
         unlink(p);
         snprintf(p, sizeof p, "%s/last_good.h5", c.output.dir);
         unlink(p);
-        return run_cells(&c, NULL, quiet);
+        return run_cells(&c, NULL, quiet, verbose);
     }
     ms_mesh m;
     if ((rc = build_surface(&c, &m, &err)) < 0) {

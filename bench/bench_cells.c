@@ -1,7 +1,7 @@
 /*
  * Benchmark of the cell step on a fixed unit sphere.
  *
- *   bench_cells [--steps S] [--quick] [--threads T] [--scaling]
+ *   bench_cells [--steps S] [--quick] [--threads T] [--scaling] [--case N R LEVEL RES]
  *
  * For N = 12, 32, 92 cells (paper parameters, eps = 0.01, Thomson seeds) at
  * the default resolution (4 fine-mesh points across the interface) and the
@@ -46,6 +46,9 @@ static long peak_kb(void)
     return kb;
 }
 
+static int g_warmup = 0; /* --warmup W: relaxation steps before the timed ones */
+static int g_margin = 0; /* --margin M: support margin in hops (0: the default) */
+
 static int run_case_r(int n, double radius, int level, double resolution, int steps, int threads,
                       double *sec_per_step, long *support_out)
 {
@@ -56,6 +59,8 @@ static int run_case_r(int n, double radius, int level, double resolution, int st
     c.surface.evolve = false;
     c.cells.n = n;
     c.cells.resolution = resolution;
+    if (g_margin > 0)
+        c.cells.margin = g_margin;
     ms_model m;
     ms_err e;
     double t0 = wall();
@@ -70,13 +75,20 @@ static int run_case_r(int n, double radius, int level, double resolution, int st
     long support = 0;
     for (int i = 0; i < m.cells.n; ++i)
         support += m.cells.cell[i].n;
-    /* one warm-up step (first factorisations), then the timed steps */
-    if (ms_cells_step(&m.cells, 0.005, &e) < 0) {
-        fprintf(stderr, "N = %d: %s\n", n, e.msg);
-        ms_model_free(&m);
-        return 1;
-    }
+    /* warm-up steps (first factorisations; with --warmup W the cells relax
+     * from their Voronoi start first), then the timed steps */
+    for (int k = 0; k < 1 + g_warmup; ++k)
+        if (ms_cells_step(&m.cells, 0.005, &e) < 0) {
+            fprintf(stderr, "N = %d: %s\n", n, e.msg);
+            ms_model_free(&m);
+            return 1;
+        }
     m.cells.timers = (ms_cells_timers){0};
+    long nf0 = 0, ns0 = 0;
+    for (int i = 0; i < m.cells.n; ++i) {
+        nf0 += m.cells.cell[i].n_factor;
+        ns0 += m.cells.cell[i].n_solves;
+    }
     t0 = wall();
     for (int k = 0; k < steps; ++k) {
         if (ms_cells_step(&m.cells, 0.005, &e) < 0 || ms_cells_neighbours(&m.cells, &e) < 0) {
@@ -99,16 +111,20 @@ static int run_case_r(int n, double radius, int level, double resolution, int st
         nf += cl->n_factor;
         ns += cl->n_solves;
     }
+    nf -= nf0;
+    ns -= ns0;
     int hist[32];
     ms_model_neighbour_histogram(&m, hist);
     printf("N %3d  R %.2f  res %.0f  fine %7d vertices (h %.4f, %.1f pts)  support %8ld (%.2f x fine)  "
            "set-up %.1f s  %d thr  step %7.3f s [solve %.3f interaction %.4f neighbours %.4f "
-           "support %.4f]  %.3g dof*steps/s  factorisations/cell/step %.2f solves/cell/step %.1f  "
+           "support %.4f; thread-s assemble %.3f factor %.3f gmres %.3f]  %.3g dof*steps/s  "
+           "factorisations/cell/step %.2f solves/cell/step %.1f  "
            "peak %ld MB  max mass drift %.1e  checksum %.10e\n",
            n, radius, resolution, m.fm.mesh.nv, m.fm.h, 4.16 * 0.01 / m.fm.h, support,
            (double)support / m.fm.mesh.nv, tset, threads, tt, T->solve / steps,
-           T->interaction / steps, T->neighbours / steps, T->support / steps, 2.0 * (double)support / tt,
-           (double)nf / (double)((steps + 1) * n), (double)ns / (double)((steps + 1) * n), peak_kb() / 1024,
+           T->interaction / steps, T->neighbours / steps, T->support / steps,
+           T->assemble / steps, T->factor / steps, T->gmres / steps, 2.0 * (double)support / tt,
+           (double)nf / (double)(steps * n), (double)ns / (double)(steps * n), peak_kb() / 1024,
            worst, sum);
     fflush(stdout);
     (void)hist;
@@ -149,23 +165,43 @@ static int scaling(int steps, int threads)
 
 int main(int argc, char **argv)
 {
-    int steps = 10, quick = 0, threads = 2, scal = 0;
+    int steps = 10, quick = 0, threads = 2, scal = 0, one_n = 0, one_level = 3;
+    double one_r = 1, one_res = 4;
     for (int i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--steps") && i + 1 < argc)
             steps = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
             threads = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--margin") && i + 1 < argc)
+            g_margin = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--warmup") && i + 1 < argc)
+            g_warmup = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--quick"))
             quick = 1;
         else if (!strcmp(argv[i], "--scaling"))
             scal = 1;
+        else if (!strcmp(argv[i], "--case") && i + 4 < argc) {
+            one_n = atoi(argv[++i]);
+            one_r = atof(argv[++i]);
+            one_level = atoi(argv[++i]);
+            one_res = atof(argv[++i]);
+        }
         else {
-            fprintf(stderr, "usage: bench_cells [--steps S] [--threads T] [--quick] [--scaling]\n");
+            fprintf(stderr, "usage: bench_cells [--steps S] [--threads T] [--quick] [--scaling] "
+                            "[--warmup W] [--margin M] [--case N R LEVEL RESOLUTION]\n");
             return 2;
         }
     }
     if (quick)
         steps = 3;
+    if (one_n > 0) { /* one case: N cells on a sphere of radius R, surface level, resolution */
+        double t;
+        long sup;
+        int bad = one_n < 2 || !(one_r > 0) || one_level < 0 || !(one_res > 0) ||
+                  run_case_r(one_n, one_r, one_level, one_res, steps, threads, &t, &sup);
+        printf("%s\n", bad ? "BENCH FAILED" : "bench ok");
+        return bad;
+    }
     if (scal) {
         int bad = scaling(steps, threads);
         printf("%s\n", bad ? "BENCH FAILED" : "bench ok");

@@ -119,6 +119,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->D_r = 0.005;
     p->delta = 1e-2;
     p->margin = 8;
+    p->solver_rtol = 3e-7;
     p->seed = 1;
     p->mu_form = MS_MU_MULTIPLIED;
     p->extrapolate = 0;
@@ -166,10 +167,10 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     memset(c, 0, sizeof *c);
     if (!(p->eps > 0) || !(p->Ca > 0) || !(p->In > 0) || !(p->a_rep >= 0) ||
         !(p->a_att >= 0) || !(p->v0 >= 0) || !(p->D_r >= 0) || !(p->delta > 0) ||
-        p->margin < 1)
+        p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1))
         return ms_err_set(err, MS_ERR_ARG,
                           "cell parameters out of range (eps, Ca, In, delta > 0; a_rep, a_att, "
-                          "v0, D_r >= 0; margin >= 1)");
+                          "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1)");
     double points = 4.16 * p->eps / fm->h;
     if (points < 4.0)
         return ms_err_set(err, MS_ERR_ARG,
@@ -677,6 +678,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     }
     const int mult = p->mu_form == MS_MU_MULTIPLIED;
     ms_csr *A = &cl->A;
+    double ta = now();
     ms_csr_zero(A);
     memset(g, 0, (size_t)n * sizeof(double));
     memset(wadv, 0, (size_t)n * sizeof(double));
@@ -758,6 +760,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         rhs[2 * k + 1] = m * (bn[k] * (W1 - W2 * f) / (p->eps * p->Ca) +
                               dbn[k] * (W / p->eps + gpart) / p->Ca + inter);
     }
+    double tb = now();
+    cl->t_assemble += tb - ta;
     /* GMRES preconditioned with the factorisation of an earlier step (the
      * same renewal rule as the surface step: refactor when this step's
      * solves exceed the average cost per step since the last
@@ -770,7 +774,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     for (int attempt = 0; attempt < 2; ++attempt) {
         if (need) {
             cl->lu.use_amd = 1; /* reentrant: cells are factorised in parallel */
+            double tf = now();
             MS_TRY(ms_lu_factor(&cl->lu, A, err));
+            cl->t_factor += now() - tf;
             cl->lu_dt = dt;
             cl->lu_age = 0;
             cl->lu_cost = cl->lu.factor_over_solve;
@@ -778,7 +784,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         }
         long s0 = ws->n_solves;
         int its = 0;
-        int rc = ms_gmres(A, &cl->lu, A, rhs, x, 1e-8, 40, &its, ws, err);
+        double tg = now();
+        int rc = ms_gmres(A, &cl->lu, A, rhs, x, p->solver_rtol, 40, &its, ws, err);
+        cl->t_gmres += now() - tg;
         if (rc < 0)
             return rc;
         double used = (double)(ws->n_solves - s0);
@@ -934,6 +942,13 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     }
     double t2 = now();
     c->timers.solve += t2 - t1;
+    for (int i = 0; i < c->n; ++i) { /* thread-seconds, summed over the cells */
+        ms_cell *cl = &c->cell[i];
+        c->timers.assemble += cl->t_assemble;
+        c->timers.factor += cl->t_factor;
+        c->timers.gmres += cl->t_gmres;
+        cl->t_assemble = cl->t_factor = cl->t_gmres = 0;
+    }
     if (rc < 0)
         return ms_err_set(err, rc, "cell %d, step %ld: %s", bad, c->step + 1, msg);
     /* supports follow the cells */

@@ -32,6 +32,7 @@ typedef struct ms_cell_params {
     double D_r;     /* rotational diffusion of e_i */
     double delta;   /* de Gennes regularisation: b = 1/(G + delta) */
     int margin;     /* support margin in fine-mesh hops beyond phi > -1 + 1e-3 */
+    double solver_rtol; /* GMRES stops at |r| <= solver_rtol |b| (default 3e-7) */
     uint64_t seed;  /* run seed (one stream per cell: (seed, cell id)) */
     int extrapolate; /* 1: coefficients at phi* = 2 phi^n - phi^{n-1} (clipped to [-1, 1]):
                         free cells then move at 0.97 v0 instead of 0.39 v0 at tau = 0.005,
@@ -70,6 +71,7 @@ typedef struct ms_cell {
     double lu_dt, lu_cost;
     int lu_age;
     long n_factor, n_solves;
+    double t_assemble, t_factor, t_gmres; /* this step's thread-seconds (ms_cells_step sums them) */
     int support_updates;
     long n_convex;      /* steps redone with the convex splitting (cells.c) */
     double bad_value;   /* the out-of-range value of the last rejected solve, and where */
@@ -79,8 +81,13 @@ typedef struct ms_cell {
 /* |phi| beyond this is a failed step (cells.c) */
 #define MS_CELL_PHI_LIMIT 1.5
 
+/* Wall seconds of the phases of ms_cells_step (solve: the parallel loop
+ * over the cells, everything in it) and, inside it, the thread-seconds
+ * summed over the cells of assembly, factorisations and GMRES (their sum
+ * exceeds solve on several threads). */
 typedef struct ms_cells_timers {
     double assemble, solve, interaction, neighbours, support;
+    double factor, gmres;
 } ms_cells_timers;
 
 typedef struct ms_cells {

@@ -299,6 +299,7 @@ static void write_model(wctx *w, hid_t f, const ms_model *m)
     w_ad(w, g, "prev_t", m->prev_t);
     w_ad(w, g, "t", m->t);
     w_al(w, g, "step", m->step);
+    w_al(w, g, "n_split", m->n_split);
     w_close_group(g);
     g = w_group(w, f, "run");
     w_d1(w, g, "frame_times", (hsize_t)m->frames, m->frame_t);
@@ -945,6 +946,9 @@ static int load_model(const rctx *r, hid_t f, ms_model *m)
         rc = r_ad(r, g, "/model", "t", &m->t);
     if (rc >= 0)
         rc = r_al(r, g, "/model", "step", &m->step);
+    m->n_split = 0; /* optional: checkpoints before version 0.2 do not have it */
+    if (rc >= 0 && H5Aexists(g, "n_split") > 0)
+        rc = r_al(r, g, "/model", "n_split", &m->n_split);
     H5Gclose(g);
     MS_TRY(rc);
     if ((g = H5Gopen2(f, "run", H5P_DEFAULT)) < 0)

@@ -179,6 +179,11 @@ static const ms_config_entry entries[] = {
     {.section = "cells", .key = "margin", .type = MS_CFG_INT, FIELD(cells, margin), .def = "8",
      GE(2), LE(64), .unit = "",
      .doc = "support margin in fine-mesh hops beyond phi > -1 + 1e-3"},
+    {.section = "cells", .key = "solver_rtol", .type = MS_CFG_DOUBLE, FIELD(cells, solver_rtol),
+     .def = "3e-7", GE(1e-12), LE(1e-3), .unit = "",
+     .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops (preconditioned by "
+            "an earlier step's LU); the cell's area is restored exactly after the solve, so this "
+            "sets only the error of phi, mu (docs/performance.md)"},
     {.section = "cells", .key = "seed", .type = MS_CFG_INT, FIELD(cells, seed), .def = "1",
      GE(0), .unit = "",
      .doc = "run seed: placement and one random stream per cell, (seed, cell id)"},
@@ -189,6 +194,12 @@ static const ms_config_entry entries[] = {
     {.section = "output", .key = "frame_interval", .type = MS_CFG_DOUBLE,
      FIELD(output, frame_interval), .def = "1.0", GE(0), .unit = "time",
      .doc = "time between .vtp frames; 0 = only the final state"},
+    {.section = "output", .key = "frame_times", .type = MS_CFG_DOUBLE_LIST,
+     FIELD(output, frame_times), .def = "", GE(0), .flags = MS_CFG_EMPTY_OK | MS_CFG_INCREASING,
+     .unit = "time",
+     .doc = "runs with cells: extra frames at these times (e.g. 0.5, 1, 2.5), each written at the "
+            "first step whose time reaches it, in addition to the frame_interval ones (0 there: "
+            "only these, the start and the end); see docs/output.md"},
     {.section = "output", .key = "series_interval", .type = MS_CFG_DOUBLE,
      FIELD(output, series_interval), .def = "0.0", GE(0), .unit = "time",
      .doc = "time between rows of series.csv; 0 = every step"},
@@ -221,6 +232,7 @@ typedef union cfg_value {
     int i;
     double d;
     bool b;
+    ms_config_list l;
 } cfg_value;
 
 static void *field_ptr(ms_config *c, const ms_config_entry *e)
@@ -254,6 +266,13 @@ static bool get_bool(const ms_config *c, const ms_config_entry *e)
     return v;
 }
 
+static ms_config_list get_list(const ms_config *c, const ms_config_entry *e)
+{
+    ms_config_list v;
+    memcpy(&v, field_cptr(c, e), sizeof v);
+    return v;
+}
+
 /* Numeric value of an int or double entry. */
 static double get_number(const ms_config *c, const ms_config_entry *e)
 {
@@ -268,6 +287,7 @@ static void store(ms_config *c, const ms_config_entry *e, const cfg_value *v, co
     case MS_CFG_ENUM: memcpy(p, &v->i, sizeof v->i); break;
     case MS_CFG_DOUBLE: memcpy(p, &v->d, sizeof v->d); break;
     case MS_CFG_BOOL: memcpy(p, &v->b, sizeof v->b); break;
+    case MS_CFG_DOUBLE_LIST: memcpy(p, &v->l, sizeof v->l); break;
     case MS_CFG_STRING: {
         size_t len = strlen(s);
         if (len >= e->size) /* cannot happen after parse_value */
@@ -322,6 +342,24 @@ static int fmt_double(char *buf, size_t n, double v)
         }
     }
     return len;
+}
+
+/* "0.5, 1, 2.5": the values of l in fmt_double's form, joined by ", ";
+ * returns the length as snprintf does (buf may be NULL when n is 0). */
+static int fmt_list(char *buf, size_t n, const ms_config_list *l)
+{
+    size_t len = 0;
+    if (n)
+        buf[0] = '\0';
+    for (size_t k = 0; k < l->n && k < MS_CONFIG_LIST_MAX; ++k) {
+        char one[40];
+        fmt_double(one, sizeof one, l->v[k]);
+        int w = snprintf(len < n ? buf + len : NULL, len < n ? n - len : 0, "%s%s",
+                         k ? ", " : "", one);
+        if (w > 0)
+            len += (size_t)w;
+    }
+    return (int)len;
 }
 
 /* A user-supplied text for a message: at most SHOW_MAX characters (then
@@ -482,6 +520,7 @@ static const char *type_name(ms_config_type t)
     case MS_CFG_BOOL: return "bool";
     case MS_CFG_STRING: return "string";
     case MS_CFG_ENUM: return "enum";
+    case MS_CFG_DOUBLE_LIST: return "list";
     }
     return "?";
 }
@@ -495,6 +534,7 @@ static void expected_text(char *buf, size_t n, const ms_config_entry *e)
     case MS_CFG_DOUBLE: snprintf(buf, n, "a number"); break;
     case MS_CFG_BOOL: snprintf(buf, n, "true/false, yes/no or 1/0"); break;
     case MS_CFG_STRING: snprintf(buf, n, "a non-empty string"); break;
+    case MS_CFG_DOUBLE_LIST: snprintf(buf, n, "comma-separated numbers"); break;
     case MS_CFG_ENUM:
         join_choices(list, sizeof list, e, ", ");
         snprintf(buf, n, "one of %s", list);
@@ -504,9 +544,11 @@ static void expected_text(char *buf, size_t n, const ms_config_entry *e)
 
 size_t ms_config_string_max(const ms_config_entry *e)
 {
-    if (!e || e->type != MS_CFG_STRING || e->size == 0)
+    if (!e || (e->type != MS_CFG_STRING && e->type != MS_CFG_DOUBLE_LIST) || e->size == 0)
         return 0;
     size_t room = strlen(e->key) + 3 < LINE_MAX_CHARS ? LINE_MAX_CHARS - strlen(e->key) - 3 : 0;
+    if (e->type == MS_CFG_DOUBLE_LIST)
+        return room; /* "key = v1, v2, ..." fits a line */
     return room < e->size - 1 ? room : e->size - 1; /* "key = value" fits a line */
 }
 
@@ -571,6 +613,116 @@ static int check_range(const ms_config_entry *e, double v, char *why, size_t n)
     return MS_ERR_ARG;
 }
 
+/* Can list l be a value of e (count, every value finite and in range,
+ * increasing if required, and written on one INI line)?  0, or an error
+ * code with the reason in why. */
+static int list_problem(const ms_config_entry *e, const ms_config_list *l, char *why, size_t n)
+{
+    char sub[200], a[40], b[40];
+    if (l->n > MS_CONFIG_LIST_MAX) {
+        snprintf(why, n, "more than %d values", MS_CONFIG_LIST_MAX);
+        return MS_ERR_ARG;
+    }
+    if (l->n == 0 && !(e->flags & MS_CFG_EMPTY_OK)) {
+        snprintf(why, n, "empty list (expected comma-separated numbers)");
+        return MS_ERR_PARSE;
+    }
+    for (size_t k = 0; k < l->n; ++k) {
+        fmt_double(a, sizeof a, l->v[k]);
+        if (!isfinite(l->v[k])) {
+            snprintf(why, n, "value %zu (%s): must be a finite number (not NaN or Inf)", k + 1, a);
+            return MS_ERR_ARG;
+        }
+        if (check_range(e, l->v[k], sub, sizeof sub)) {
+            snprintf(why, n, "value %zu (%s): %s", k + 1, a, sub);
+            return MS_ERR_ARG;
+        }
+        if ((e->flags & MS_CFG_INCREASING) && k > 0 && !(l->v[k] > l->v[k - 1])) {
+            fmt_double(b, sizeof b, l->v[k - 1]);
+            snprintf(why, n, "value %zu (%s) is not larger than value %zu (%s): the list must be "
+                     "increasing", k + 1, a, k, b);
+            return MS_ERR_ARG;
+        }
+    }
+    size_t len = (size_t)fmt_list(NULL, 0, l), max = ms_config_string_max(e);
+    if (len > max) {
+        snprintf(why, n, "too long for one line of an INI file (%zu characters as written, at "
+                 "most %zu): give fewer values", len, max);
+        return MS_ERR_ARG;
+    }
+    return 0;
+}
+
+/* Parse text (already trimmed) as a double: 0, or an error code with the
+ * reason in why.  No range check. */
+static int parse_double(const char *text, double *out, char *why, size_t n)
+{
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(text, &end);
+    if (end == text || *end != '\0' || isspace((unsigned char)text[0])) {
+        snprintf(why, n, "not a number%s",
+                 strchr(text, '#') ? " (inline comments start with ' ;', not '#')" : "");
+        return MS_ERR_PARSE;
+    }
+    if (errno == ERANGE && isinf(v)) {
+        snprintf(why, n, "too large for a double");
+        return MS_ERR_ARG;
+    }
+    if (!isfinite(v)) {
+        snprintf(why, n, "must be a finite number (not NaN or Inf)");
+        return MS_ERR_ARG;
+    }
+    if (errno == ERANGE || fpclassify(v) == FP_SUBNORMAL) {
+        snprintf(why, n, "too small in magnitude for a double (underflow)");
+        return MS_ERR_ARG;
+    }
+    *out = v;
+    return 0;
+}
+
+/* Parse text (already trimmed) as a list of doubles "v1, v2, ..." into *l
+ * (unused slots 0), then check it with list_problem. */
+static int parse_list(const ms_config_entry *e, const char *text, ms_config_list *l, char *why,
+                      size_t n)
+{
+    char shown[SHOW_BUF], sub[200], item[64];
+    memset(l, 0, sizeof *l);
+    for (const char *p = text; *text;) {
+        const char *comma = strchr(p, ',');
+        const char *b = p, *en = comma ? comma : p + strlen(p);
+        while (b < en && isspace((unsigned char)*b))
+            ++b;
+        while (en > b && isspace((unsigned char)en[-1]))
+            --en;
+        size_t k = l->n;
+        if (b == en) {
+            snprintf(why, n, "value %zu of the list is empty (expected comma-separated numbers)",
+                     k + 1);
+            return MS_ERR_PARSE;
+        }
+        if (k >= MS_CONFIG_LIST_MAX) {
+            snprintf(why, n, "more than %d values", MS_CONFIG_LIST_MAX);
+            return MS_ERR_ARG;
+        }
+        snprintf(item, sizeof item, "%.*s", (int)(en - b), b);
+        if ((size_t)(en - b) >= sizeof item) {
+            snprintf(why, n, "value %zu (%s): not a number", k + 1, show(item, shown));
+            return MS_ERR_PARSE;
+        }
+        int rc = parse_double(item, &l->v[k], sub, sizeof sub);
+        if (rc) {
+            snprintf(why, n, "value %zu (%s): %s", k + 1, show(item, shown), sub);
+            return rc;
+        }
+        l->n = k + 1;
+        if (!comma)
+            break;
+        p = comma + 1;
+    }
+    return list_problem(e, l, why, n);
+}
+
 /* Parse text (already trimmed) as a value of e.  Strings go to sbuf
  * (MS_CONFIG_STRLEN bytes).  Returns 0, or an error code with the reason
  * in why. */
@@ -579,7 +731,9 @@ static int parse_value(const ms_config_entry *e, const char *text, cfg_value *ou
 {
     char exp[300];
     char *end = NULL;
-    if (text[0] == '\0' && !(e->type == MS_CFG_STRING && (e->flags & MS_CFG_EMPTY_OK))) {
+    if (text[0] == '\0' &&
+        !((e->type == MS_CFG_STRING || e->type == MS_CFG_DOUBLE_LIST) &&
+          (e->flags & MS_CFG_EMPTY_OK))) {
         expected_text(exp, sizeof exp, e);
         snprintf(why, n, "empty value (expected %s)", exp);
         return MS_ERR_PARSE;
@@ -601,28 +755,10 @@ static int parse_value(const ms_config_entry *e, const char *text, cfg_value *ou
         return check_range(e, (double)out->i, why, n);
     }
     case MS_CFG_DOUBLE: {
-        errno = 0;
-        double v = strtod(text, &end);
-        if (end == text || *end != '\0' || isspace((unsigned char)text[0])) {
-            snprintf(why, n, "not a number%s",
-                     strchr(text, '#') ? " (inline comments start with ' ;', not '#')" : "");
-            return MS_ERR_PARSE;
-        }
-        if (errno == ERANGE && isinf(v)) {
-            snprintf(why, n, "too large for a double");
-            return MS_ERR_ARG;
-        }
-        if (!isfinite(v)) {
-            snprintf(why, n, "must be a finite number (not NaN or Inf)");
-            return MS_ERR_ARG;
-        }
-        if (errno == ERANGE || fpclassify(v) == FP_SUBNORMAL) {
-            snprintf(why, n, "too small in magnitude for a double (underflow)");
-            return MS_ERR_ARG;
-        }
-        out->d = v;
-        return check_range(e, v, why, n);
+        int rc = parse_double(text, &out->d, why, n);
+        return rc ? rc : check_range(e, out->d, why, n);
     }
+    case MS_CFG_DOUBLE_LIST: return parse_list(e, text, &out->l, why, n);
     case MS_CFG_BOOL:
         if (str_ieq(text, "true") || str_ieq(text, "yes") || strcmp(text, "1") == 0) {
             out->b = true;
@@ -790,6 +926,10 @@ int ms_config_format_value(const ms_config *c, const ms_config_entry *e, char *b
         size_t len = bounded_len(s, e->size);
         return snprintf(buf, n, "%.*s", (int)len, s);
     }
+    case MS_CFG_DOUBLE_LIST: {
+        ms_config_list l = get_list(c, e);
+        return fmt_list(buf, n, &l);
+    }
     }
     return snprintf(buf, n, "?");
 }
@@ -835,6 +975,7 @@ int ms_config_check_table(ms_err *err)
         case MS_CFG_DOUBLE: want = sizeof(double); break;
         case MS_CFG_BOOL: want = sizeof(bool); break;
         case MS_CFG_STRING: want = e->size >= 2 ? e->size : 0; break;
+        case MS_CFG_DOUBLE_LIST: want = sizeof(ms_config_list); break;
         }
         if (e->size != want || e->offset + e->size > sizeof(ms_config))
             return ms_err_set(err, MS_ERR_INTERNAL,
@@ -847,7 +988,9 @@ int ms_config_check_table(ms_err *err)
         if (e->type == MS_CFG_ENUM && nchoices(e) == 0)
             return ms_err_set(err, MS_ERR_INTERNAL, "config table: [%s] %s: enum without names",
                               e->section, e->key);
-        if ((e->type == MS_CFG_INT || e->type == MS_CFG_DOUBLE) && e->lo.kind && e->hi.kind &&
+        if ((e->type == MS_CFG_INT || e->type == MS_CFG_DOUBLE ||
+             e->type == MS_CFG_DOUBLE_LIST) &&
+            e->lo.kind && e->hi.kind &&
             !(e->lo.value < e->hi.value))
             return ms_err_set(err, MS_ERR_INTERNAL, "config table: [%s] %s: empty range",
                               e->section, e->key);
@@ -890,6 +1033,45 @@ static void trim_span(const char **begin, const char **end)
         --*end;
 }
 
+/* The name "section.key" in [n0, n1) and the value in [v0, v1) of an
+ * assignment; messages start with where and show `whole` (what was typed),
+ * `form` is the expected shape ("section.key=value"). */
+static int set_spans(ms_config *c, const char *n0, const char *n1, const char *v0,
+                     const char *v1, const char *where, const char *whole, const char *form,
+                     ms_err *err)
+{
+    char shown[SHOW_BUF];
+    const char *dot = memchr(n0, '.', (size_t)(n1 - n0));
+    if (!dot)
+        return ms_err_set(err, MS_ERR_PARSE,
+                          "%s %s: missing '.' between section and key (expected %s)", where,
+                          show(whole, shown), form);
+    const char *s0 = n0, *s1 = dot, *k0 = dot + 1, *k1 = n1;
+    trim_span(&s0, &s1);
+    trim_span(&k0, &k1);
+    trim_span(&v0, &v1);
+    char section[64], key[64], value[1024];
+    if (s1 == s0 || k1 == k0)
+        return ms_err_set(err, MS_ERR_PARSE, "%s %s: expected %s (empty %s name)", where,
+                          show(whole, shown), form, s1 == s0 ? "section" : "key");
+    if ((size_t)(s1 - s0) >= sizeof section || (size_t)(k1 - k0) >= sizeof key)
+        return ms_err_set(err, MS_ERR_PARSE, "%s %s: section or key name too long", where,
+                          show(whole, shown));
+    snprintf(section, sizeof section, "%.*s", (int)(s1 - s0), s0);
+    snprintf(key, sizeof key, "%.*s", (int)(k1 - k0), k0);
+    const ms_config_entry *e = ms_config_find(section, key);
+    if (!e)
+        return unknown_error(err, where, where, section, key);
+    if ((size_t)(v1 - v0) >= sizeof value)
+        return ms_err_set(err, MS_ERR_ARG, "%s: [%s] %s: value longer than %zu characters",
+                          where, section, key, sizeof value - 1);
+    snprintf(value, sizeof value, "%.*s", (int)(v1 - v0), v0);
+    int rc = assign(c, e, value, where, err);
+    if (rc == MS_OK)
+        ms_err_clear(err);
+    return rc;
+}
+
 int ms_config_set(ms_config *c, const char *assignment, ms_err *err)
 {
     char shown[SHOW_BUF];
@@ -900,39 +1082,24 @@ int ms_config_set(ms_config *c, const char *assignment, ms_err *err)
         return ms_err_set(err, MS_ERR_PARSE,
                           "--set %s: missing '=' (expected section.key=value)",
                           show(assignment, shown));
-    const char *dot = memchr(assignment, '.', (size_t)(eq - assignment));
-    if (!dot)
+    return set_spans(c, assignment, eq, eq + 1, eq + strlen(eq), "--set", assignment,
+                     "section.key=value", err);
+}
+
+int ms_config_set_value(ms_config *c, const char *key, const char *value, const char *where,
+                        ms_err *err)
+{
+    char shown[SHOW_BUF];
+    if (!where)
+        where = "ms_config_set_value";
+    if (!c || !key || !value)
+        return ms_err_set(err, MS_ERR_ARG, "%s: NULL argument", where);
+    if (strchr(key, '='))
         return ms_err_set(err, MS_ERR_PARSE,
-                          "--set %s: missing '.' between section and key (expected "
-                          "section.key=value)",
-                          show(assignment, shown));
-    const char *s0 = assignment, *s1 = dot, *k0 = dot + 1, *k1 = eq;
-    const char *v0 = eq + 1, *v1 = eq + strlen(eq);
-    trim_span(&s0, &s1);
-    trim_span(&k0, &k1);
-    trim_span(&v0, &v1);
-    char section[64], key[64], value[1024];
-    if (s1 == s0 || k1 == k0)
-        return ms_err_set(err, MS_ERR_PARSE,
-                          "--set %s: expected section.key=value (empty %s name)",
-                          show(assignment, shown),
-                          s1 == s0 ? "section" : "key");
-    if ((size_t)(s1 - s0) >= sizeof section || (size_t)(k1 - k0) >= sizeof key)
-        return ms_err_set(err, MS_ERR_PARSE, "--set %s: section or key name too long",
-                          show(assignment, shown));
-    snprintf(section, sizeof section, "%.*s", (int)(s1 - s0), s0);
-    snprintf(key, sizeof key, "%.*s", (int)(k1 - k0), k0);
-    const ms_config_entry *e = ms_config_find(section, key);
-    if (!e)
-        return unknown_error(err, "--set", "--set", section, key);
-    if ((size_t)(v1 - v0) >= sizeof value)
-        return ms_err_set(err, MS_ERR_ARG, "--set: [%s] %s: value longer than %zu characters",
-                          section, key, sizeof value - 1);
-    snprintf(value, sizeof value, "%.*s", (int)(v1 - v0), v0);
-    int rc = assign(c, e, value, "--set", err);
-    if (rc == MS_OK)
-        ms_err_clear(err);
-    return rc;
+                          "%s %s: the name holds '=' (give \"section.key\" and the value apart)",
+                          where, show(key, shown));
+    return set_spans(c, key, key + strlen(key), value, value + strlen(value), where, key,
+                     "section.key", err);
 }
 
 int ms_config_validate(const ms_config *c, ms_err *err)
@@ -956,6 +1123,11 @@ int ms_config_validate(const ms_config *c, ms_err *err)
             break;
         }
         case MS_CFG_BOOL: break;
+        case MS_CFG_DOUBLE_LIST: {
+            ms_config_list l = get_list(c, e);
+            rc = list_problem(e, &l, why, sizeof why) ? MS_ERR_ARG : 0;
+            break;
+        }
         case MS_CFG_ENUM: {
             int v = get_int(c, e);
             if (v < 0 || (size_t)v >= nchoices(e)) {
@@ -1200,6 +1372,16 @@ static void describe(char *buf, size_t n, const ms_config_entry *e, int markdown
                  (e->flags & MS_CFG_EMPTY_OK) ? "may be empty, <= " : "<= ",
                  ms_config_string_max(e));
         break;
+    case MS_CFG_DOUBLE_LIST: {
+        char each[96];
+        range_text(each, sizeof each, e);
+        snprintf(r, sizeof r, "comma-separated%s%s%s%s, at most %d values%s",
+                 each[0] ? ", each " : "", each,
+                 (e->flags & MS_CFG_INCREASING) ? ", increasing" : "",
+                 (e->flags & MS_CFG_EMPTY_OK) ? ", may be empty" : "", MS_CONFIG_LIST_MAX,
+                 markdown ? "" : " (on one line)");
+        break;
+    }
     }
     if (!r[0])
         snprintf(r, sizeof r, "any");
@@ -1231,6 +1413,11 @@ int ms_config_write_ini(FILE *fp, const ms_config *c)
                 (bounded_len(field_cptr(c, e), e->size) == e->size ||
                  string_problem(e, val, ms_config_string_max(e), why, sizeof why)))
                 rc = MS_ERR_ARG;
+            if (e->type == MS_CFG_DOUBLE_LIST) {
+                ms_config_list l = get_list(c, e);
+                if (list_problem(e, &l, why, sizeof why))
+                    rc = MS_ERR_ARG;
+            }
             if (val[0])
                 fprintf(fp, "%s = %s\n", e->key, val);
             else
@@ -1274,12 +1461,22 @@ int ms_config_write_json(FILE *fp, const ms_config *c, int indent)
             fprintf(fp, "%s%*s\"%s\": ", first ? "" : (pretty ? ",\n" : ", "), in2, "", e->key);
             first = 0;
             ms_config_format_value(c, e, val, sizeof val);
-            if (e->type == MS_CFG_STRING || e->type == MS_CFG_ENUM)
+            if (e->type == MS_CFG_STRING || e->type == MS_CFG_ENUM) {
                 json_string(fp, val);
-            else if (e->type == MS_CFG_DOUBLE && !isfinite(get_double(c, e)))
+            } else if (e->type == MS_CFG_DOUBLE_LIST) {
+                ms_config_list l = get_list(c, e);
+                fputc('[', fp);
+                for (size_t k = 0; k < l.n && k < MS_CONFIG_LIST_MAX; ++k) {
+                    char one[40];
+                    fmt_double(one, sizeof one, l.v[k]);
+                    fprintf(fp, "%s%s", k ? ", " : "", isfinite(l.v[k]) ? one : "null");
+                }
+                fputc(']', fp);
+            } else if (e->type == MS_CFG_DOUBLE && !isfinite(get_double(c, e))) {
                 fprintf(fp, "null"); /* JSON has no NaN/Inf; validate rejects them */
-            else
+            } else {
                 fprintf(fp, "%s", val);
+            }
         }
         fprintf(fp, "%s%*s}%s%s", nl, in1, "", s + 1 < N_SECTIONS ? "," : "",
                 pretty ? "\n" : (s + 1 < N_SECTIONS ? " " : ""));
@@ -1325,7 +1522,9 @@ void ms_config_write_markdown(FILE *fp)
             "- bool: `true`/`false`, `yes`/`no` or `1`/`0`.  int: decimal, no fraction,\n"
             "  must fit a C `int`.  double: C syntax (`1e-3`, `0.5`), finite.  string:\n"
             "  no control characters and no ` ;`; the length limit keeps `key = value`\n"
-            "  within one line.  enum: one of the listed names.\n"
+            "  within one line.  enum: one of the listed names.  list: numbers separated\n"
+            "  by commas (`0.5, 1, 2.5`), each a double in the given range; the list as\n"
+            "  written must fit one line.\n"
             "- Every value is checked when it is read.  Trailing junk (`0.8x`), empty\n"
             "  values (unless \"may be empty\"), NaN/Inf, integer overflow, out-of-range\n"
             "  values, unknown sections and unknown keys are errors, reported on one\n"
@@ -1353,6 +1552,8 @@ void ms_config_write_markdown(FILE *fp)
             fprintf(fp, "| `%s` | %s | ", e->key, type_name(e->type));
             if (e->type == MS_CFG_STRING)
                 fprintf(fp, "`\"%s\"`", e->def);
+            else if (e->type == MS_CFG_DOUBLE_LIST && !e->def[0])
+                fprintf(fp, "(none)");
             else
                 fprintf(fp, "`%s`", e->def);
             fprintf(fp, " | ");

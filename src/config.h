@@ -26,6 +26,10 @@
  *    int.  double: C syntax ("1e-3", "0.5"), finite.  string: at most the
  *    length that still fits one INI line (see the reference), no control
  *    characters, no " ;" (it would start a comment).  enum: one of the names.
+ *    list (of doubles): comma-separated doubles ("0.5, 1, 2.5"), each as a
+ *    double above and within the entry's range; with MS_CFG_INCREASING
+ *    strictly increasing; at most MS_CONFIG_LIST_MAX values, and the list as
+ *    written must fit one INI line; empty only with MS_CFG_EMPTY_OK.
  *  - Every value is checked when it is read: no trailing junk ("0.8x"), no
  *    empty values (except strings documented as "empty allowed"), no
  *    NaN/Inf, no out-of-range values.
@@ -74,6 +78,17 @@ extern "C" {
  * ms_config_string_max()). */
 #define MS_CONFIG_STRLEN 256
 
+/* Most values of a list parameter (MS_CFG_DOUBLE_LIST). */
+#define MS_CONFIG_LIST_MAX 32
+
+/* A list of doubles, e.g. [output] frame_times: v[0 .. n-1] hold the
+ * values, the unused slots are 0 (so that two lists compare equal with
+ * memcmp).  size_t before the doubles: the struct has no padding. */
+typedef struct ms_config_list {
+    size_t n;
+    double v[MS_CONFIG_LIST_MAX];
+} ms_config_list;
+
 /* Direction of the initial perturbation of the sphere ([surface] branch). */
 typedef enum ms_branch {
     MS_BRANCH_PROLATE = 0, /* stretched along z: towards prolate/dumbbell shapes */
@@ -117,6 +132,7 @@ typedef struct ms_config_output {
     double frame_interval;      /* time between .vtp frames, >= 0; 0 = final state only */
     double series_interval;     /* time between series.csv rows, >= 0; 0 = every step */
     double checkpoint_interval; /* time between checkpoints (runs with cells), >= 0; 0 = at the end only */
+    ms_config_list frame_times; /* extra frames at these times (runs with cells), increasing, >= 0 */
 } ms_config_output;
 
 /* Seed points of the cells ([cells] placement). */
@@ -136,6 +152,7 @@ typedef struct ms_config_cells {
     int degennes_form; /* cells.h mu_form: 0 equilibrium, 1 full, 2 multiplied */
     double resolution; /* fine-mesh points across the interface */
     int margin;        /* support margin (hops) */
+    double solver_rtol; /* relative residual of the cells' GMRES solves */
     int seed;          /* run seed */
 } ms_config_cells;
 
@@ -161,6 +178,12 @@ int ms_config_load(ms_config *c, const char *path, ms_err *err);
 /* Apply one "section.key=value" assignment (the argument of --set);
  * whitespace around the parts is ignored.  On error *c is unchanged. */
 int ms_config_set(ms_config *c, const char *assignment, ms_err *err);
+
+/* The same with the name and the value apart: key is "section.key", value
+ * its text; messages start with `where` (e.g. "ms_sim_set") instead of
+ * "--set".  On error *c is unchanged. */
+int ms_config_set_value(ms_config *c, const char *key, const char *value, const char *where,
+                        ms_err *err);
 
 /* Check every value against its range (also catches values assigned
  * directly in C) and the cross-field rules.  Call after all loads/--set. */
@@ -193,7 +216,8 @@ typedef enum ms_config_type {
     MS_CFG_DOUBLE,
     MS_CFG_BOOL,
     MS_CFG_STRING,
-    MS_CFG_ENUM /* stored as int: index into choices */
+    MS_CFG_ENUM, /* stored as int: index into choices */
+    MS_CFG_DOUBLE_LIST /* stored as ms_config_list; lo/hi bound every value */
 } ms_config_type;
 
 typedef enum ms_config_bound_kind {
@@ -208,7 +232,8 @@ typedef struct ms_config_bound {
 } ms_config_bound;
 
 /* Entry flags */
-#define MS_CFG_EMPTY_OK 1u /* string: the empty value is allowed */
+#define MS_CFG_EMPTY_OK 1u    /* string or list: the empty value is allowed */
+#define MS_CFG_INCREASING 2u  /* list: the values must be strictly increasing */
 
 typedef struct ms_config_entry {
     const char *section;        /* "surface" */
@@ -235,7 +260,8 @@ const ms_config_entry *ms_config_entries(size_t *n);
 const ms_config_section *ms_config_sections(size_t *n);
 /* The row for section.key, or NULL. */
 const ms_config_entry *ms_config_find(const char *section, const char *key);
-/* Longest accepted value of a string entry (characters, without the NUL). */
+/* Longest accepted value of a string entry, or longest text of a list entry
+ * as written (characters, without the NUL). */
 size_t ms_config_string_max(const ms_config_entry *e);
 /* Format the current value of entry e in c as it is written to an INI file
  * (doubles in the shortest form that reads back exactly).  Returns the

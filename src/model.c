@@ -162,6 +162,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     p.D_r = cc->D_r;
     p.delta = cc->delta;
     p.margin = cc->margin;
+    p.solver_rtol = cc->solver_rtol;
     p.seed = (uint64_t)cc->seed;
     p.mu_form = cc->degennes_form;
     if ((rc = ms_cells_init(&m->cells, &m->fm, &p, err)) < 0) {
@@ -278,14 +279,25 @@ static int update_kappa(ms_model *m, ms_err *err)
     return MS_OK;
 }
 
-int ms_model_step(ms_model *m, double dt, ms_err *err)
+/*
+ * One step of size dt without fallback.  *surface_failed is set when the
+ * surface step failed: it then left the surface, the fine mesh and the cells
+ * untouched (helfrich.c accepts a candidate only after its watchdogs), so
+ * the caller may retry with a smaller step.
+ */
+static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *err)
 {
+    *surface_failed = 0;
     if (m->cfg.surface.evolve) {
         const int nvf = m->fm.mesh.nv;
         MS_TRY(update_kappa(m, err));
+        int rc = ms_helfrich_step(&m->surf, dt, err);
+        if (rc < 0) {
+            *surface_failed = rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE;
+            return rc;
+        }
         memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvf * 3 * sizeof(double));
-        MS_TRY(ms_helfrich_step(&m->surf, dt, err));
-        int rc = ms_finemesh_update(&m->fm, &m->surf.mesh, err);
+        rc = ms_finemesh_update(&m->fm, &m->surf.mesh, err);
         if (rc < 0)
             return rc;
         for (int k = 0; k < 3 * nvf; ++k)
@@ -296,6 +308,39 @@ int ms_model_step(ms_model *m, double dt, ms_err *err)
     MS_TRY(ms_cells_step(&m->cells, dt, err));
     MS_TRY(ms_cells_neighbours(&m->cells, err));
     m->t += dt;
+    return MS_OK;
+}
+
+/*
+ * A step of size dt; if the surface step fails (a constraint that cannot be
+ * met, an inverted triangle, a solver that does not converge), the step is
+ * done as two of dt/2, recursively down to dt/2^MS_MODEL_MAX_SPLIT.  The
+ * typical case: lowering the volume at fixed area close to a sphere, where
+ * the area and volume responses are nearly parallel and the multipliers
+ * large, so the constraint Newton iteration does not converge for the full
+ * step.  Deterministic, so restarts reproduce it; counted in m->n_split.
+ */
+static int model_step_split(ms_model *m, double dt, int depth, ms_err *err)
+{
+    int surface_failed = 0;
+    int rc = model_substep(m, dt, &surface_failed, err);
+    if (rc >= 0 || !surface_failed)
+        return rc;
+    if (depth >= MS_MODEL_MAX_SPLIT)
+        return ms_err_set(err, rc, "%s (also after halving the step %d times, to %g)", err->msg,
+                          depth, dt);
+    m->n_split++;
+    MS_TRY(model_step_split(m, 0.5 * dt, depth + 1, err));
+    return model_step_split(m, 0.5 * dt, depth + 1, err);
+}
+
+int ms_model_step(ms_model *m, double dt, ms_err *err)
+{
+    if (!(dt > 0) || !isfinite(dt))
+        return ms_err_set(err, MS_ERR_ARG, "time step %g must be positive", dt);
+    double t_end = m->t + dt;
+    MS_TRY(model_step_split(m, dt, 0, err));
+    m->t = t_end; /* the same time as one full step, whatever the split */
     m->step++;
     return MS_OK;
 }
@@ -325,19 +370,11 @@ void ms_model_neighbour_histogram(const ms_model *m, int hist[32])
     }
 }
 
-int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
+void ms_model_phi_top2(const ms_model *m, double *p1, int *c1, double *p2, int *c2)
 {
     const int nv = m->fm.mesh.nv;
-    int *cell = malloc((size_t)nv * sizeof(int)), *nn = malloc((size_t)nv * sizeof(int));
-    int *c1 = malloc((size_t)nv * sizeof(int)), *c2 = malloc((size_t)nv * sizeof(int));
-    double *p1 = malloc((size_t)nv * sizeof(double)), *p2 = malloc((size_t)nv * sizeof(double));
-    int rc = MS_OK;
-    if (!cell || !nn || !c1 || !c2 || !p1 || !p2) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
-        goto done;
-    }
     for (int v = 0; v < nv; ++v) {
-        cell[v] = nn[v] = c1[v] = c2[v] = -1;
+        c1[v] = c2[v] = -1;
         p1[v] = p2[v] = -1;
     }
     /* the largest and the second largest phi_i at every vertex, and their cells */
@@ -357,6 +394,22 @@ int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
             }
         }
     }
+}
+
+int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
+{
+    const int nv = m->fm.mesh.nv;
+    int *cell = malloc((size_t)nv * sizeof(int)), *nn = malloc((size_t)nv * sizeof(int));
+    int *c1 = malloc((size_t)nv * sizeof(int)), *c2 = malloc((size_t)nv * sizeof(int));
+    double *p1 = malloc((size_t)nv * sizeof(double)), *p2 = malloc((size_t)nv * sizeof(double));
+    int rc = MS_OK;
+    if (!cell || !nn || !c1 || !c2 || !p1 || !p2) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
+        goto done;
+    }
+    ms_model_phi_top2(m, p1, c1, p2, c2);
+    for (int v = 0; v < nv; ++v)
+        cell[v] = nn[v] = -1;
     for (int v = 0; v < nv; ++v)
         if (p1[v] > 0) {
             cell[v] = c1[v];
@@ -564,6 +617,18 @@ static int sync_csv(FILE *fp, const char *dir, const char *name, long *len, ms_e
     return MS_OK;
 }
 
+/* Is a time of [output] frame_times in (t0, t1], with the schedule's
+ * tolerance 1e-12?  t0 is the time before the step, t1 after it: every
+ * chosen time up to t0 was due at an earlier step (or is covered by the
+ * start frame), so no index into the list needs to be kept. */
+static int chosen_frame_due(const ms_config_output *o, double t0, double t1)
+{
+    for (size_t k = 0; k < o->frame_times.n && k < MS_CONFIG_LIST_MAX; ++k)
+        if (o->frame_times.v[k] > t0 + 1e-12 && o->frame_times.v[k] <= t1 + 1e-12)
+            return 1;
+    return 0;
+}
+
 /* a checkpoint of the current state, then the solver reset (checkpoint.h) */
 static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells, ms_err *err)
 {
@@ -635,20 +700,22 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         }
         if ((rc = ms_checkpoint_image(m, &good, &good_len, err)) < 0)
             break;
-        double step_dt = fmin(dt, c->time.t_end - m->t);
+        double step_dt = fmin(dt, c->time.t_end - m->t), t_prev = m->t, tw0 = wall();
         rc = ms_model_step(m, step_dt, err);
         if (rc < 0)
             break;
+        double step_seconds = wall() - tw0;
         if (o->series_interval <= 0 || m->t >= m->next_row - 1e-12) {
             rc = series_row(m, series, err);
             m->next_row += o->series_interval;
         }
-        if (rc >= 0 && o->frame_interval > 0 && m->t >= m->next_frame - 1e-12) {
+        const int interval_due = o->frame_interval > 0 && m->t >= m->next_frame - 1e-12;
+        if (rc >= 0 && (interval_due || chosen_frame_due(o, t_prev, m->t))) {
             rc = frame(m, dir, &pvd, &spvd, err);
             m->last_frame_t = m->t;
             if (rc >= 0)
                 rc = cells_rows(m, cells, err);
-            while (m->next_frame <= m->t + 1e-12)
+            while (o->frame_interval > 0 && m->next_frame <= m->t + 1e-12)
                 m->next_frame += o->frame_interval;
         }
         /* periodic checkpoints (the schedule advances first, so that the
@@ -660,6 +727,8 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             if (MS_RUN_GOES_ON && !(m->stop && *m->stop))
                 rc = checkpoint(m, dir, series, cells, err);
         }
+        if (rc >= 0 && m->on_step)
+            m->on_step(m, step_dt, step_seconds, m->on_step_user);
         double tw = wall();
         /* progress: on a terminal one line rewritten twice a second, otherwise a
          * plain line every 10 s; step, time, speed, remaining wall time, and

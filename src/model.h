@@ -51,6 +51,13 @@ typedef struct ms_model {
                                           ms_model_run finishes the step, writes a checkpoint
                                           and the end outputs and returns MS_OK */
     int interrupted;       /* ms_model_run returned because of *stop */
+    long n_split;          /* steps (or half steps) redone as two halves after the surface
+                              step failed (ms_model_step) */
+    /* optional (borrowed): called by ms_model_run after every completed step
+     * (and its outputs) with the step size and the wall seconds of
+     * ms_model_step; for progress reports (`run --verbose`, ms_sim) */
+    void (*on_step)(const struct ms_model *m, double dt, double seconds, void *user);
+    void *on_step_user;
 } ms_model;
 
 /* Drop every factorisation kept as a preconditioner or for reuse (surface,
@@ -60,8 +67,12 @@ void ms_model_reset_solvers(ms_model *m);
 
 /* One step of the model: on a fixed surface the cell step; with a moving
  * surface the coupled step (neighbours -> kappa -> surface -> fine mesh ->
- * cells -> directions). */
+ * cells -> directions).  If the surface step fails, the step is done as
+ * two halves, recursively up to MS_MODEL_MAX_SPLIT times (m->n_split
+ * counts them); any other failure, or one that persists, is returned with
+ * the state of the last completed (sub)step kept. */
 int ms_model_step(ms_model *m, double dt, ms_err *err);
+#define MS_MODEL_MAX_SPLIT 6
 
 /* kappa(n) = k_fac (tanh(-|n - 6|) + 1) + k_lower */
 double ms_kappa_of_neighbours(int n, double k_fac, double k_lower);
@@ -80,7 +91,12 @@ void ms_model_free(ms_model *m);
 
 /* Run until [time] t_end or max_steps (or *m->stop), writing the outputs
  * into outdir (progress lines on stderr unless quiet), a checkpoint every
- * [output] checkpoint_interval and at the end (checkpoint.h).  With
+ * [output] checkpoint_interval and at the end (checkpoint.h).
+ * Frames: at the start, every [output] frame_interval, at every time of
+ * [output] frame_times (at the first step whose time reaches it, within
+ * 1e-12; one frame where both schedules meet) and at the end.  The
+ * frame_times part needs no state of its own: the next one due is the
+ * first time after m->t, so a restart continues it.  With
  * m->restarted the outputs of the checkpoint are continued: series.csv and
  * cells.csv are cut back to their length at the checkpoint and appended,
  * the .pvd collections rebuilt with the earlier frames.
@@ -98,6 +114,11 @@ void ms_model_neighbour_histogram(const ms_model *m, int hist[32]);
 
 /* A picture of the cells (coloured by cell, gaps grey) as PNG. */
 int ms_model_write_png(const ms_model *m, const char *path, ms_err *err);
+
+/* The largest and the second largest phi_i at every fine vertex and their
+ * cells: p1/c1 and p2/c2 ([nv_fine] each; -1 and cell -1 where no cell has
+ * a support).  The cell at v is c1[v] where p1[v] > 0, else none. */
+void ms_model_phi_top2(const ms_model *m, double *p1, int *c1, double *p2, int *c2);
 
 /* Write the cells' fields on the fine mesh as .vtp: cell (phi > 0 there, else
  * -1), n_neigh (of that cell), phi_max / cell_max (largest phi_i and its

@@ -114,9 +114,32 @@ expect 2 "already holds the results" -- "$M" diagram --out "$T/cells" --quiet
 [ -s "$T/cells/checkpoint.h5" ] && pass=$((pass + 1)) || { fail=$((fail + 1)); echo "FAIL no checkpoint.h5"; }
 expect 0 "neighbours: 5:12" -- "$M" run --restart "$T/cells" --set time.t_end=0.11 --quiet
 expect 2 "\[time\] dt cannot change on restart" -- "$M" run --restart "$T/cells" --set time.dt=0.001
-expect 3 "good/checkpoint.h5: cannot open" -- "$M" run --restart "$T/good"
+# a restart's checkpoint is its input: missing is bad input (exit 2), like a missing configuration
+expect 2 "good/checkpoint.h5 does not exist" -- "$M" run --restart "$T/good"
+expect 2 "--restart .*/nodir: no such directory" -- "$M" run --restart "$T/nodir"
+expect 2 "--restart .*/afile0: not a directory" -- bash -c "touch '$T/afile0' && '$M' run --restart '$T/afile0'"
+printf 'not hdf5\n' >"$T/good/checkpoint.h5"
+expect 2 "--restart: .*good/checkpoint.h5" -- "$M" run --restart "$T/good"
+rm -f "$T/good/checkpoint.h5"
 expect 0 "output: " -- "$M" run - --set surface.level=2 --set surface.reduced_volume=0.95 \
   --set surface.ramp_time=0.2 --set time.t_end=0.1 --set time.dt=0.01 --out "$T/good" --quiet --force
+
+# --verbose: one line per step with the diagnostics, for runs with cells only
+expect 0 "--verbose +runs with cells: one line per step" -- "$M" run --help
+expect 0 "^step=2 t=0.01 dt=0.005 F/8pi=[0-9.]+ V_r=[0-9.]+ lambda_A=.* convex=[0-9]+ solves=[0-9]+ .*wall=[0-9.]+ cells\[solve=" -- \
+  "$M" run - --set cells.n=4 --set cells.eps=0.08 --set surface.level=2 --set surface.evolve=false \
+  --set time.dt=0.005 --set time.t_end=0.015 --set "output.frame_times=0.004, 0.01" --out "$T/verbose" --verbose
+# frame_times: frames at the first steps reaching 0.004 and 0.01, besides the start and the end
+got=$(sed -n 's/.*timestep="\([^"]*\)".*/\1/p' "$T/verbose/cells.pvd" | tr '\n' ' ')
+if [ "$got" = "0 0.005 0.01 0.015 " ]; then pass=$((pass + 1)); else
+  fail=$((fail + 1)); echo "FAIL frame_times: cells.pvd times '$got', expected '0 0.005 0.01 0.015 '"; fi
+expect 0 "surface\[assemble=.* gmres=[0-9]+\]" -- \
+  "$M" run - --set cells.n=4 --set cells.eps=0.08 --set surface.level=2 \
+  --set time.dt=0.005 --set time.t_end=0.01 --out "$T/verbose2" --verbose
+expect 2 "--quiet and --verbose exclude each other" -- "$M" run - --quiet --verbose
+expect 2 "--verbose reports the steps of runs with cells" -- "$M" run - --verbose --out "$T/o6"
+expect 2 "frame_times is for runs with cells" -- "$M" run - --set output.frame_times=1 --out "$T/o7"
+expect 2 "frame_times = 2, 1: value 2 \(1\) is not larger" -- "$M" run - --set "output.frame_times=2, 1"
 
 # file system: output below a regular file
 touch "$T/afile"

@@ -391,6 +391,108 @@ static void test_set(void)
     CHECK_INT_EQ(ms_config_set(&c, NULL, &err), MS_ERR_ARG);
 }
 
+/* The list type ([output] frame_times): syntax, range, order, length,
+ * INI file, validate, and ms_config_set_value's own prefix. */
+static void test_list(void)
+{
+    ms_err err = {0};
+    ms_config c, ref;
+    ms_config_defaults(&c);
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 0);
+    CHECK_INT_EQ(ms_config_set(&c, "output.frame_times = 0.5, 1 ,2.5", &err), MS_OK);
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 3);
+    CHECK_NEAR(c.output.frame_times.v[0], 0.5, 0);
+    CHECK_NEAR(c.output.frame_times.v[2], 2.5, 0);
+    char buf[256];
+    const ms_config_entry *e = ms_config_find("output", "frame_times");
+    CHECK(e != NULL);
+    if (e) {
+        ms_config_format_value(&c, e, buf, sizeof buf);
+        CHECK(strcmp(buf, "0.5, 1, 2.5") == 0);
+    }
+    CHECK_INT_EQ(ms_config_set(&c, "output.frame_times=0", &err), MS_OK); /* 0 is allowed */
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 1);
+    CHECK_INT_EQ(ms_config_set(&c, "output.frame_times=", &err), MS_OK); /* empty: none */
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 0);
+    CHECK_INT_EQ(ms_config_set_value(&c, "output.frame_times", "1, 2", "ms_sim_set", &err), MS_OK);
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 2);
+
+    static char many[400];
+    size_t len = (size_t)snprintf(many, sizeof many, "output.frame_times=");
+    for (int k = 1; k <= 33; ++k)
+        len += (size_t)snprintf(many + len, sizeof many - len, "%s%d", k > 1 ? "," : "", k);
+    static char wide[400];
+    len = (size_t)snprintf(wide, sizeof wide, "output.frame_times=");
+    for (int k = 1; k <= 12; ++k)
+        len += (size_t)snprintf(wide + len, sizeof wide - len, "%s%d.000000000000001",
+                                k > 1 ? "," : "", k);
+    const struct {
+        const char *arg;
+        int code;
+        const char *want1, *want2;
+    } bad[] = {
+        {"output.frame_times=1, 0.5", MS_ERR_ARG, "value 2 (0.5) is not larger than value 1 (1)",
+         "increasing"},
+        {"output.frame_times=1, 1", MS_ERR_ARG, "value 2 (1)", "increasing"},
+        {"output.frame_times=-1, 2", MS_ERR_ARG, "value 1 (-1)", "must be >= 0"},
+        {"output.frame_times=0.5, nan", MS_ERR_ARG, "value 2 (nan)", "finite"},
+        {"output.frame_times=0.5, inf", MS_ERR_ARG, "value 2 (inf)", "finite"},
+        {"output.frame_times=0.5,,1", MS_ERR_PARSE, "value 2 of the list is empty", "comma"},
+        {"output.frame_times=0.5, 1,", MS_ERR_PARSE, "value 3 of the list is empty", "comma"},
+        {"output.frame_times=0.5 1", MS_ERR_PARSE, "value 1 (0.5 1)", "not a number"},
+        {"output.frame_times=0.5, 1x", MS_ERR_PARSE, "value 2 (1x)", "not a number"},
+        {many, MS_ERR_ARG, "frame_times", "more than 32 values"},
+        {wide, MS_ERR_ARG, "frame_times", "too long for one line"},
+    };
+    ref = c;
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
+        int rc = ms_config_set(&c, bad[i].arg, &err);
+        ms_test_note("%s", err.msg);
+        CHECK_INT_EQ(rc, bad[i].code);
+        CHECK_CONTAINS(err.msg, "[output] frame_times");
+        CHECK_CONTAINS(err.msg, bad[i].want1);
+        CHECK_CONTAINS(err.msg, bad[i].want2);
+        CHECK_CONFIG_EQ(&c, &ref);
+    }
+    /* the prefix of ms_config_set_value, and its refusal of '=' in the name */
+    CHECK_INT_EQ(ms_config_set_value(&c, "output.frame_time", "1", "ms_sim_set", &err),
+                 MS_ERR_PARSE);
+    CHECK(strncmp(err.msg, "ms_sim_set", 10) == 0);
+    CHECK_CONTAINS(err.msg, "did you mean frame_times?");
+    ms_test_note("%s", err.msg);
+    CHECK_INT_EQ(ms_config_set_value(&c, "output.dir=x", "1", "ms_sim_set", &err), MS_ERR_PARSE);
+    CHECK_CONTAINS(err.msg, "ms_sim_set output.dir=x");
+    CHECK_INT_EQ(ms_config_set_value(&c, "frame_times", "1", "ms_sim_set", &err), MS_ERR_PARSE);
+    CHECK_CONTAINS(err.msg, "missing '.'");
+
+    /* from a file, with the line in the message */
+    ms_config_defaults(&c);
+    CHECK_INT_EQ(ms_config_load(&c, write_tmp("[output]\nframe_times = 0.25, 0.5 ; comment\n"),
+                                &err),
+                 MS_OK);
+    CHECK_INT_EQ((long long)c.output.frame_times.n, 2);
+    CHECK_NEAR(c.output.frame_times.v[1], 0.5, 0);
+    CHECK_INT_EQ(ms_config_load(&c, write_tmp("[output]\nframe_times = 2, 1\n"), &err),
+                 MS_ERR_ARG);
+    CHECK_CONTAINS(err.msg, ":2: [output] frame_times = 2, 1: value 2 (1)");
+    ms_test_note("%s", err.msg);
+
+    /* values assigned in C are checked by validate */
+    ms_config_defaults(&c);
+    c.output.frame_times.n = 2;
+    c.output.frame_times.v[0] = 3;
+    c.output.frame_times.v[1] = 2;
+    CHECK_INT_EQ(ms_config_validate(&c, &err), MS_ERR_ARG);
+    CHECK_CONTAINS(err.msg, "increasing");
+    c.output.frame_times.n = MS_CONFIG_LIST_MAX + 1;
+    CHECK_INT_EQ(ms_config_validate(&c, &err), MS_ERR_ARG);
+    CHECK_CONTAINS(err.msg, "more than 32 values");
+    c.output.frame_times.n = 1;
+    c.output.frame_times.v[0] = NAN;
+    CHECK_INT_EQ(ms_config_validate(&c, &err), MS_ERR_ARG);
+    CHECK_CONTAINS(err.msg, "finite");
+}
+
 static void test_validate(void)
 {
     ms_err err = {0};
@@ -473,6 +575,7 @@ static void odd_config(ms_config *c)
                 snprintf(cand[nc++], 64, "%s", e->choices[k]);
             break;
         case MS_CFG_STRING: snprintf(cand[nc++], 64, "auto/%s.x", e->key); break;
+        case MS_CFG_DOUBLE_LIST: snprintf(cand[nc++], 64, "0.5, 1.25, 3"); break;
         case MS_CFG_INT:
             snprintf(cand[nc++], 64, "%d", (int)v + 1);
             snprintf(cand[nc++], 64, "%d", (int)v - 1);
@@ -793,6 +896,7 @@ int main(int argc, char **argv)
     RUN(test_load_good);
     RUN(test_load_errors);
     RUN(test_set);
+    RUN(test_list);
     RUN(test_validate);
     RUN(test_ini_round_trip);
     RUN(test_json);

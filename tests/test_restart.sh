@@ -151,7 +151,10 @@ expect 2 "already holds the results of a run \(summary.json\).*--force" -- "$M" 
 expect 2 "already holds the results" -- "$M" shape --vr 0.95 --level 1 --out "$T/fa" --quiet
 expect 2 "cannot change on restart.*eps" -- "$M" run --restart "$T/fa" --set cells.eps=0.05
 expect 2 "no configuration file or --out" -- "$M" run --restart "$T/fa" --out "$T/x"
-expect 3 "$T/nothing/checkpoint.h5: cannot open" -- "$M" run --restart "$T/nothing"
+# the checkpoint is the restart's input: missing is bad input (exit 2, as a missing configuration)
+expect 2 "--restart $T/nothing: no such directory" -- "$M" run --restart "$T/nothing"
+mkdir -p "$T/empty"
+expect 2 "$T/empty/checkpoint.h5 does not exist" -- "$M" run --restart "$T/empty"
 mkdir -p "$T/garbage" && echo "not a checkpoint" >"$T/garbage/checkpoint.h5"
 expect 2 "garbage/checkpoint.h5: not an HDF5 file" -- "$M" run --restart "$T/garbage"
 mkdir -p "$T/trunc" && cp "$T/fa/"*.csv "$T/trunc/"
