@@ -165,11 +165,28 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_int(&j, "convex_steps", convex);
     ms_json_int(&j, "cell_factorisations", nfac);
     ms_json_int(&j, "cell_solves", nsol);
+    ms_json_int(&j, "dt_splits", m->n_split);
+    /* wall seconds per phase; *_thread: thread-seconds summed over the
+     * cells inside cells_solve (docs/output.md) */
+    const ms_cells_timers *ct = &m->cells.timers;
     ms_json_begin(&j, "timers_seconds", 0);
-    ms_json_num(&j, "cells_solve", m->cells.timers.solve);
-    ms_json_num(&j, "cells_interaction", m->cells.timers.interaction);
-    ms_json_num(&j, "cells_neighbours", m->cells.timers.neighbours);
-    ms_json_num(&j, "cells_support", m->cells.timers.support);
+    ms_json_num(&j, "cells_solve", ct->solve);
+    ms_json_num(&j, "cells_assemble_thread", ct->assemble);
+    ms_json_num(&j, "cells_factor_thread", ct->factor);
+    ms_json_num(&j, "cells_gmres_thread", ct->gmres);
+    ms_json_num(&j, "cells_interaction", ct->interaction);
+    ms_json_num(&j, "cells_neighbours", ct->neighbours);
+    ms_json_num(&j, "cells_support", ct->support);
+    if (m->cfg.surface.evolve) {
+        const ms_helfrich_timers *ht = &m->surf.timers;
+        ms_json_num(&j, "surface_assemble", ht->assemble);
+        ms_json_num(&j, "surface_factor", ht->factor);
+        ms_json_num(&j, "surface_solve", ht->solve);
+        ms_json_num(&j, "surface_constraints", ht->constraints);
+        ms_json_num(&j, "surface_geometry", ht->geometry);
+        ms_json_num(&j, "coupling", m->coupling_seconds);
+    }
+    ms_json_num(&j, "output", m->io_seconds);
     ms_json_end(&j, 0);
     ms_json_raw(&j, "config", write_config_json, &m->cfg);
     return ms_json_close(&j, err);

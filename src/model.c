@@ -290,8 +290,12 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
     *surface_failed = 0;
     if (m->cfg.surface.evolve) {
         const int nvf = m->fm.mesh.nv;
+        double t0 = wall();
         MS_TRY(update_kappa(m, err));
+        double t1 = wall();
         int rc = ms_helfrich_step(&m->surf, dt, err);
+        double t2 = wall();
+        m->coupling_seconds += t1 - t0;
         if (rc < 0) {
             *surface_failed = rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE;
             return rc;
@@ -304,6 +308,7 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
             m->fine_vel[k] = (m->fm.mesh.x[k] - m->fine_prev[k]) / dt;
         m->cells.mesh_velocity = m->fine_vel;
         ms_cells_geometry_changed(&m->cells);
+        m->coupling_seconds += wall() - t2;
     }
     MS_TRY(ms_cells_step(&m->cells, dt, err));
     MS_TRY(ms_cells_neighbours(&m->cells, err));
@@ -698,6 +703,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             m->series_bytes = (long)st1.st_size;
             m->cells_bytes = (long)st2.st_size;
         }
+        double ti0 = wall();
         if ((rc = ms_checkpoint_image(m, &good, &good_len, err)) < 0)
             break;
         double step_dt = fmin(dt, c->time.t_end - m->t), t_prev = m->t, tw0 = wall();
@@ -727,6 +733,9 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             if (MS_RUN_GOES_ON && !(m->stop && *m->stop))
                 rc = checkpoint(m, dir, series, cells, err);
         }
+        /* outputs: the in-memory image of the last good state, rows,
+         * frames, checkpoints */
+        m->io_seconds += (tw0 - ti0) + (wall() - tw0 - step_seconds);
         if (rc >= 0 && m->on_step)
             m->on_step(m, step_dt, step_seconds, m->on_step_user);
         double tw = wall();

@@ -53,6 +53,10 @@ typedef struct ms_model {
     int interrupted;       /* ms_model_run returned because of *stop */
     long n_split;          /* steps (or half steps) redone as two halves after the surface
                               step failed (ms_model_step) */
+    double coupling_seconds; /* wall seconds of kappa from the neighbours (with its
+                              smoothing) and of moving the fine mesh with the surface */
+    double io_seconds;     /* wall seconds of ms_model_run's outputs (rows, frames,
+                              checkpoints, the in-memory image of the last good state) */
     /* optional (borrowed): called by ms_model_run after every completed step
      * (and its outputs) with the step size and the wall seconds of
      * ms_model_step; for progress reports (`run --verbose`, ms_sim) */

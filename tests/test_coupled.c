@@ -43,6 +43,51 @@ static int coupled(ms_model *m, double vr, double ramp)
     return rc;
 }
 
+/* Lowering the volume close to a sphere with a non-uniform kappa (N = 32:
+ * twelve soft five-fold cells) from a 2 % perturbation: the full first
+ * steps cannot meet the constraints (the area and volume responses are
+ * nearly parallel), so ms_model_step must redo them as half steps — and
+ * still keep the area, the volume target and every cell's area. */
+static void test_split_near_sphere(void)
+{
+    ms_config c;
+    ms_config_defaults(&c);
+    c.surface.level = 3;
+    c.surface.evolve = true;
+    c.surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
+    c.surface.perturbation = 0.02;
+    c.surface.reduced_volume = 0.99;
+    c.surface.ramp_time = 5;
+    c.cells.n = 32;
+    c.cells.eps = 0.02;
+    ms_model m;
+    ms_err e;
+    CHECK_INT_EQ(ms_model_init(&m, &c, &e), MS_OK);
+    const double A0 = m.surf.geom.area;
+    double *mass0 = malloc((size_t)m.cells.n * sizeof(double));
+    for (int i = 0; i < m.cells.n; ++i)
+        mass0[i] = m.cells.cell[i].mass;
+    int k, rc = MS_OK;
+    for (k = 0; k < 4 && rc >= 0; ++k)
+        if ((rc = ms_model_step(&m, 0.005, &e)) < 0)
+            ms_test_note("step %d: %s", k, e.msg);
+    double worstC = 0, Vt = ms_helfrich_volume_target(&m.surf, m.surf.t);
+    for (int i = 0; i < m.cells.n; ++i)
+        worstC = fmax(worstC, fabs(m.cells.cell[i].mass - mass0[i]) / mass0[i]);
+    ms_test_note("N = 32, 2 %% perturbation, V_r -> 0.99: %d steps, %ld halvings, t = %.6g, "
+                 "area drift %.1e, volume vs target %.1e, worst cell area drift %.1e",
+                 k, m.n_split, m.t, fabs(m.surf.geom.area - A0) / A0,
+                 fabs(m.surf.geom.volume - Vt) / Vt, worstC);
+    CHECK_INT_EQ(rc, MS_OK);
+    CHECK(m.n_split >= 1);
+    CHECK_NEAR(m.t, 0.02, 1e-15);
+    CHECK_LE(fabs(m.surf.geom.area - A0) / A0, 1e-10);
+    CHECK_LE(fabs(m.surf.geom.volume - Vt) / Vt, 1e-10);
+    CHECK_LE(worstC, 1e-10);
+    free(mass0);
+    ms_model_free(&m);
+}
+
 static void test_conservation(void)
 {
     ms_model m;
@@ -115,6 +160,7 @@ static void test_volume_ramp(void)
 int main(void)
 {
     RUN(test_kappa_values);
+    RUN(test_split_near_sphere);
     RUN(test_conservation);
     RUN(test_volume_ramp);
     return ms_test_summary();
