@@ -408,6 +408,8 @@ typedef struct frame_res {
     double t;
     int shape_ok;
     double mean_H, grad_H, H5, H6, area, volume, energy;
+    double gyr[3];    /* eigenvalues of the surface's gyration tensor, ascending */
+    double axis[3];   /* unit eigenvector of the largest: the long axis */
     double *ql, *qt;  /* [lmax+1] */
     double *re, *im;  /* [(lmax+1)^2] */
 } frame_res;
@@ -566,6 +568,10 @@ static int surface_frames(run_ctx *x, const ms_pvd *pvd, frame_res *fr, int *nsk
         const double *kap = (fk && !fk->is_int && fk->ncomp == 1) ? fk->data : NULL;
         f->area = g.area;
         f->volume = g.volume;
+        double centre[3], evec[9];
+        ms_geom_gyration(&g, &v.mesh, centre, f->gyr, evec);
+        for (int r = 0; r < 3; ++r)
+            f->axis[r] = evec[3 * r + 2];
         f->energy = ms_geom_bending_energy(&g, kap) / (8 * M_PI);
         rc = ms_anl_surface_curvature(&v.mesh, H, &f->mean_H, &f->grad_H, NULL, &err);
         if (rc < 0) {
@@ -800,6 +806,7 @@ done:
 }
 
 static int cells_tables(run_ctx *x, const cells_series *cs, const ms_pvd *spvd,
+                        const frame_res *fr,
                         const ms_pvd *cpvd, run_row *row)
 {
     const int nt = cs->nt, nc = cs->ncell;
@@ -883,13 +890,30 @@ static int cells_tables(run_ctx *x, const cells_series *cs, const ms_pvd *spvd,
                 }
             ok[n] = q == 12 && ms_anl_axes12(pos, &ax[n], NULL) == MS_OK;
         }
-        rc = of_open(&a, x->out, "axes.csv", "time,axis,cell_a,cell_b,length,mean_angle_deg");
+        rc = of_open(&a, x->out, "axes.csv",
+                     "time,axis,cell_a,cell_b,length,mean_angle_deg,angle_to_long_axis_deg");
         for (int k = 0; !rc && k < MS_ANL_NAXES; ++k)
             for (int n = 0; n < nt; ++n)
-                if (ok[n])
-                    fprintf(a.fp, "%.10g,%d,%d,%d,%.10g,%.10g\n", cs->t[n], k,
+                if (ok[n]) {
+                    /* the angle between this axis and the surface's long
+                     * axis (gyration.csv) at the same time, 0..90 degrees */
+                    int s = find_time(spvd->n, spvd->time, cs->t[n]);
+                    double ang = NAN;
+                    if (s >= 0) {
+                        const double *pa = cs->c + ((size_t)n * (size_t)nc + (size_t)ids[n][ax[n].a[k]]) * 3;
+                        const double *pb = cs->c + ((size_t)n * (size_t)nc + (size_t)ids[n][ax[n].b[k]]) * 3;
+                        double d[3] = {pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]};
+                        double dl = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                        const double *L = fr[s].axis;
+                        if (dl > 0)
+                            ang = acos(fmin(1.0, fabs(d[0] * L[0] + d[1] * L[1] + d[2] * L[2]) / dl)) *
+                                  180 / M_PI;
+                    }
+                    fprintf(a.fp, "%.10g,%d,%d,%d,%.10g,%.10g,", cs->t[n], k,
                             ids[n][ax[n].a[k]], ids[n][ax[n].b[k]], ax[n].length[k],
                             ax[n].mean_angle_deg[k]);
+                    csv_num(a.fp, ang, 1);
+                }
         if (!rc)
             rc = of_close(&a);
         free(ax);
@@ -1118,6 +1142,20 @@ static int analyze_run(const anl_opts *o, const char *dir, const char *outdir, r
     }
     if ((rc = of_close(&c)))
         goto done;
+    /* gyration.csv: the principal axes of the surface and how far the long
+     * axis has turned since the first frame (0..90 degrees, the axis has no
+     * sign) */
+    if ((rc = of_open(&c, x.out, "gyration.csv",
+                      "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg")))
+        goto done;
+    for (int n = 0; n < nt; ++n) {
+        const double *a0 = fr[0].axis, *a = fr[n].axis;
+        double cosang = fabs(a0[0] * a[0] + a0[1] * a[1] + a0[2] * a[2]);
+        fprintf(c.fp, "%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n", fr[n].t, fr[n].gyr[0],
+                fr[n].gyr[1], fr[n].gyr[2], a[0], a[1], a[2], acos(fmin(1.0, cosang)) * 180 / M_PI);
+    }
+    if ((rc = of_close(&c)))
+        goto done;
     if (nshape > 0 && (rc = write_shape_tables(&x, nt, fr, row)))
         goto done;
 
@@ -1186,7 +1224,7 @@ static int analyze_run(const anl_opts *o, const char *dir, const char *outdir, r
             fprintf(stderr, "morphosurf: warning: %s; using Gaussian cell weights\n", err.msg);
             ms_pvd_free(&cpvd);
         }
-        if ((rc = cells_tables(&x, &cs, &spvd, cpvd.n > 0 ? &cpvd : NULL, row)))
+        if ((rc = cells_tables(&x, &cs, &spvd, fr, cpvd.n > 0 ? &cpvd : NULL, row)))
             goto done;
         /* HOOK: Minkowski tensors per cell frame (see minkowski_frame) */
         if (cpvd.n > 0) {

@@ -70,6 +70,10 @@ check "q~_l of the sphere < 1e-4 for l > 0" 'NR > 1 && $2 > 0 && !($4 < 1e-4) { 
 # the level-3 icosphere: <H> = -2 to 1e-4 (the mesh error is 1.5e-5)
 check "<H> of the sphere = -2" 'NR > 1 && !($2 > -2.0001 && $2 < -1.9999) { b = 1 } END { exit b || NR != 4 }' \
   "$A/curvature.csv"
+header "$A/gyration.csv" "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg"
+# the sphere: three equal principal moments (the icosphere to 1e-3)
+check "gyration of the sphere isotropic" 'NR > 1 && !($2 > 0 && ($4 - $2) / $4 < 1e-3) { b = 1 } END { exit b || NR != 4 }' \
+  "$A/gyration.csv"
 # every frame's histogram sums to the 12 cells
 check "histograms sum to 12 cells" 'NR > 1 { s[$1] += $3 } END { for (t in s) if (s[t] != 12) exit 1; exit 0 }' \
   "$A/neighbours.csv"
@@ -105,6 +109,11 @@ check "prolate q~_0 in (0.95, 0.9999)" 'NR > 1 && $2 == 0 { last = $4 } END { ex
   "$S/shape_descriptors.csv"
 check "prolate q~_2 > 1e-3" 'NR > 1 && $2 == 2 { last = $4 } END { exit !(last > 1e-3) }' \
   "$S/shape_descriptors.csv"
+# axisymmetric prolate: the largest moment clearly above two equal small
+# ones (equal to 1 %: the level-2 icosphere, 162 vertices, is not
+# axisymmetric; measured 0.6 %)
+check "prolate gyration g3 > 1.05 g2, g2 = g1" 'NR > 1 { a = $2; b = $3; c = $4 } END { exit !(c > 1.05 * b && (b - a) / b < 1e-2) }' \
+  "$S/gyration.csv"
 if [ ! -e "$S/neighbours.csv" ] && [ -z "$(ls "$S"/*.gp 2>/dev/null)" ]; then ok "no cell tables, no plots"; else
   bad "unexpected files in $S"; fi
 
