@@ -1,7 +1,15 @@
 /*
  * Benchmark of the cell step on a fixed unit sphere.
  *
- *   bench_cells [--steps S] [--quick] [--threads T] [--scaling] [--case N R LEVEL RES]
+ *   bench_cells [--steps S] [--quick] [--threads T] [--scaling] [--warmup W]
+ *               [--margin M] [--case N R LEVEL RES]
+ *
+ * --case: one case only, N cells on a sphere of radius R, surface level,
+ * resolution (points across the interface); --warmup W: W steps of
+ * relaxation from the Voronoi start before the timed steps (the solver
+ * counts of a running simulation rather than of its start); --margin M:
+ * the support margin in hops.  Besides wall times per phase it prints the
+ * thread-seconds of assembly, factorisations and GMRES summed over cells.
  *
  * For N = 12, 32, 92 cells (paper parameters, eps = 0.01, Thomson seeds) at
  * the default resolution (4 fine-mesh points across the interface) and the
