@@ -67,7 +67,7 @@
  * psi = 1 the first row conserves sum_k m_k (phi_k + 1) on the support
  * exactly.  The support follows the cell: it is rebuilt when its core, the
  * region phi + 1 > core_level (1e-3, or more where the cell's outside sits
- * above -1), comes within margin/2 hops of its edge; the new support is the
+ * above -1; measured on the inner half of the margin), comes within margin/2 hops of its edge; the new support is the
  * core dilated by margin hops, and the mass of the dropped vertices is put
  * back as a constant shift on the interface band |phi| < 0.9, so every
  * cell's area is conserved to round-off across rebuilds (tests).
@@ -233,18 +233,27 @@ static int cmp_i64(const void *a, const void *b)
 
 /*
  * The level above which a vertex belongs to the core of a cell: phi + 1 >
- * max(1e-3, 4 (phi_floor + 1)), phi_floor the smallest phi on the support.
+ * max(1e-3, 4 (phi_floor + 1)), phi_floor the smallest phi on the inner
+ * half of the margin (hop <= margin/2 from the core at the last rebuild).
  * The bulk of a relaxed cell's outside is not at -1 exactly but at -1 +
  * O(Ca eps delta mu) (the regularised de Gennes factor; measured 1.5e-4 at
  * eps = 0.02 and 1e-3 at eps = 0.04 for N = 12): a fixed level of 1e-3
- * would make such a support cover the whole surface.  A function of the
- * current field only, so restarts reproduce it.
+ * would make such a support cover the whole surface.  Only the inner band
+ * counts because a rebuild adds vertices at exactly -1 on the outer edge:
+ * with them the floor would drop to -1, the level to 1e-3 below the
+ * outside's plateau, the whole old support would become core and the
+ * support would grow at every rebuild (seen in coupled runs with a fast
+ * volume ramp: 97 % of the fine mesh after 12 steps).  A function of the
+ * current field and the stored hops only, so restarts reproduce it.
  */
-static double core_level(const ms_cell *cl)
+static double core_level(const ms_cell *cl, int margin)
 {
     double fl = INFINITY;
     for (int k = 0; k < cl->n; ++k)
-        fl = fmin(fl, cl->phi[k] + 1);
+        if (2 * cl->hop[k] <= margin)
+            fl = fmin(fl, cl->phi[k] + 1);
+    if (!isfinite(fl))
+        fl = 0;
     return fmax(1e-3, 4 * fmax(fl, 0.0));
 }
 
@@ -840,7 +849,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
 static int needs_rebuild(const ms_cells *c, const ms_cell *cl)
 {
     int lim = c->p.margin / 2;
-    double level = core_level(cl);
+    double level = core_level(cl, c->p.margin);
     for (int k = 0; k < cl->n; ++k)
         if (cl->hop[k] > lim && cl->phi[k] > -1 + level)
             return 1;
@@ -865,7 +874,7 @@ static double support_mass(const ms_cell *cl)
 static int rebuild(ms_cells *c, ms_cell *cl, double *phi_all, double *mu_all, ms_err *err)
 {
     const int nv = c->fm->mesh.nv;
-    double before = support_mass(cl), level = core_level(cl);
+    double before = support_mass(cl), level = core_level(cl, c->p.margin);
     for (int v = 0; v < nv; ++v) {
         phi_all[v] = -1.0;
         mu_all[v] = 0.0;

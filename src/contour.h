@@ -29,8 +29,8 @@
 
 #include "morphosurf.h"
 
-/* Warnings of this module (positive, like MS_WARN_NOT_CONVERGED; not yet
- * in the public ms_status enum, so ms_status_str() calls them "unknown"). */
+/* Warnings of this module (positive, like MS_WARN_NOT_CONVERGED; not in
+ * the public ms_status enum, but ms_status_str() names them). */
 #define MS_WARN_CONTOUR_OPEN 2  /* some chain ends on the border of the triangle set */
 #define MS_WARN_CONTOUR_EMPTY 3 /* no closed loop to measure (ms_cell_minkowski) */
 

@@ -33,10 +33,15 @@
  * O(nv) per iteration (no refactorisation) and makes both constraints hold
  * to round-off at every step.
  *
- * Watchdogs: every step is computed into scratch arrays; it is accepted only
- * if the solve succeeded, all values are finite, no triangle flipped
- * (face normal reversed against Gamma^n) or degenerated, and the constraint
- * solve converged.  Otherwise the state stays at X^n.
+ * Watchdogs: the input of a step (kappa and the positions X^n) must be
+ * finite; the step is computed into scratch arrays and accepted only if the
+ * factorisation and the solves succeeded, all values are finite, no
+ * triangle flipped (face normal reversed against Gamma^n) or degenerated,
+ * and the constraint solve converged.  Otherwise the state stays at X^n
+ * (positions, H, v_n, multipliers, t, step, energy; only the solver's
+ * factorisation and initial guesses differ) and the error names the step
+ * and its time t^{n+1}, and the vertex or triangle where it applies
+ * (docs/robustness.md, "Watchdogs").
  */
 #include "helfrich.h"
 
@@ -265,11 +270,45 @@ static void combine(double *x, int n3, const double *x0, const double *xa, const
         x[k] = x0[k] + la * xa[k] + lv * xv[k];
 }
 
+/* After a failed solve the three solutions kept as the next step's GMRES
+ * initial guesses (s->work after the right-hand side) may be garbage (far
+ * from any solution, or not finite) and would make every later step fail
+ * too: forget them. */
+static void forget_guesses(ms_helfrich *s)
+{
+    memset(s->work + 4 * (size_t)s->mesh.nv, 0, 12 * (size_t)s->mesh.nv * sizeof(double));
+}
+
+/* A failure of the linear algebra (e), with the step and time in front. */
+static int solver_error(ms_helfrich *s, double dt, int rc, const char *what, const ms_err *e,
+                        ms_err *err)
+{
+    forget_guesses(s);
+    return ms_err_set(err, rc, "step %ld (t = %g): surface system, %s: %s", s->step + 1,
+                      s->t + dt, what, e->msg);
+}
+
 int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
         return ms_err_set(err, MS_ERR_ARG, "time step %g must be positive", dt);
     const int nv = s->mesh.nv, n3 = 3 * nv;
+    /* --- watchdog on the input: a NaN/Inf in kappa or X^n would only show
+     * up later as a failed factorisation or a non-finite solve, without
+     * saying where it came from */
+    for (int i = 0; i < nv; ++i) {
+        const double *xi = s->mesh.x + 3 * i;
+        if (!isfinite(s->kappa[i]))
+            return ms_err_set(err, MS_ERR_NUMERIC,
+                              "step %ld (t = %g): kappa = %g at surface vertex %d is not finite "
+                              "(input of the surface step)",
+                              s->step + 1, s->t + dt, s->kappa[i], i);
+        if (!isfinite(xi[0]) || !isfinite(xi[1]) || !isfinite(xi[2]))
+            return ms_err_set(err, MS_ERR_NUMERIC,
+                              "step %ld (t = %g): surface vertex %d is at (%g, %g, %g), not "
+                              "finite (input of the surface step)",
+                              s->step + 1, s->t + dt, i, xi[0], xi[1], xi[2]);
+    }
     const ms_topo *tp = &s->topo;
     const ms_geom *g = &s->geom;
     double *rhs = s->work, *sol0 = rhs + 4 * nv, *solA = sol0 + 4 * nv, *solV = solA + 4 * nv;
@@ -311,12 +350,13 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
     int rc = MS_OK;
     double step_solves = 0;
     for (int attempt = 0; attempt < 2; ++attempt) {
+        ms_err e;
         if (need) {
             double tf = now();
-            rc = ms_lu_factor(&s->lu, &s->L, err);
+            rc = ms_lu_factor(&s->lu, &s->L, &e);
             s->timers.factor += now() - tf;
             if (rc < 0)
-                return rc;
+                return solver_error(s, dt, rc, "factorisation", &e, err);
             s->lu_dt = dt;
             s->lu_age = 0;
             s->lu_cost = s->lu.factor_over_solve;
@@ -333,10 +373,17 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
                              : r == 1 ? g->mass[i] * g->H[i]
                                       : -g->mass[i];
             }
+            /* a non-finite initial guess (e.g. from a damaged checkpoint)
+             * could never converge: start that one from zero */
+            for (int k = 0; k < 4 * nv; ++k)
+                if (!isfinite(sols[r][k])) {
+                    memset(sols[r], 0, 4 * (size_t)nv * sizeof(double));
+                    break;
+                }
             int its = 0;
-            rc = ms_gmres(&s->L, &s->lu, &s->L, rhs, sols[r], 1e-10, 60, &its, &s->gmres, err);
+            rc = ms_gmres(&s->L, &s->lu, &s->L, rhs, sols[r], 1e-10, 60, &its, &s->gmres, &e);
             if (rc < 0)
-                return rc;
+                return solver_error(s, dt, rc, "GMRES", &e, err);
             if (its > worst)
                 worst = its;
             if (rc == MS_WARN_NOT_CONVERGED)
@@ -347,11 +394,13 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         step_solves = (double)(s->gmres.n_solves - solves0);
         if (!failed)
             break;
-        if (need)
+        if (need) {
+            forget_guesses(s);
             return ms_err_set(err, MS_ERR_SOLVE,
-                              "step %ld: the surface system did not converge even with a "
-                              "fresh factorisation",
-                              s->step + 1);
+                              "step %ld (t = %g): the surface system did not converge even "
+                              "with a fresh factorisation (GMRES, 60 iterations)",
+                              s->step + 1, s->t + dt);
+        }
         need = 1;
     }
     s->lu_age++;
@@ -391,10 +440,11 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
     double det = a11 * a22 - a12 * a21;
     if (!(fabs(det) > 0) || !isfinite(det))
         return ms_err_set(err, MS_ERR_NUMERIC,
-                          "step %ld: area and volume constraints are degenerate (det %.3g); "
-                          "an exact sphere cannot change its volume at fixed area — start "
-                          "from a perturbed shape",
-                          s->step + 1, det);
+                          "step %ld (t = %g): area and volume constraints are degenerate "
+                          "(det %.3g of the multiplier system): an exact sphere cannot "
+                          "change its volume at fixed area — start from a perturbed shape; "
+                          "else check kappa and the time step",
+                          s->step + 1, s->t + dt, det);
     double lA = (b1 * a22 - a12 * b2) / det, lV = (a11 * b2 - a21 * b1) / det;
 
     /* --- Newton refinement: exact discrete area and volume --- */

@@ -43,6 +43,7 @@
 #include "simulation.h"
 #include "status.h"
 #include "thomson.h"
+#include "watchdog.h"
 
 static double wall(void)
 {
@@ -311,6 +312,9 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
         m->coupling_seconds += wall() - t2;
     }
     MS_TRY(ms_cells_step(&m->cells, dt, err));
+    /* what the steps do not check themselves (watchdog.h): finite fields,
+     * conserved cell areas, supports that have not run away, the surface */
+    MS_TRY(ms_watchdog_model(m, NULL, err));
     MS_TRY(ms_cells_neighbours(&m->cells, err));
     m->t += dt;
     return MS_OK;
@@ -331,9 +335,12 @@ static int model_step_split(ms_model *m, double dt, int depth, ms_err *err)
     int rc = model_substep(m, dt, &surface_failed, err);
     if (rc >= 0 || !surface_failed)
         return rc;
-    if (depth >= MS_MODEL_MAX_SPLIT)
-        return ms_err_set(err, rc, "%s (also after halving the step %d times, to %g)", err->msg,
-                          depth, dt);
+    if (depth >= MS_MODEL_MAX_SPLIT) { /* the diagnosis, then what was tried */
+        char msg[sizeof err->msg];
+        snprintf(msg, sizeof msg, "%s", err ? err->msg : "");
+        return ms_err_set(err, rc, "%s (also after halving the step %d times, to %g)", msg, depth,
+                          dt);
+    }
     m->n_split++;
     MS_TRY(model_step_split(m, 0.5 * dt, depth + 1, err));
     return model_step_split(m, 0.5 * dt, depth + 1, err);

@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "contour.h"
 #include "ms_version.h"
 
 int ms_err_set(ms_err *err, int code, const char *fmt, ...)
@@ -44,6 +45,8 @@ const char *ms_status_str(int code)
     case MS_ERR_NUMERIC: return "numerical failure";
     case MS_ERR_INTERNAL: return "internal error";
     case MS_WARN_NOT_CONVERGED: return "not converged";
+    case MS_WARN_CONTOUR_OPEN: return "open contour (a chain ends on the border of the triangles)";
+    case MS_WARN_CONTOUR_EMPTY: return "empty contour (no closed loop to measure)";
     default: return "unknown status";
     }
 }
