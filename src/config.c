@@ -92,6 +92,12 @@ static const ms_config_entry entries[] = {
      FIELD(surface, ramp_time), .def = "5.0", GE(0), .unit = "time",
      .doc = "time over which the volume target ramps linearly from the start value "
             "to reduced_volume (0 = at once)"},
+    {.section = "surface", .key = "hold_time", .type = MS_CFG_DOUBLE, FIELD(surface, hold_time),
+     .def = "0", GE(0), .unit = "time",
+     .doc = "runs with cells and evolve = true: the surface is held at its start shape for "
+            "this long while the cells relax on it (kappa is still updated), then it evolves "
+            "and the volume ramp starts (the paper's protocol: relax on the sphere, then lower "
+            "V_r)"},
     {.section = "surface", .key = "kappa", .type = MS_CFG_DOUBLE, FIELD(surface, kappa),
      .def = "1.0", GT(0), .unit = "energy", .doc = "bending rigidity"},
     {.section = "surface", .key = "kappa_mode", .type = MS_CFG_ENUM, FIELD(surface, kappa_mode),

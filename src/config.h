@@ -107,6 +107,7 @@ typedef struct ms_config_surface {
     double perturbation;         /* relative stretch of the start shape, [0, 0.5) */
     double reduced_volume;       /* target reduced volume V_r, (0, 1] */
     double ramp_time;            /* time to ramp the volume target linearly, >= 0 */
+    double hold_time;            /* surface held fixed this long at the start (cells relax) */
     double kappa;                /* bending rigidity (energy unit), > 0 */
     int kappa_mode;              /* ms_kappa_mode */
     double k_fac, k_lower;       /* neighbour-dependent rigidity */

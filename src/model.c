@@ -289,7 +289,13 @@ static int update_kappa(ms_model *m, ms_err *err)
 static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *err)
 {
     *surface_failed = 0;
-    if (m->cfg.surface.evolve) {
+    /* [surface] hold_time: the cells relax on the start shape first; the
+     * surface's own clock (and its volume ramp) starts when it moves */
+    const int hold = m->cfg.surface.evolve && m->t < m->cfg.surface.hold_time - 1e-12;
+    if (hold) {
+        MS_TRY(update_kappa(m, err));
+        m->cells.mesh_velocity = NULL;
+    } else if (m->cfg.surface.evolve) {
         const int nvf = m->fm.mesh.nv;
         double t0 = wall();
         MS_TRY(update_kappa(m, err));

@@ -88,6 +88,44 @@ static void test_split_near_sphere(void)
     ms_model_free(&m);
 }
 
+/* [surface] hold_time: the surface stays at its start shape (bitwise)
+ * while the cells relax, then moves and its volume ramp starts. */
+static void test_hold_time(void)
+{
+    ms_config c;
+    ms_config_defaults(&c);
+    c.surface.level = 3;
+    c.surface.evolve = true;
+    c.surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
+    c.surface.perturbation = 0.05;
+    c.surface.reduced_volume = 0.95;
+    c.surface.ramp_time = 1;
+    c.surface.hold_time = 0.01;
+    c.cells.n = 12;
+    c.cells.eps = 0.03;
+    ms_model m;
+    ms_err e;
+    CHECK_INT_EQ(ms_model_init(&m, &c, &e), MS_OK);
+    const size_t n3 = 3 * (size_t)m.surf.mesh.nv;
+    double *x0 = malloc(n3 * sizeof(double)), phi0 = m.cells.cell[0].phi[0];
+    memcpy(x0, m.surf.mesh.x, n3 * sizeof(double));
+    for (int k = 0; k < 2; ++k)
+        CHECK_INT_EQ(ms_model_step(&m, 0.005, &e), MS_OK);
+    CHECK(memcmp(x0, m.surf.mesh.x, n3 * sizeof(double)) == 0);
+    CHECK(m.surf.t == 0);
+    CHECK(m.cells.cell[0].phi[0] != phi0 || m.cells.step == 2);
+    CHECK_INT_EQ(ms_model_step(&m, 0.005, &e), MS_OK);
+    double moved = 0;
+    for (size_t k = 0; k < n3; ++k)
+        moved = fmax(moved, fabs(m.surf.mesh.x[k] - x0[k]));
+    ms_test_note("held for 2 steps (t = 0.01): surface unchanged; after one more step it moved "
+                 "%.2e, surface clock %g", moved, m.surf.t);
+    CHECK(moved > 0);
+    CHECK_NEAR(m.surf.t, 0.005, 1e-15);
+    free(x0);
+    ms_model_free(&m);
+}
+
 static void test_conservation(void)
 {
     ms_model m;
@@ -161,6 +199,7 @@ int main(void)
 {
     RUN(test_kappa_values);
     RUN(test_split_near_sphere);
+    RUN(test_hold_time);
     RUN(test_conservation);
     RUN(test_volume_ramp);
     return ms_test_summary();
