@@ -9,7 +9,7 @@
  *   2  bad command line, configuration or input file
  *   3  file system error (cannot create or write outputs)
  *   4  finished without reaching equilibrium where it was required
- *   5  interrupted by SIGINT/SIGTERM (`run` with cells: the step was
+ *   5  interrupted by SIGINT/SIGTERM (`run`: the step was
  *      finished, a checkpoint and the end outputs written; continue with
  *      morphosurf run --restart DIR)
  */

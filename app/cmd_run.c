@@ -7,9 +7,12 @@
  * validate it, build the surface, run, and write the run directory with the
  * effective configuration (config.ini) and summary.json.
  *
- * Runs with cells write checkpoints (checkpoint.h5, docs/checkpoint.md);
- * --restart continues one with the configuration stored in it, of which
- * only the keys in `restart_keys` may be changed.  SIGINT/SIGTERM finish
+ * Runs write checkpoints (checkpoint.h5, docs/checkpoint.md): runs with
+ * cells (run_cells, ms_model_run) and surface-only runs with an evolving
+ * surface (run_surface, ms_relax; [cells] n = 0); --restart continues
+ * either, by the configuration stored in the checkpoint (its [cells] n
+ * picks the kind, the loader checks the file's `kind`), of which only the
+ * keys in `restart_keys` may be changed.  SIGINT/SIGTERM finish
  * the current step, write a checkpoint and the end outputs, and exit with
  * EXIT_INTERRUPTED; the handler only sets a flag.
  *
@@ -48,7 +51,8 @@ static void usage(FILE *fp)
                 "  CONFIG.ini may be '-' for the built-in defaults.\n"
                 "  Every key is documented in docs/config.md (morphosurf config --markdown).\n"
                 "  --force        overwrite a directory that holds the results of a run\n"
-                "  --restart DIR  continue the run with cells in DIR from DIR/checkpoint.h5\n"
+                "  --restart DIR  continue the run in DIR (with cells or surface-only) from\n"
+                "                 DIR/checkpoint.h5\n"
                 "                 (its configuration; only time.t_end, time.max_steps and\n"
                 "                 output.checkpoint_interval may be changed with --set)\n"
                 "  --quiet        no progress lines\n"
@@ -338,14 +342,14 @@ static int restart_config(const char *dir, char **sets, int nsets, ms_config *c,
      * bad input (exit 2, as a missing configuration file) */
     struct stat st;
     if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
-        cli_error("--restart %s: %s (give the directory of a run with cells)", dir,
+        cli_error("--restart %s: %s (give the directory of a run)", dir,
                   stat(dir, &st) != 0 ? "no such directory" : "not a directory");
         return EXIT_USAGE;
     }
     snprintf(p, sizeof p, "%s/%s", dir, MS_CHECKPOINT_FILE);
     if (stat(p, &st) != 0) {
-        cli_error("--restart %s: %s does not exist (not the directory of a run with cells, "
-                  "or the run has written no checkpoint yet)",
+        cli_error("--restart %s: %s does not exist (not the directory of a run, or the run "
+                  "has written no checkpoint yet)",
                   dir, p);
         return EXIT_USAGE;
     }
@@ -384,10 +388,6 @@ static int restart_config(const char *dir, char **sets, int nsets, ms_config *c,
             return EXIT_USAGE;
         }
     }
-    if (c->cells.n < 2) {
-        cli_error("--restart: %s: not a run with cells", p);
-        return EXIT_USAGE;
-    }
     return 0;
 }
 
@@ -406,6 +406,135 @@ static int build_surface(const ms_config *c, ms_mesh *m, ms_err *err)
     }
     return ms_start_shape(m, c->surface.level, c->surface.radius, c->surface.branch,
                           c->surface.perturbation, err);
+}
+
+/* the checkpoint writer of a surface-only run (ms_relax_opts.checkpoint) */
+typedef struct surface_ckpt {
+    const ms_config *c;
+} surface_ckpt;
+
+static int surface_checkpoint(const ms_helfrich *h, const ms_relax_state *st, void *user,
+                              ms_err *err)
+{
+    const surface_ckpt *k = user;
+    return ms_checkpoint_surface_write(h, st, k->c, k->c->output.dir, err);
+}
+
+/* A surface-only run (ms_relax): fresh (restart == NULL) or continued from
+ * restart's checkpoint (c is then the checkpoint's configuration with the
+ * allowed changes).  With an evolving surface it writes checkpoints like a
+ * run with cells (docs/checkpoint.md) and stops on SIGINT/SIGTERM. */
+static int run_surface(const ms_config *c, const char *restart, int quiet)
+{
+    ms_err err = {0};
+    ms_mesh m;
+    int rc;
+    if ((rc = build_surface(c, &m, &err)) < 0) {
+        cli_error("%s", err.msg);
+        return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE;
+    }
+    double A = ms_mesh_area(&m);
+    ms_helfrich_opts ho = {.area_target = A,
+                           .volume_start = ms_mesh_volume(&m),
+                           .volume_end = c->surface.reduced_volume * pow(A, 1.5) / (6 * sqrt(M_PI)),
+                           .ramp_time = c->surface.ramp_time,
+                           .exact_constraints = 1};
+    ms_helfrich h;
+    rc = ms_helfrich_init(&h, &m, &ho, &err);
+    ms_mesh_free(&m);
+    if (rc < 0) {
+        cli_error("%s", err.msg);
+        return cli_exit_code(rc);
+    }
+    for (int i = 0; i < h.mesh.nv; ++i)
+        h.kappa[i] = c->surface.kappa;
+    h.energy = ms_geom_bending_energy(&h.geom, h.kappa);
+    ms_relax_state st = {0};
+    char p[4200];
+    if (restart) {
+        snprintf(p, sizeof p, "%s/%s", restart, MS_CHECKPOINT_FILE);
+        if ((rc = ms_checkpoint_surface_load(&h, &st, p, &err)) < 0) {
+            cli_error("--restart: %s", err.msg);
+            ms_relax_state_free(&st);
+            ms_helfrich_free(&h);
+            return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE; /* bad input */
+        }
+        if (c->output.checkpoint_interval > 0 && !(st.next_ckpt > h.t))
+            st.next_ckpt = h.t + c->output.checkpoint_interval;
+        if (!quiet)
+            fprintf(stderr, "morphosurf: continuing %s from t = %.6g (step %ld) to t_end = %g\n",
+                    restart, h.t, h.step, c->time.t_end);
+    }
+
+    if ((rc = ms_mkdir_p(c->output.dir, &err)) < 0) {
+        cli_error("%s", err.msg);
+        ms_relax_state_free(&st);
+        ms_helfrich_free(&h);
+        return cli_exit_code(rc);
+    }
+    if ((rc = write_config_ini(c, &err)) < 0) {
+        cli_error("%s", err.msg);
+        ms_relax_state_free(&st);
+        ms_helfrich_free(&h);
+        return EXIT_IO;
+    }
+
+    ms_relax_opts ro;
+    ms_relax_opts_default(&ro);
+    ro.dt = c->time.dt;
+    ro.t_end = c->time.t_end;
+    ro.max_steps = c->time.max_steps;
+    ro.stop_at_equilibrium = c->time.stop_at_equilibrium;
+    ro.energy_rtol = c->time.energy_rtol;
+    ro.vmax_tol = c->time.vmax_tol;
+    ro.adaptive = c->time.adaptive;
+    ro.dt_max = c->time.dt_max > c->time.dt ? c->time.dt_max : c->time.dt;
+    ro.frame_interval = c->output.frame_interval;
+    ro.series_interval = c->output.series_interval;
+    ro.outdir = c->output.dir;
+    ro.quiet = quiet;
+    surface_ckpt ck = {c};
+    ro.checkpoint_interval = c->output.checkpoint_interval;
+    ro.checkpoint = surface_checkpoint;
+    ro.checkpoint_user = &ck;
+    ro.stop = &stop_flag;
+    ro.state = &st;
+    if (!c->surface.evolve)
+        ro.t_end = 0; /* fixed surface: nothing moves until cells exist */
+    ms_relax_result r;
+    if (c->surface.evolve) {
+        install_handlers();
+        rc = ms_relax(&h, &ro, &r, &err);
+    } else {
+        memset(&r, 0, sizeof r);
+        r.energy_over_8pi = h.energy / (8 * M_PI);
+        r.area = h.geom.area;
+        r.volume = h.geom.volume;
+        r.reduced_volume = ms_reduced_volume(r.area, r.volume);
+        r.converged = 1;
+        snprintf(p, sizeof p, "%s/final.vtp", c->output.dir);
+        rc = ms_surface_write_vtp(&h, p, &err);
+    }
+    ms_relax_state_free(&st);
+    if ((rc = cli_report_relax(rc, &err, &r, c->output.dir)) != 0) {
+        ms_helfrich_free(&h);
+        return rc;
+    }
+    rc = cli_write_summary(c->output.dir, "run", &h, &r, c, &err);
+    ms_helfrich_free(&h);
+    if (rc < 0) {
+        cli_error("%s", err.msg);
+        return cli_exit_code(rc);
+    }
+    if (r.interrupted) {
+        cli_error("interrupted by signal %d at t = %.6g (step %ld): checkpoint written, "
+                  "continue with: morphosurf run --restart %s",
+                  (int)stop_signal, r.t, r.steps, c->output.dir);
+        return EXIT_INTERRUPTED;
+    }
+    printf("output: %s (summary.json, series.csv, surface.pvd%s)\n", c->output.dir,
+           c->surface.evolve ? ", checkpoint.h5" : "");
+    return 0;
 }
 
 int cmd_run(int argc, char **argv)
@@ -480,6 +609,15 @@ int cmd_run(int argc, char **argv)
             cli_error("%s", err.msg);
             return EXIT_USAGE;
         }
+        if (c.cells.n == 0) {
+            if (verbose) {
+                cli_error("run: --verbose reports the steps of runs with cells; %s is a "
+                          "surface-only run",
+                          restart);
+                return EXIT_USAGE;
+            }
+            return run_surface(&c, restart, quiet);
+        }
         return run_cells(&c, restart, quiet, verbose);
     }
     if (!path) {
@@ -530,88 +668,15 @@ int cmd_run(int argc, char **argv)
     }
     if ((rc = cli_check_outdir(c.output.dir, force)) != 0)
         return rc;
-    if (c.cells.n > 0) {
+    {
         /* a stale checkpoint must not be continued against the new outputs */
         char p[4200];
         snprintf(p, sizeof p, "%s/%s", c.output.dir, MS_CHECKPOINT_FILE);
         unlink(p);
         snprintf(p, sizeof p, "%s/last_good.h5", c.output.dir);
         unlink(p);
+    }
+    if (c.cells.n > 0)
         return run_cells(&c, NULL, quiet, verbose);
-    }
-    ms_mesh m;
-    if ((rc = build_surface(&c, &m, &err)) < 0) {
-        cli_error("%s", err.msg);
-        return rc == MS_ERR_NOMEM ? EXIT_NUMERIC : EXIT_USAGE;
-    }
-    double A = ms_mesh_area(&m);
-    ms_helfrich_opts ho = {.area_target = A,
-                           .volume_start = ms_mesh_volume(&m),
-                           .volume_end = c.surface.reduced_volume * pow(A, 1.5) / (6 * sqrt(M_PI)),
-                           .ramp_time = c.surface.ramp_time,
-                           .exact_constraints = 1};
-    ms_helfrich h;
-    rc = ms_helfrich_init(&h, &m, &ho, &err);
-    ms_mesh_free(&m);
-    if (rc < 0) {
-        cli_error("%s", err.msg);
-        return cli_exit_code(rc);
-    }
-    for (int i = 0; i < h.mesh.nv; ++i)
-        h.kappa[i] = c.surface.kappa;
-    h.energy = ms_geom_bending_energy(&h.geom, h.kappa);
-
-    if ((rc = ms_mkdir_p(c.output.dir, &err)) < 0) {
-        cli_error("%s", err.msg);
-        ms_helfrich_free(&h);
-        return cli_exit_code(rc);
-    }
-    char p[4200];
-    if ((rc = write_config_ini(&c, &err)) < 0) {
-        cli_error("%s", err.msg);
-        ms_helfrich_free(&h);
-        return EXIT_IO;
-    }
-
-    ms_relax_opts ro;
-    ms_relax_opts_default(&ro);
-    ro.dt = c.time.dt;
-    ro.t_end = c.time.t_end;
-    ro.max_steps = c.time.max_steps;
-    ro.stop_at_equilibrium = c.time.stop_at_equilibrium;
-    ro.energy_rtol = c.time.energy_rtol;
-    ro.vmax_tol = c.time.vmax_tol;
-    ro.adaptive = c.time.adaptive;
-    ro.dt_max = c.time.dt_max > c.time.dt ? c.time.dt_max : c.time.dt;
-    ro.frame_interval = c.output.frame_interval;
-    ro.series_interval = c.output.series_interval;
-    ro.outdir = c.output.dir;
-    ro.quiet = quiet;
-    if (!c.surface.evolve)
-        ro.t_end = 0; /* fixed surface: nothing moves until cells exist */
-    ms_relax_result r;
-    if (c.surface.evolve)
-        rc = ms_relax(&h, &ro, &r, &err);
-    else {
-        memset(&r, 0, sizeof r);
-        r.energy_over_8pi = h.energy / (8 * M_PI);
-        r.area = h.geom.area;
-        r.volume = h.geom.volume;
-        r.reduced_volume = ms_reduced_volume(r.area, r.volume);
-        r.converged = 1;
-        snprintf(p, sizeof p, "%s/final.vtp", c.output.dir);
-        rc = ms_surface_write_vtp(&h, p, &err);
-    }
-    if ((rc = cli_report_relax(rc, &err, &r, c.output.dir)) != 0) {
-        ms_helfrich_free(&h);
-        return rc;
-    }
-    rc = cli_write_summary(c.output.dir, "run", &h, &r, &c, &err);
-    ms_helfrich_free(&h);
-    if (rc < 0) {
-        cli_error("%s", err.msg);
-        return cli_exit_code(rc);
-    }
-    printf("output: %s (summary.json, series.csv, surface.pvd)\n", c.output.dir);
-    return 0;
+    return run_surface(&c, NULL, quiet);
 }

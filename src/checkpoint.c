@@ -3,7 +3,9 @@
  * docs/checkpoint.md for the layout).
  *
  * Representation: one HDF5 file, groups /surface, /fine, /cells, /model,
- * /run; arrays are datasets with their natural shapes ([nv][3] positions,
+ * /run (runs with cells) or /surface, /relax, /run (surface-only runs,
+ * root attribute kind = "surface"; both kinds share the root attributes,
+ * /config_ini, the /surface group and every writer and reader); arrays are datasets with their natural shapes ([nv][3] positions,
  * the cells' support arrays concatenated with an offset array
  * support_ptr [n+1], CSR style), scalars are attributes of their group.
  * Everything is written in little-endian IEEE / two's complement types.
@@ -18,6 +20,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <hdf5.h>
+#include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -145,9 +148,9 @@ static char *config_text(const ms_config *c)
     return buf;
 }
 
-static void write_surface(wctx *w, hid_t f, const ms_model *m)
+/* /surface: the state of the Helfrich flow (both kinds of checkpoint) */
+static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
 {
-    const ms_helfrich *h = &m->surf;
     const hsize_t nv = (hsize_t)h->mesh.nv;
     hid_t g = w_group(w, f, "surface");
     hsize_t dims[2] = {(hsize_t)h->mesh.nf, 3};
@@ -175,8 +178,12 @@ static void write_surface(wctx *w, hid_t f, const ms_model *m)
     w_al(w, g, "gmres_iters", h->gmres_iters);
     w_al(w, g, "n_factor", h->n_factor);
     w_close_group(g);
+}
 
-    g = w_group(w, f, "fine");
+static void write_surface(wctx *w, hid_t f, const ms_model *m)
+{
+    write_helfrich(w, f, &m->surf);
+    hid_t g = w_group(w, f, "fine");
     w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
     w_al(w, g, "levels", m->fm.levels);
     w_close_group(g);
@@ -313,12 +320,19 @@ static void write_model(wctx *w, hid_t f, const ms_model *m)
     w_close_group(g);
 }
 
-int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
+/* The body of a checkpoint: the groups below the root (the cells' or the
+ * surface run's). */
+typedef int (*body_fn)(wctx *w, hid_t f, const void *arg, ms_err *err);
+
+/* Build a checkpoint image in memory: the root attributes (format, program,
+ * version, kind, time, step), /config_ini, then body(arg). */
+static int build_image(const ms_config *cfg, const char *kind, double t, long step, body_fn body,
+                       const void *arg, void **buf, size_t *len, ms_err *err)
 {
     *buf = NULL;
     *len = 0;
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-    char *ini = config_text(&m->cfg);
+    char *ini = config_text(cfg);
     if (!ini)
         return ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot format the configuration");
     wctx w = {0};
@@ -334,27 +348,26 @@ int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
     w_attr(&w, f, "format_version", H5T_STD_I32LE, H5T_NATIVE_INT, &fmt);
     w_as(&w, f, "program", "morphosurf");
     w_as(&w, f, "program_version", ms_version());
-    w_ad(&w, f, "time", m->t);
-    w_al(&w, f, "step", m->step);
+    w_as(&w, f, "kind", kind);
+    w_ad(&w, f, "time", t);
+    w_al(&w, f, "step", step);
     /* the effective configuration: one scalar fixed-length string */
     {
-        hid_t t = H5Tcopy(H5T_C_S1), sp = H5Screate(H5S_SCALAR), d = -1;
-        if (t >= 0 && sp >= 0 && H5Tset_size(t, strlen(ini) + 1) >= 0 &&
-            H5Tset_strpad(t, H5T_STR_NULLTERM) >= 0)
-            d = H5Dcreate2(f, "config_ini", t, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-        if (d < 0 || H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, ini) < 0)
+        hid_t ty = H5Tcopy(H5T_C_S1), sp = H5Screate(H5S_SCALAR), d = -1;
+        if (ty >= 0 && sp >= 0 && H5Tset_size(ty, strlen(ini) + 1) >= 0 &&
+            H5Tset_strpad(ty, H5T_STR_NULLTERM) >= 0)
+            d = H5Dcreate2(f, "config_ini", ty, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+        if (d < 0 || H5Dwrite(d, ty, H5S_ALL, H5S_ALL, H5P_DEFAULT, ini) < 0)
             w_fail(&w, "config_ini");
         if (d >= 0)
             H5Dclose(d);
         if (sp >= 0)
             H5Sclose(sp);
-        if (t >= 0)
-            H5Tclose(t);
+        if (ty >= 0)
+            H5Tclose(ty);
     }
-    write_surface(&w, f, m);
-    if ((rc = write_cells(&w, f, m, err)) < 0)
+    if ((rc = body(&w, f, arg, err)) < 0)
         goto done;
-    write_model(&w, f, m);
     if (w.bad) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot write %s into the HDF5 image",
                         w.what);
@@ -379,6 +392,70 @@ done:
     if (fapl >= 0)
         H5Pclose(fapl);
     free(ini);
+    return rc;
+}
+
+static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
+{
+    const ms_model *m = arg;
+    write_surface(w, f, m);
+    MS_TRY(write_cells(w, f, m, err));
+    write_model(w, f, m);
+    return MS_OK;
+}
+
+int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
+{
+    return build_image(&m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, buf,
+                       len, err);
+}
+
+/* ---- surface-only runs: /surface, /relax, /run ---------------------------- */
+
+typedef struct surface_arg {
+    const ms_helfrich *h;
+    const ms_relax_state *st;
+} surface_arg;
+
+static int surface_body(wctx *w, hid_t f, const void *arg, ms_err *err)
+{
+    (void)err;
+    const surface_arg *a = arg;
+    const ms_relax_state *st = a->st;
+    write_helfrich(w, f, a->h);
+    hid_t g = w_group(w, f, "relax");
+    w_ad(w, g, "dt", st->dt);
+    w_al(w, g, "good_steps", st->good);
+    w_al(w, g, "rejected", st->rejected);
+    w_al(w, g, "converged", st->converged);
+    w_close_group(g);
+    g = w_group(w, f, "run");
+    w_d1(w, g, "frame_times", (hsize_t)st->frames, st->frame_t);
+    w_ad(w, g, "next_frame", st->next_frame);
+    w_ad(w, g, "next_row", st->next_row);
+    w_ad(w, g, "next_checkpoint", st->next_ckpt);
+    w_al(w, g, "frames", st->frames);
+    w_al(w, g, "series_bytes", st->series_bytes);
+    w_close_group(g);
+    return MS_OK;
+}
+
+int ms_checkpoint_surface_image(const ms_helfrich *h, const ms_relax_state *st,
+                                const ms_config *c, void **buf, size_t *len, ms_err *err)
+{
+    surface_arg a = {h, st};
+    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, buf, len,
+                       err);
+}
+
+int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,
+                                const ms_config *c, const char *dir, ms_err *err)
+{
+    void *buf;
+    size_t len;
+    MS_TRY(ms_checkpoint_surface_image(h, st, c, &buf, &len, err));
+    int rc = ms_checkpoint_write_bytes(dir, MS_CHECKPOINT_FILE, buf, len, err);
+    free(buf);
     return rc;
 }
 
@@ -632,6 +709,50 @@ static int open_checkpoint(const rctx *r, hid_t *fout)
     return MS_OK;
 }
 
+/* The kind of the checkpoint (root attribute `kind`; absent: a checkpoint
+ * of a run with cells written before surface runs had checkpoints) into
+ * kind[n]. */
+static int read_kind(const rctx *r, hid_t f, char *kind, size_t n)
+{
+    if (H5Aexists(f, "kind") <= 0) {
+        snprintf(kind, n, "%s", MS_CHECKPOINT_KIND_CELLS);
+        return MS_OK;
+    }
+    char *k = NULL;
+    MS_TRY(r_string(r, f, "/", "kind", 0, &k));
+    snprintf(kind, n, "%s", k);
+    free(k);
+    if (strcmp(kind, MS_CHECKPOINT_KIND_CELLS) != 0 && strcmp(kind, MS_CHECKPOINT_KIND_SURFACE) != 0)
+        return r_fail(r, "/", "kind", "neither \"cells\" nor \"surface\"");
+    return MS_OK;
+}
+
+/* Refuse a checkpoint of the other kind, saying which it is. */
+static int check_kind(const rctx *r, hid_t f, const char *want)
+{
+    char kind[32];
+    MS_TRY(read_kind(r, f, kind, sizeof kind));
+    if (strcmp(kind, want) != 0)
+        return ms_err_set(r->err, MS_ERR_PARSE, "%s: a checkpoint of %s, not of %s", r->path,
+                          strcmp(kind, MS_CHECKPOINT_KIND_SURFACE) == 0
+                              ? "a surface-only run ([cells] n = 0)"
+                              : "a run with cells",
+                          strcmp(want, MS_CHECKPOINT_KIND_SURFACE) == 0
+                              ? "a surface-only run"
+                              : "a run with cells");
+    return MS_OK;
+}
+
+int ms_checkpoint_read_kind(const char *path, char *kind, size_t n, ms_err *err)
+{
+    rctx r = {path, err};
+    hid_t f;
+    MS_TRY(open_checkpoint(&r, &f));
+    int rc = read_kind(&r, f, kind, n);
+    H5Fclose(f);
+    return rc;
+}
+
 int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, size_t nversion,
                               ms_err *err)
 {
@@ -669,9 +790,10 @@ int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, siz
     return rc;
 }
 
-static int load_surface(const rctx *r, hid_t f, ms_model *m)
+/* /surface into h, built from the checkpoint's configuration (its
+ * triangles must be the stored ones) */
+static int load_surface(const rctx *r, hid_t f, ms_helfrich *h)
 {
-    ms_helfrich *h = &m->surf;
     const hsize_t nv = (hsize_t)h->mesh.nv, nf = (hsize_t)h->mesh.nf;
     hid_t g = H5Gopen2(f, "surface", H5P_DEFAULT);
     if (g < 0)
@@ -985,7 +1107,9 @@ int ms_checkpoint_load(ms_model *m, const char *path, ms_err *err)
     rctx r = {path, err};
     hid_t f;
     MS_TRY(open_checkpoint(&r, &f));
-    int rc = load_surface(&r, f, m);
+    int rc = check_kind(&r, f, MS_CHECKPOINT_KIND_CELLS);
+    if (rc >= 0)
+        rc = load_surface(&r, f, &m->surf);
     if (rc >= 0)
         rc = load_fine(&r, f, m);
     if (rc >= 0)
@@ -996,5 +1120,72 @@ int ms_checkpoint_load(ms_model *m, const char *path, ms_err *err)
     MS_TRY(rc);
     ms_model_reset_solvers(m);
     m->restarted = 1;
+    return MS_OK;
+}
+
+/* /relax and /run of a surface-only run into st */
+static int load_relax_state(const rctx *r, hid_t f, ms_relax_state *st)
+{
+    hid_t g = H5Gopen2(f, "relax", H5P_DEFAULT);
+    if (g < 0)
+        return r_fail(r, "/", "relax", "group missing");
+    long conv = 0;
+    int rc = r_ad(r, g, "/relax", "dt", &st->dt);
+    if (rc >= 0 && !(st->dt > 0 && isfinite(st->dt)))
+        rc = r_fail(r, "/relax", "dt", "not a positive time step");
+    if (rc >= 0)
+        rc = r_ai(r, g, "/relax", "good_steps", &st->good);
+    if (rc >= 0 && st->good < 0)
+        rc = r_fail(r, "/relax", "good_steps", "negative");
+    if (rc >= 0)
+        rc = r_al(r, g, "/relax", "rejected", &st->rejected);
+    if (rc >= 0)
+        rc = r_al(r, g, "/relax", "converged", &conv);
+    st->converged = conv != 0;
+    H5Gclose(g);
+    MS_TRY(rc);
+    if ((g = H5Gopen2(f, "run", H5P_DEFAULT)) < 0)
+        return r_fail(r, "/", "run", "group missing");
+    rc = r_ai(r, g, "/run", "frames", &st->frames);
+    if (rc >= 0 && (st->frames < 0 || st->frames > 100000000))
+        rc = r_fail(r, "/run", "frames", "out of range");
+    if (rc >= 0) {
+        free(st->frame_t);
+        st->frame_cap = st->frames > 16 ? st->frames : 16;
+        if (!(st->frame_t = malloc((size_t)st->frame_cap * sizeof(double))))
+            rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    }
+    if (rc >= 0)
+        rc = r_d1(r, g, "/run", "frame_times", (hsize_t)st->frames, st->frame_t);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_frame", &st->next_frame);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_row", &st->next_row);
+    if (rc >= 0)
+        rc = r_ad(r, g, "/run", "next_checkpoint", &st->next_ckpt);
+    if (rc >= 0)
+        rc = r_al(r, g, "/run", "series_bytes", &st->series_bytes);
+    if (rc >= 0 && st->series_bytes < 0)
+        rc = r_fail(r, "/run", "series_bytes", "negative");
+    H5Gclose(g);
+    return rc;
+}
+
+int ms_checkpoint_surface_load(ms_helfrich *h, ms_relax_state *st, const char *path, ms_err *err)
+{
+    rctx r = {path, err};
+    hid_t f;
+    MS_TRY(open_checkpoint(&r, &f));
+    int rc = check_kind(&r, f, MS_CHECKPOINT_KIND_SURFACE);
+    if (rc >= 0)
+        rc = load_surface(&r, f, h);
+    if (rc >= 0)
+        rc = load_relax_state(&r, f, st);
+    H5Fclose(f);
+    MS_TRY(rc);
+    /* as after every checkpoint of the continuing run (simulation.c) */
+    ms_helfrich_reset_solver(h);
+    ms_lu_free(&h->lu);
+    st->restarted = 1;
     return MS_OK;
 }

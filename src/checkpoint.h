@@ -1,7 +1,10 @@
 /*
  * Checkpoints of a run with cells: the complete state of an ms_model in one
  * HDF5 file, DIR/checkpoint.h5, from which `morphosurf run --restart DIR`
- * continues bitwise identically to the uninterrupted run.  The layout
+ * continues bitwise identically to the uninterrupted run.  Surface-only
+ * runs ([cells] n = 0, ms_relax) have checkpoints of their own kind in the
+ * same file and format (at the end of this header); the root attribute
+ * `kind` says which ("cells" or "surface"; absent: cells).  The layout
  * (groups, datasets, shapes, types) is documented for h5py users in
  * docs/checkpoint.md; MS_CHECKPOINT_FORMAT is bumped whenever it changes.
  *
@@ -47,9 +50,12 @@
 
 #include "config.h"
 #include "model.h"
+#include "simulation.h"
 
 #define MS_CHECKPOINT_FORMAT 1
 #define MS_CHECKPOINT_FILE "checkpoint.h5"
+#define MS_CHECKPOINT_KIND_CELLS "cells"
+#define MS_CHECKPOINT_KIND_SURFACE "surface"
 
 /* Serialise the state of m into a malloc'ed HDF5 file image (*buf, *len;
  * the caller frees *buf).  The state is not changed. */
@@ -69,10 +75,48 @@ int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
 int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, size_t nversion,
                               ms_err *err);
 
+/* The kind of the checkpoint at path into kind[n]: MS_CHECKPOINT_KIND_CELLS
+ * (also when the attribute is absent) or MS_CHECKPOINT_KIND_SURFACE. */
+int ms_checkpoint_read_kind(const char *path, char *kind, size_t n, ms_err *err);
+
 /* Replace the state of m, freshly built by ms_model_init from the
  * checkpoint's configuration, by the state in the checkpoint at path, and
- * reset the solvers (see above).  Sets m->restarted.  On error m may be
- * half-loaded: free it. */
+ * reset the solvers (see above).  Sets m->restarted.  A surface-only
+ * checkpoint is refused.  On error m may be half-loaded: free it. */
 int ms_checkpoint_load(ms_model *m, const char *path, ms_err *err);
+
+/*
+ * Surface-only runs (`morphosurf run` with [cells] n = 0: ms_relax).
+ * Stored: /surface exactly as above (positions, triangles, kappa, H, v_n,
+ * t, step, multipliers, energy, targets and ramp, the GMRES initial
+ * guesses, counters); /relax the adaptive step controller of ms_relax
+ * (current dt, clean steps in a row, rejected steps, converged); /run the
+ * output schedule (next frame, row and checkpoint times, the frame times
+ * for surface.pvd, the length of series.csv); the configuration, the
+ * program and format versions, kind = "surface".  Recomputed on loading:
+ * the geometry (a function of the positions).  Reset in both runs (after
+ * every checkpoint is written, simulation.c, and after one is loaded):
+ * the factorisation of the surface system with its symbolic analysis, so
+ * that both factorise at the same step.  Timers are not stored.
+ */
+
+/* Serialise (h, st) with the configuration c into a malloc'ed HDF5 image;
+ * nothing is changed. */
+int ms_checkpoint_surface_image(const ms_helfrich *h, const ms_relax_state *st,
+                                const ms_config *c, void **buf, size_t *len, ms_err *err);
+
+/* ms_checkpoint_surface_image + ms_checkpoint_write_bytes to
+ * dir/checkpoint.h5. */
+int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,
+                                const ms_config *c, const char *dir, ms_err *err);
+
+/* Load the surface checkpoint at path into h, freshly built by
+ * ms_helfrich_init from the checkpoint's configuration (the stored
+ * triangles must be its mesh's), and st (zeroed or freed by the caller
+ * with ms_relax_state_free); drops h's factorisation and sets
+ * st->restarted.  A checkpoint of a run with cells is refused.  On error
+ * h and st may be half-loaded: free them. */
+int ms_checkpoint_surface_load(ms_helfrich *h, ms_relax_state *st, const char *path,
+                               ms_err *err);
 
 #endif

@@ -211,8 +211,8 @@ static const ms_config_entry entries[] = {
      .doc = "time between rows of series.csv; 0 = every step"},
     {.section = "output", .key = "checkpoint_interval", .type = MS_CFG_DOUBLE,
      FIELD(output, checkpoint_interval), .def = "0.0", GE(0), .unit = "time",
-     .doc = "time between checkpoints (checkpoint.h5, runs with cells; see docs/checkpoint.md); "
-            "0 = only at the end"},
+     .doc = "time between checkpoints (checkpoint.h5 of `run`, with or without cells; see "
+            "docs/checkpoint.md); 0 = only at the end"},
 };
 
 #define N_SECTIONS (sizeof sections / sizeof sections[0])

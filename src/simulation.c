@@ -11,6 +11,16 @@
  * to dt, so tiny changes of the discrete energy by mesh redistribution do
  * not vanish as dt -> 0.  dt changes in factors of two so that the factorisation of the
  * surface system (which depends on dt) is reused for long stretches.
+ *
+ * Checkpoints and restarts (`morphosurf run`, docs/checkpoint.md): the
+ * controller (dt, the count of clean steps, rejections, convergence) and
+ * the output schedule live in an ms_relax_state, which the caller's
+ * checkpoint writer stores with the surface.  A checkpoint is taken after
+ * the step's row and frame, when t reaches the next multiple of
+ * checkpoint_interval (not at the last step: the one at the end replaces
+ * it), at the end and on *stop; after each the factorisation is dropped,
+ * as a loaded run has none, so that a run continued from a scheduled
+ * checkpoint repeats the uninterrupted one bitwise.
  */
 #include "simulation.h"
 
@@ -20,6 +30,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "meshio.h"
 #include "render.h"
@@ -149,18 +160,32 @@ static int write_last_good(const ms_helfrich *h, const char *dir)
 typedef struct run_out {
     FILE *series;
     ms_pvd pvd;
-    int frames;
-    double next_frame, next_row;
 } run_out;
 
-static int write_frame(ms_helfrich *h, const ms_relax_opts *o, run_out *out, ms_err *err)
+void ms_relax_state_free(ms_relax_state *s)
+{
+    free(s->frame_t);
+    s->frame_t = NULL;
+    s->frames = s->frame_cap = 0;
+}
+
+static int write_frame(ms_helfrich *h, const ms_relax_opts *o, run_out *out, ms_relax_state *st,
+                       ms_err *err)
 {
     char name[64], p[4200];
-    snprintf(name, sizeof name, "surface_%06d.vtp", out->frames);
+    if (st->frames == st->frame_cap) {
+        int cap = st->frame_cap ? 2 * st->frame_cap : 16;
+        double *q = realloc(st->frame_t, (size_t)cap * sizeof(double));
+        if (!q)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame list");
+        st->frame_t = q;
+        st->frame_cap = cap;
+    }
+    snprintf(name, sizeof name, "surface_%06d.vtp", st->frames);
     MS_TRY(path_join(p, sizeof p, o->outdir, name, err));
     MS_TRY(ms_surface_write_vtp(h, p, err));
     MS_TRY(ms_pvd_add(&out->pvd, h->t, name, err));
-    out->frames++;
+    st->frame_t[st->frames++] = h->t;
     return MS_OK;
 }
 
@@ -177,28 +202,58 @@ static int write_row(const ms_helfrich *h, double dt, FILE *fp, ms_err *err)
     return MS_OK;
 }
 
-static int open_outputs(ms_helfrich *h, const ms_relax_opts *o, run_out *out, ms_err *err)
+/* series.csv: new with its header and the start row, or (restart) cut back
+ * to its length at the checkpoint and opened for appending */
+static int open_series(const ms_helfrich *h, const ms_relax_opts *o, const ms_relax_state *st,
+                       run_out *out, ms_err *err)
 {
-    memset(out, 0, sizeof *out);
-    if (!o->outdir)
-        return MS_OK;
-    MS_TRY(ms_mkdir_p(o->outdir, err));
     char p[4200];
     MS_TRY(path_join(p, sizeof p, o->outdir, "series.csv", err));
+    if (st->restarted) {
+        struct stat sb;
+        if (stat(p, &sb) != 0)
+            return ms_err_set(err, MS_ERR_IO, "cannot continue %s: %s", p, strerror(errno));
+        if ((long long)sb.st_size < (long long)st->series_bytes)
+            return ms_err_set(err, MS_ERR_IO,
+                              "cannot continue %s: %lld bytes, shorter than at the checkpoint "
+                              "(%ld bytes)",
+                              p, (long long)sb.st_size, st->series_bytes);
+        if (truncate(p, (off_t)st->series_bytes) != 0)
+            return ms_err_set(err, MS_ERR_IO, "cannot truncate %s: %s", p, strerror(errno));
+        if (!(out->series = fopen(p, "a")))
+            return ms_err_set(err, MS_ERR_IO, "cannot open %s: %s", p, strerror(errno));
+        return MS_OK;
+    }
     out->series = fopen(p, "w");
     if (!out->series)
         return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", p, strerror(errno));
     fprintf(out->series, "step,time,dt,energy_over_8pi,area,volume,reduced_volume,"
                          "volume_target,lambda_A,lambda_V,vmax,gmres_iters,factorisations,max_aspect\n");
-    MS_TRY(write_row(h, o->dt, out->series, err));
+    return write_row(h, o->dt, out->series, err);
+}
+
+static int open_outputs(ms_helfrich *h, const ms_relax_opts *o, run_out *out, ms_relax_state *st,
+                        ms_err *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!o->outdir)
+        return MS_OK;
+    MS_TRY(ms_mkdir_p(o->outdir, err));
+    MS_TRY(open_series(h, o, st, out, err));
     if (o->frame_interval >= 0) {
+        char p[4200];
         MS_TRY(path_join(p, sizeof p, o->outdir, "surface.pvd", err));
         MS_TRY(ms_pvd_init(&out->pvd, p, err));
-        if (o->frame_interval > 0)
-            MS_TRY(write_frame(h, o, out, err));
+        if (st->restarted) { /* the collection of the frames before the checkpoint */
+            for (int k = 0; k < st->frames; ++k) {
+                char name[64];
+                snprintf(name, sizeof name, "surface_%06d.vtp", k);
+                MS_TRY(ms_pvd_add(&out->pvd, st->frame_t[k], name, err));
+            }
+        } else if (o->frame_interval > 0) {
+            MS_TRY(write_frame(h, o, out, st, err));
+        }
     }
-    out->next_frame = h->t + o->frame_interval;
-    out->next_row = h->t + o->series_interval;
     return MS_OK;
 }
 
@@ -207,6 +262,28 @@ static void close_outputs(run_out *out)
     if (out->series)
         fclose(out->series);
     ms_pvd_free(&out->pvd);
+}
+
+/* A checkpoint of the current state: series.csv synced and its length
+ * recorded, the caller's writer, then the surface's factorisation dropped
+ * (with its symbolic analysis, which UMFPACK computes from the values), as
+ * a run loaded from this checkpoint starts without one: both runs then
+ * factorise at the same step and stay bitwise equal. */
+static int relax_checkpoint(ms_helfrich *h, const ms_relax_opts *o, run_out *out,
+                            ms_relax_state *st, ms_err *err)
+{
+    if (out->series) {
+        struct stat sb;
+        if (fflush(out->series) != 0 || fsync(fileno(out->series)) != 0 ||
+            fstat(fileno(out->series), &sb) != 0)
+            return ms_err_set(err, MS_ERR_IO, "cannot write %s/series.csv: %s", o->outdir,
+                              strerror(errno));
+        st->series_bytes = (long)sb.st_size;
+    }
+    MS_TRY(o->checkpoint(h, st, o->checkpoint_user, err));
+    ms_helfrich_reset_solver(h);
+    ms_lu_free(&h->lu);
+    return MS_OK;
 }
 
 int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err *err)
@@ -223,13 +300,23 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
         free(vsave);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the run");
     }
+    ms_relax_state local = {0}, *st = o->state ? o->state : &local;
+    if (!st->restarted) { /* a fresh run: the controller and the schedule start here */
+        ms_relax_state_free(st);
+        memset(st, 0, sizeof *st);
+        st->dt = o->dt;
+        st->next_frame = h->t + o->frame_interval;
+        st->next_row = h->t + o->series_interval;
+        st->next_ckpt = h->t + o->checkpoint_interval;
+    }
+    const int ckpts = o->checkpoint && o->outdir;
     run_out out;
-    int rc = open_outputs(h, o, &out, err);
-    double t0 = wall(), dt = o->dt, last_print = t0;
-    int good = 0;
-    long rejected = 0;
-    while (rc >= 0 && h->t < o->t_end * (1 - 1e-12) && h->step < o->max_steps) {
-        double step_dt = fmin(dt, o->t_end - h->t);
+    int rc = open_outputs(h, o, &out, st, err);
+    double t0 = wall(), last_print = t0;
+#define RELAX_GOES_ON (h->t < o->t_end * (1 - 1e-12) && h->step < o->max_steps && !st->converged)
+#define RELAX_STOPPED (o->stop && *o->stop)
+    while (rc >= 0 && RELAX_GOES_ON && !RELAX_STOPPED) {
+        double step_dt = fmin(st->dt, o->t_end - h->t);
         double F0 = h->energy, t_before = h->t, lA = h->lambda_A, lV = h->lambda_V;
         long step_before = h->step;
         if (o->adaptive) {
@@ -260,10 +347,10 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
         }
         if (o->adaptive && (src == MS_ERR_NUMERIC || src == MS_ERR_SOLVE || spike)) {
             /* the state is at t^n again: retry with dt/2 */
-            rejected++;
-            good = 0;
-            dt *= 0.5;
-            if (dt < o->dt_min) {
+            st->rejected++;
+            st->good = 0;
+            st->dt *= 0.5;
+            if (st->dt < o->dt_min) {
                 rc = ms_err_set(err, src < 0 ? src : MS_ERR_NUMERIC,
                                 "time step fell below %g at t = %g: %s", o->dt_min, h->t,
                                 src < 0 ? serr.msg : "energy rises at every step size");
@@ -277,19 +364,19 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
                 *err = serr;
             break;
         }
-        if (o->adaptive && ++good >= 10 && dt * 2 <= o->dt_max) {
-            dt *= 2;
-            good = 0;
+        if (o->adaptive && ++st->good >= 10 && st->dt * 2 <= o->dt_max) {
+            st->dt *= 2;
+            st->good = 0;
         }
         /* outputs */
-        if (out.series && (o->series_interval <= 0 || h->t >= out.next_row - 1e-12)) {
+        if (out.series && (o->series_interval <= 0 || h->t >= st->next_row - 1e-12)) {
             rc = write_row(h, step_dt, out.series, err);
-            out.next_row += o->series_interval;
+            st->next_row += o->series_interval;
         }
-        if (rc >= 0 && o->outdir && o->frame_interval > 0 && h->t >= out.next_frame - 1e-12) {
-            rc = write_frame(h, o, &out, err);
-            while (out.next_frame <= h->t + 1e-12)
-                out.next_frame += o->frame_interval;
+        if (rc >= 0 && o->outdir && o->frame_interval > 0 && h->t >= st->next_frame - 1e-12) {
+            rc = write_frame(h, o, &out, st, err);
+            while (st->next_frame <= h->t + 1e-12)
+                st->next_frame += o->frame_interval;
         }
         double tw = wall();
         if (!o->quiet && tw - last_print > 2.0) {
@@ -298,23 +385,38 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
                     ms_reduced_volume(h->geom.area, h->geom.volume), ms_helfrich_vmax(h));
             last_print = tw;
         }
-        /* equilibrium */
+        /* equilibrium (ends the loop) */
         if (o->stop_at_equilibrium && after_ramp) {
             double rate = fabs(h->energy - F0) / (step_dt * F0);
-            if (rate < o->energy_rtol && ms_helfrich_vmax(h) < o->vmax_tol) {
-                r->converged = 1;
-                break;
-            }
+            if (rate < o->energy_rtol && ms_helfrich_vmax(h) < o->vmax_tol)
+                st->converged = 1;
+        }
+        /* periodic checkpoints (the schedule advances first, so that the
+         * stored one is the continuation's); at the last step the one at
+         * the end, below, takes its place */
+        if (rc >= 0 && ckpts && o->checkpoint_interval > 0 && h->t >= st->next_ckpt - 1e-12) {
+            while (st->next_ckpt <= h->t + 1e-12)
+                st->next_ckpt += o->checkpoint_interval;
+            if (RELAX_GOES_ON && !RELAX_STOPPED)
+                rc = relax_checkpoint(h, o, &out, st, err);
         }
     }
+    r->interrupted = rc >= 0 && RELAX_STOPPED && RELAX_GOES_ON;
+#undef RELAX_GOES_ON
+#undef RELAX_STOPPED
     if (rc < 0 && o->outdir)
         write_last_good(h, o->outdir);
     if (out.series)
         fflush(out.series);
+    /* the checkpoint at the end comes before the end frame, which is not on
+     * the frame schedule: a continuation overwrites it and so writes the
+     * same frames as the uninterrupted run */
+    if (rc >= 0 && ckpts)
+        rc = relax_checkpoint(h, o, &out, st, err);
     if (rc >= 0 && o->outdir) {
         char p[4200];
-        if (o->frame_interval >= 0 && (out.frames == 0 || o->frame_interval > 0))
-            rc = write_frame(h, o, &out, err);
+        if (o->frame_interval >= 0 && (st->frames == 0 || o->frame_interval > 0))
+            rc = write_frame(h, o, &out, st, err);
         if (rc >= 0 && (rc = path_join(p, sizeof p, o->outdir, "final.vtp", err)) >= 0)
             rc = ms_surface_write_vtp(h, p, err);
         if (rc >= 0 && (rc = path_join(p, sizeof p, o->outdir, "final.off", err)) >= 0)
@@ -331,9 +433,11 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
     r->reduced_volume = ms_reduced_volume(h->geom.area, h->geom.volume);
     r->t = h->t;
     r->steps = h->step;
-    r->rejected = rejected;
-    r->dt = dt;
+    r->rejected = st->rejected;
+    r->dt = st->dt;
+    r->converged = st->converged;
     r->wall_seconds = wall() - t0;
+    ms_relax_state_free(&local);
     return rc;
 }
 

@@ -9,6 +9,7 @@
  *   final.vtp, final.off  the last accepted surface
  *   final.png         a picture of it coloured by the mean curvature
  *   summary.json      final scalars, written by the caller (ms_summary_write)
+ *   checkpoint.h5     with opts.checkpoint (`run`): the state for --restart
  * A run that fails (NaN, inverted triangle, lost constraint, solver) writes
  * last_good.vtp / last_good.off with the last accepted surface and returns
  * the error with its diagnosis.
@@ -16,9 +17,35 @@
 #ifndef MS_SIMULATION_H
 #define MS_SIMULATION_H
 
+#include <signal.h>
 #include <stdio.h>
 
 #include "helfrich.h"
+
+/* The state of the relaxation loop besides the surface (ms_helfrich): the
+ * adaptive step controller and the output schedule.  With the surface it
+ * determines the continuation completely, so a surface checkpoint stores
+ * both (checkpoint.h, docs/checkpoint.md) and a run continued from it
+ * repeats the uninterrupted one bitwise. */
+typedef struct ms_relax_state {
+    double dt;             /* current step of the controller (before t_end cuts it) */
+    int good;              /* accepted steps in a row since dt last changed */
+    long rejected;         /* steps undone and retried with dt/2 so far */
+    int converged;         /* the equilibrium criterion was met: nothing more to do */
+    double next_frame, next_row, next_ckpt; /* times of the next frame, row, checkpoint */
+    int frames, frame_cap; /* surface_NNNNNN.vtp frames written so far */
+    double *frame_t;       /* [frames] their times (to rebuild surface.pvd) */
+    long series_bytes;     /* length of series.csv at the last checkpoint */
+    int restarted;         /* loaded from a checkpoint: ms_relax continues it */
+} ms_relax_state;
+
+/* Free frame_t (the state stays usable as an empty one). */
+void ms_relax_state_free(ms_relax_state *s);
+
+/* Writes a checkpoint of (h, s) (ms_relax_opts.checkpoint); MS_OK or an
+ * error. */
+typedef int (*ms_relax_checkpoint_fn)(const ms_helfrich *h, const ms_relax_state *s,
+                                      void *user, ms_err *err);
 
 typedef struct ms_relax_opts {
     double dt;             /* (initial) time step */
@@ -33,6 +60,19 @@ typedef struct ms_relax_opts {
     double series_interval;/* time between series rows; 0: every step */
     const char *outdir;    /* NULL: write nothing */
     int quiet;             /* no progress lines on stderr */
+    /* checkpoints (all optional; `morphosurf run` sets them, shape and
+     * diagram do not): with checkpoint set and outdir, a checkpoint every
+     * checkpoint_interval (0: none but the one at the end), at the end and
+     * when *stop becomes nonzero; after each the surface's factorisation is
+     * dropped (ms_helfrich_reset_solver), as after loading one */
+    double checkpoint_interval;
+    ms_relax_checkpoint_fn checkpoint;
+    void *checkpoint_user;
+    const volatile sig_atomic_t *stop; /* borrowed: nonzero -> finish the step, stop */
+    ms_relax_state *state; /* borrowed, in/out; NULL: a private fresh state.  With
+                              state->restarted the run continues it: series.csv is cut
+                              back to series_bytes and appended to, surface.pvd rebuilt
+                              from frame_t, no start row or frame */
 } ms_relax_opts;
 
 typedef struct ms_relax_result {
@@ -40,6 +80,7 @@ typedef struct ms_relax_result {
     double area, volume, reduced_volume, t, wall_seconds, dt;
     long steps, rejected;
     int converged;          /* reached the equilibrium criterion */
+    int interrupted;        /* stopped by *opts.stop before t_end/max_steps/equilibrium */
 } ms_relax_result;
 
 /* Default options (documented values in docs/config.md). */
@@ -51,8 +92,9 @@ void ms_relax_opts_default(ms_relax_opts *o);
 int ms_start_shape(ms_mesh *m, int level, double radius, int branch, double perturbation,
                    ms_err *err);
 
-/* Run the flow in h until t_end, max_steps or equilibrium.  On a numerical
- * failure the last good state is kept in h (and written, if outdir). */
+/* Run the flow in h until t_end, max_steps, equilibrium or *o->stop.  On a
+ * numerical failure the last good state is kept in h (and written, if
+ * outdir). */
 int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err *err);
 
 /* Continuation step: ramp the volume target from the current volume to the

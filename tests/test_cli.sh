@@ -115,7 +115,8 @@ expect 2 "already holds the results" -- "$M" diagram --out "$T/cells" --quiet
 expect 0 "neighbours: 5:12" -- "$M" run --restart "$T/cells" --set time.t_end=0.11 --quiet
 expect 2 "\[time\] dt cannot change on restart" -- "$M" run --restart "$T/cells" --set time.dt=0.001
 # a restart's checkpoint is its input: missing is bad input (exit 2), like a missing configuration
-expect 2 "good/checkpoint.h5 does not exist" -- "$M" run --restart "$T/good"
+mkdir -p "$T/nockpt"
+expect 2 "nockpt/checkpoint.h5 does not exist" -- "$M" run --restart "$T/nockpt"
 expect 2 "--restart .*/nodir: no such directory" -- "$M" run --restart "$T/nodir"
 expect 2 "--restart .*/afile0: not a directory" -- bash -c "touch '$T/afile0' && '$M' run --restart '$T/afile0'"
 printf 'not hdf5\n' >"$T/good/checkpoint.h5"
