@@ -408,6 +408,7 @@ typedef struct frame_res {
     double t;
     int shape_ok;
     double mean_H, grad_H, H5, H6, area, volume, energy;
+    double centre[3]; /* area-weighted centroid of the surface */
     double gyr[3];    /* eigenvalues of the surface's gyration tensor, ascending */
     double axis[3];   /* unit eigenvector of the largest: the long axis */
     double *ql, *qt;  /* [lmax+1] */
@@ -568,8 +569,8 @@ static int surface_frames(run_ctx *x, const ms_pvd *pvd, frame_res *fr, int *nsk
         const double *kap = (fk && !fk->is_int && fk->ncomp == 1) ? fk->data : NULL;
         f->area = g.area;
         f->volume = g.volume;
-        double centre[3], evec[9];
-        ms_geom_gyration(&g, &v.mesh, centre, f->gyr, evec);
+        double evec[9];
+        ms_geom_gyration(&g, &v.mesh, f->centre, f->gyr, evec);
         for (int r = 0; r < 3; ++r)
             f->axis[r] = evec[3 * r + 2];
         f->energy = ms_geom_bending_energy(&g, kap) / (8 * M_PI);
@@ -587,7 +588,9 @@ static int surface_frames(run_ctx *x, const ms_pvd *pvd, frame_res *fr, int *nsk
             ms_anl_class_mean(&v.mesh, H, fn->idata, 6, &f->H6, NULL, NULL);
         }
         ms_sh sh;
-        rc = ms_sh_analyse(&v.mesh, NULL, lmax, &sh, &err);
+        /* about the centroid: the descriptors do not change when the
+         * vesicle as a whole drifts (the surface flow does not pin it) */
+        rc = ms_sh_analyse(&v.mesh, f->centre, lmax, &sh, &err);
         if (rc < 0) {
             fprintf(stderr, "morphosurf: warning: %s (t = %g): %s; frame left out of the shape "
                             "descriptors\n", p, f->t, err.msg);
@@ -1146,13 +1149,16 @@ static int analyze_run(const anl_opts *o, const char *dir, const char *outdir, r
      * axis has turned since the first frame (0..90 degrees, the axis has no
      * sign) */
     if ((rc = of_open(&c, x.out, "gyration.csv",
-                      "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg")))
+                      "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg,centre_x,centre_y,"
+                      "centre_z")))
         goto done;
     for (int n = 0; n < nt; ++n) {
         const double *a0 = fr[0].axis, *a = fr[n].axis;
         double cosang = fabs(a0[0] * a[0] + a0[1] * a[1] + a0[2] * a[2]);
-        fprintf(c.fp, "%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n", fr[n].t, fr[n].gyr[0],
-                fr[n].gyr[1], fr[n].gyr[2], a[0], a[1], a[2], acos(fmin(1.0, cosang)) * 180 / M_PI);
+        fprintf(c.fp, "%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n",
+                fr[n].t, fr[n].gyr[0], fr[n].gyr[1], fr[n].gyr[2], a[0], a[1], a[2],
+                acos(fmin(1.0, cosang)) * 180 / M_PI, fr[n].centre[0], fr[n].centre[1],
+                fr[n].centre[2]);
     }
     if ((rc = of_close(&c)))
         goto done;

@@ -70,7 +70,7 @@ check "q~_l of the sphere < 1e-4 for l > 0" 'NR > 1 && $2 > 0 && !($4 < 1e-4) { 
 # the level-3 icosphere: <H> = -2 to 1e-4 (the mesh error is 1.5e-5)
 check "<H> of the sphere = -2" 'NR > 1 && !($2 > -2.0001 && $2 < -1.9999) { b = 1 } END { exit b || NR != 4 }' \
   "$A/curvature.csv"
-header "$A/gyration.csv" "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg"
+header "$A/gyration.csv" "time,g1,g2,g3,axis_x,axis_y,axis_z,axis_turn_deg,centre_x,centre_y,centre_z"
 # the sphere: three equal principal moments (the icosphere to 1e-3)
 check "gyration of the sphere isotropic" 'NR > 1 && !($2 > 0 && ($4 - $2) / $4 < 1e-3) { b = 1 } END { exit b || NR != 4 }' \
   "$A/gyration.csv"
