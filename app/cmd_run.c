@@ -16,7 +16,7 @@
  * the current step, write a checkpoint and the end outputs, and exit with
  * EXIT_INTERRUPTED; the handler only sets a flag.
  *
- * --verbose (runs with cells): one diagnostic line per step on stderr
+ * --verbose: one diagnostic line per step on stderr (surface-only runs: ms_relax's own)
  * instead of the progress line, from the model's counters and timers
  * (ms_model.on_step): the step's differences of the cumulative counts
  * (convex-splitting fallbacks, solves, factorisations of the cells) and
@@ -56,7 +56,7 @@ static void usage(FILE *fp)
                 "                 (its configuration; only time.t_end, time.max_steps and\n"
                 "                 output.checkpoint_interval may be changed with --set)\n"
                 "  --quiet        no progress lines\n"
-                "  --verbose      runs with cells: one line per step on stderr instead of the\n"
+                "  --verbose      one line per step on stderr instead of the\n"
                 "                 progress line: step, t, dt, F/8pi, V_r, lambda_A, lambda_V,\n"
                 "                 convex (cell steps redone with the convex splitting), solves\n"
                 "                 and factorisations of the cells in the step, and wall seconds\n"
@@ -64,7 +64,9 @@ static void usage(FILE *fp)
                 "                 neighbours, support, and the thread-seconds of assembly,\n"
                 "                 factorisation and GMRES inside solve; a moving surface:\n"
                 "                 assemble, factor, solve, constraints, geometry, and its GMRES\n"
-                "                 iterations)\n"
+                "                 iterations); surface-only runs: step, t, dt, F/8pi, V_r,\n"
+                "                 lambda_A, lambda_V, vmax, GMRES iterations, factorisations\n"
+                "                 so far, wall seconds\n"
                 "  SIGINT/SIGTERM: the step is finished, a checkpoint and the end outputs are\n"
                 "  written, exit code 5 (docs/checkpoint.md).\n");
 }
@@ -424,7 +426,7 @@ static int surface_checkpoint(const ms_helfrich *h, const ms_relax_state *st, vo
  * restart's checkpoint (c is then the checkpoint's configuration with the
  * allowed changes).  With an evolving surface it writes checkpoints like a
  * run with cells (docs/checkpoint.md) and stops on SIGINT/SIGTERM. */
-static int run_surface(const ms_config *c, const char *restart, int quiet)
+static int run_surface(const ms_config *c, const char *restart, int quiet, int verbose)
 {
     ms_err err = {0};
     ms_mesh m;
@@ -490,6 +492,9 @@ static int run_surface(const ms_config *c, const char *restart, int quiet)
     ro.adaptive = c->time.adaptive;
     ro.dt_max = c->time.dt_max > c->time.dt ? c->time.dt_max : c->time.dt;
     ro.frame_interval = c->output.frame_interval;
+    ro.frame_times = c->output.frame_times.v;
+    ro.n_frame_times = (int)c->output.frame_times.n;
+    ro.verbose = verbose;
     ro.series_interval = c->output.series_interval;
     ro.outdir = c->output.dir;
     ro.quiet = quiet;
@@ -609,15 +614,8 @@ int cmd_run(int argc, char **argv)
             cli_error("%s", err.msg);
             return EXIT_USAGE;
         }
-        if (c.cells.n == 0) {
-            if (verbose) {
-                cli_error("run: --verbose reports the steps of runs with cells; %s is a "
-                          "surface-only run",
-                          restart);
-                return EXIT_USAGE;
-            }
-            return run_surface(&c, restart, quiet);
-        }
+        if (c.cells.n == 0)
+            return run_surface(&c, restart, quiet, verbose);
         return run_cells(&c, restart, quiet, verbose);
     }
     if (!path) {
@@ -655,17 +653,6 @@ int cmd_run(int argc, char **argv)
                   c.surface.reduced_volume);
         return EXIT_USAGE;
     }
-    /* a surface-only run (ms_relax) has neither of these */
-    if (c.cells.n == 0 && verbose) {
-        cli_error("run: --verbose reports the steps of runs with cells ([cells] n >= 2); a "
-                  "surface-only run prints a progress line every 2 s");
-        return EXIT_USAGE;
-    }
-    if (c.cells.n == 0 && c.output.frame_times.n > 0) {
-        cli_error("[output] frame_times is for runs with cells ([cells] n >= 2); a "
-                  "surface-only run writes its frames every frame_interval");
-        return EXIT_USAGE;
-    }
     if ((rc = cli_check_outdir(c.output.dir, force)) != 0)
         return rc;
     {
@@ -678,5 +665,5 @@ int cmd_run(int argc, char **argv)
     }
     if (c.cells.n > 0)
         return run_cells(&c, NULL, quiet, verbose);
-    return run_surface(&c, NULL, quiet);
+    return run_surface(&c, NULL, quiet, verbose);
 }

@@ -203,9 +203,9 @@ static const ms_config_entry entries[] = {
     {.section = "output", .key = "frame_times", .type = MS_CFG_DOUBLE_LIST,
      FIELD(output, frame_times), .def = "", GE(0), .flags = MS_CFG_EMPTY_OK | MS_CFG_INCREASING,
      .unit = "time",
-     .doc = "runs with cells: extra frames at these times (e.g. 0.5, 1, 2.5), each written at the "
-            "first step whose time reaches it, in addition to the frame_interval ones (0 there: "
-            "only these, the start and the end); see docs/output.md"},
+     .doc = "extra frames at these times (e.g. 0.5, 1, 2.5), each written at the first step "
+            "whose time reaches it, in addition to the frame_interval ones (0 there: only these "
+            "and the end, and for runs with cells the start); see docs/output.md"},
     {.section = "output", .key = "series_interval", .type = MS_CFG_DOUBLE,
      FIELD(output, series_interval), .def = "0.0", GE(0), .unit = "time",
      .doc = "time between rows of series.csv; 0 = every step"},

@@ -316,6 +316,7 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
 #define RELAX_GOES_ON (h->t < o->t_end * (1 - 1e-12) && h->step < o->max_steps && !st->converged)
 #define RELAX_STOPPED (o->stop && *o->stop)
     while (rc >= 0 && RELAX_GOES_ON && !RELAX_STOPPED) {
+        double tstep = wall();
         double step_dt = fmin(st->dt, o->t_end - h->t);
         double F0 = h->energy, t_before = h->t, lA = h->lambda_A, lV = h->lambda_V;
         long step_before = h->step;
@@ -373,13 +374,25 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
             rc = write_row(h, step_dt, out.series, err);
             st->next_row += o->series_interval;
         }
-        if (rc >= 0 && o->outdir && o->frame_interval > 0 && h->t >= st->next_frame - 1e-12) {
+        int chosen = 0; /* a chosen frame time in (t - step_dt, t] */
+        for (int k = 0; k < o->n_frame_times; ++k)
+            chosen |= o->frame_times[k] > h->t - step_dt + 1e-12 &&
+                      o->frame_times[k] <= h->t + 1e-12;
+        const int interval_due = o->frame_interval > 0 && h->t >= st->next_frame - 1e-12;
+        if (rc >= 0 && o->outdir && o->frame_interval >= 0 && (interval_due || chosen)) {
             rc = write_frame(h, o, &out, st, err);
-            while (st->next_frame <= h->t + 1e-12)
+            while (o->frame_interval > 0 && st->next_frame <= h->t + 1e-12)
                 st->next_frame += o->frame_interval;
         }
         double tw = wall();
-        if (!o->quiet && tw - last_print > 2.0) {
+        if (o->verbose) {
+            fprintf(stderr,
+                    "step=%ld t=%.10g dt=%.6g F/8pi=%.10g V_r=%.8f lambda_A=%.6g lambda_V=%.6g "
+                    "vmax=%.3e gmres=%d factorisations=%ld wall=%.4f\n",
+                    h->step, h->t, step_dt, h->energy / (8 * M_PI),
+                    ms_reduced_volume(h->geom.area, h->geom.volume), h->lambda_A, h->lambda_V,
+                    ms_helfrich_vmax(h), h->gmres_iters, h->n_factor, tw - tstep);
+        } else if (!o->quiet && tw - last_print > 2.0) {
             fprintf(stderr, "  step %ld  t = %.4g  dt = %.3g  F/8pi = %.8f  V_r = %.6f  vmax = %.2e\n",
                     h->step, h->t, step_dt, h->energy / (8 * M_PI),
                     ms_reduced_volume(h->geom.area, h->geom.volume), ms_helfrich_vmax(h));
@@ -415,7 +428,8 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
         rc = relax_checkpoint(h, o, &out, st, err);
     if (rc >= 0 && o->outdir) {
         char p[4200];
-        if (o->frame_interval >= 0 && (st->frames == 0 || o->frame_interval > 0))
+        if (o->frame_interval >= 0 &&
+            (st->frames == 0 || o->frame_interval > 0 || st->frame_t[st->frames - 1] < h->t))
             rc = write_frame(h, o, &out, st, err);
         if (rc >= 0 && (rc = path_join(p, sizeof p, o->outdir, "final.vtp", err)) >= 0)
             rc = ms_surface_write_vtp(h, p, err);

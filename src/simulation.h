@@ -57,6 +57,11 @@ typedef struct ms_relax_opts {
     int adaptive;          /* 1: double dt after 10 clean steps, halve on failure */
     double dt_max, dt_min; /* adaptive bounds */
     double frame_interval; /* time between frames; 0: final only; < 0: none */
+    const double *frame_times; /* borrowed, increasing: extra frames, each at the first
+                                  step whose time reaches it (frame_interval >= 0) */
+    int n_frame_times;
+    int verbose;           /* one diagnostic line per step on stderr (instead of the
+                              progress line every 2 s) */
     double series_interval;/* time between series rows; 0: every step */
     const char *outdir;    /* NULL: write nothing */
     int quiet;             /* no progress lines on stderr */

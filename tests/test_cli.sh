@@ -125,8 +125,8 @@ rm -f "$T/good/checkpoint.h5"
 expect 0 "output: " -- "$M" run - --set surface.level=2 --set surface.reduced_volume=0.95 \
   --set surface.ramp_time=0.2 --set time.t_end=0.1 --set time.dt=0.01 --out "$T/good" --quiet --force
 
-# --verbose: one line per step with the diagnostics, for runs with cells only
-expect 0 "--verbose +runs with cells: one line per step" -- "$M" run --help
+# --verbose: one line per step with the diagnostics
+expect 0 "--verbose +one line per step" -- "$M" run --help
 expect 0 "^step=2 t=0.01 dt=0.005 F/8pi=[0-9.]+ V_r=[0-9.]+ lambda_A=.* convex=[0-9]+ solves=[0-9]+ .*wall=[0-9.]+ cells\[solve=" -- \
   "$M" run - --set cells.n=4 --set cells.eps=0.08 --set surface.level=2 --set surface.evolve=false \
   --set time.dt=0.005 --set time.t_end=0.015 --set "output.frame_times=0.004, 0.01" --out "$T/verbose" --verbose
@@ -138,8 +138,14 @@ expect 0 "surface\[assemble=.* gmres=[0-9]+\]" -- \
   "$M" run - --set cells.n=4 --set cells.eps=0.08 --set surface.level=2 \
   --set time.dt=0.005 --set time.t_end=0.01 --out "$T/verbose2" --verbose
 expect 2 "--quiet and --verbose exclude each other" -- "$M" run - --quiet --verbose
-expect 2 "--verbose reports the steps of runs with cells" -- "$M" run - --verbose --out "$T/o6"
-expect 2 "frame_times is for runs with cells" -- "$M" run - --set output.frame_times=1 --out "$T/o7"
+# surface-only runs: --verbose lines and frames at chosen times too
+expect 0 "^step=3 t=0.03 dt=0.01 F/8pi=[0-9.]+ V_r=[0-9.]+ lambda_A=.* vmax=.* gmres=[0-9]+ factorisations=[0-9]+ wall=" -- \
+  "$M" run - --set surface.level=2 --set surface.reduced_volume=0.95 --set surface.ramp_time=0.2 \
+  --set time.t_end=0.05 --set time.dt=0.01 --set output.frame_interval=0 \
+  --set "output.frame_times=0.015, 0.03" --out "$T/o6" --verbose
+got=$(sed -n 's/.*timestep="\([^"]*\)".*/\1/p' "$T/o6/surface.pvd" | tr '\n' ' ')
+if [ "$got" = "0.02 0.03 0.05 " ]; then pass=$((pass + 1)); else
+  fail=$((fail + 1)); echo "FAIL surface frame_times: surface.pvd times '$got', expected '0.02 0.03 0.05 '"; fi
 expect 2 "frame_times = 2, 1: value 2 \(1\) is not larger" -- "$M" run - --set "output.frame_times=2, 1"
 
 # file system: output below a regular file

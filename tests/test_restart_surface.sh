@@ -14,7 +14,7 @@
 #  3. kill -9 at random times (MS_KILL_TRIALS, default 5): every restart from
 #     the surviving checkpoint ends in the uninterrupted final state, bitwise;
 #  4. refusals (exit 2, one clear line): truncated, garbage and wrong-kind
-#     checkpoints, a forbidden --set, --verbose.
+#     checkpoints, a forbidden --set; --verbose on a restart.
 #   usage: test_restart_surface.sh MORPHOSURF SOURCE_DIR
 set -u
 M="$1"
@@ -205,7 +205,10 @@ else
   echo "skip: no python3 (wrong-kind checkpoints)"
 fi
 expect 2 "\[surface\] kappa cannot change on restart" -- "$M" run --restart "$T/aa" --set surface.kappa=2
-expect 2 "verbose.*surface-only" -- "$M" run --restart "$T/aa" --verbose
+# --verbose on a surface restart: a finished run continued to a later time, one line per step
+cp -r "$T/fa" "$T/faverbose"
+expect 0 "^step=[0-9]+ t=[0-9.]+ dt=.* vmax=" -- "$M" run --restart "$T/faverbose" \
+  --set time.t_end=1.1 --verbose
 # a fixed surface without cells does not move: no checkpoint, nothing to continue
 "$M" run "$SRC/examples/prolate.ini" --set surface.level=2 --set surface.evolve=false \
   --out "$T/still" --quiet >/dev/null 2>&1
