@@ -81,7 +81,8 @@ bench: build
 # Deep fuzz campaign with libFuzzer + ASan/UBSan (docs/robustness.md "Fuzzing").
 # Needs clang and libclang-rt-14-dev (not in DEB_PACKAGES: CI runs only the
 # quick fuzz_quick_* tests).  One harness after the other, one process each
-# (fuzz_args with -close_fd_mask=3: the CLI prints its messages):
+# (fuzz_args with -close_fd_mask=3: the CLI prints its messages; fuzz_checkpoint
+# with -timeout=60, a hang of the HDF5 reader is a finding):
 #   make fuzz                        every harness for FUZZ_SECONDS (60) seconds
 #   make fuzz FUZZ_RUNS=1000000      a fixed number of executions instead
 #   make fuzz FUZZ_TARGETS="off ply" some harnesses only
@@ -89,7 +90,7 @@ bench: build
 FUZZ_BUILD   ?= $(BUILD)-fuzz-clang
 FUZZ_SECONDS ?= 60
 FUZZ_RUNS    ?=
-FUZZ_TARGETS ?= off ply config args
+FUZZ_TARGETS ?= off ply config args vtp pvd checkpoint
 FUZZ_LIMIT    = $(if $(FUZZ_RUNS),-runs=$(FUZZ_RUNS),-max_total_time=$(FUZZ_SECONDS))
 
 fuzz:
@@ -101,6 +102,7 @@ fuzz:
 	  mkdir -p $(FUZZ_BUILD)/corpus/$$t $(FUZZ_BUILD)/crashes/$$t; \
 	  echo "== fuzz_$$t $(FUZZ_LIMIT)"; \
 	  quiet=; if [ $$t = args ]; then quiet=-close_fd_mask=3; fi; \
+	  if [ $$t = checkpoint ]; then quiet=-timeout=60; fi; \
 	  $(FUZZ_BUILD)/fuzz/fuzz_$$t $(FUZZ_LIMIT) $$quiet -print_final_stats=1 \
 	    -dict=fuzz/dict/$$t.dict -artifact_prefix=$(FUZZ_BUILD)/crashes/$$t/ \
 	    $(FUZZ_BUILD)/corpus/$$t fuzz/corpus/$$t >$(FUZZ_BUILD)/fuzz_$$t.log 2>&1; rc=$$?; \

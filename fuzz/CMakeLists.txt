@@ -10,7 +10,7 @@
 option(MS_FUZZ_LIBFUZZER "Also build the libFuzzer binaries fuzz_<name> (needs clang)" OFF)
 set(MS_FUZZ_QUICK_ITERS 10000 CACHE STRING "Mutants per harness in the fuzz_quick_* tests")
 
-set(MS_FUZZ_NAMES off ply config args)
+set(MS_FUZZ_NAMES off ply config args vtp pvd checkpoint)
 set(MS_FUZZ_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 # fuzz_args compiles the CLI parsers unchanged and stops them before any
 # simulation by wrapping these calls (see fuzz_args.c).
@@ -28,6 +28,15 @@ if(MS_FUZZ_LIBFUZZER)
     message(WARNING "MS_FUZZ_LIBFUZZER without MS_SANITIZE: memory errors may go unnoticed")
   endif()
   target_compile_options(morphosurf_lib PRIVATE -fsanitize=fuzzer-no-link)
+  # The numerical kernels behind the readers' results (supports, matrices,
+  # geometry, model set-up; fuzz_checkpoint rebuilds the cells on every
+  # load): edge coverage only, no comparison tracing, which took half the
+  # time of fuzz_checkpoint and guides none of the parsers.
+  set(MS_FUZZ_NOCMP cells.c cellinit.c fem.c finemesh.c geometry.c helfrich.c mesh.c model.c
+      sparse.c thomson.c watchdog.c)
+  list(TRANSFORM MS_FUZZ_NOCMP PREPEND ${CMAKE_SOURCE_DIR}/src/)
+  set_source_files_properties(${MS_FUZZ_NOCMP} DIRECTORY ${CMAKE_SOURCE_DIR}
+                              PROPERTIES COMPILE_OPTIONS -fno-sanitize-coverage=trace-cmp)
 endif()
 
 add_library(ms_fuzz_common STATIC ${MS_FUZZ_DIR}/fuzz_common.c)
@@ -51,12 +60,21 @@ function(ms_fuzz_executable target name)
   if(name STREQUAL "args")
     target_link_options(${target} PRIVATE ${MS_FUZZ_ARGS_WRAP})
   endif()
+  if(name STREQUAL "checkpoint")
+    # mutates checkpoints through the HDF5 API (include dirs: morphosurf_lib)
+    target_compile_definitions(${target} PRIVATE ${HDF5_C_DEFINITIONS})
+  endif()
 endfunction()
 
 foreach(name ${MS_FUZZ_NAMES})
   ms_fuzz_executable(fuzz_driver_${name} ${name} ${MS_FUZZ_DIR}/driver.c)
+  set(iters ${MS_FUZZ_QUICK_ITERS})
+  if(name STREQUAL "checkpoint")
+    # each input loads a checkpoint (cells rebuilt: ~6 ms): a twentieth
+    math(EXPR iters "${MS_FUZZ_QUICK_ITERS} / 20 + 1")
+  endif()
   add_test(NAME fuzz_quick_${name}
-           COMMAND fuzz_driver_${name} -q -n ${MS_FUZZ_QUICK_ITERS} -s 1
+           COMMAND fuzz_driver_${name} -q -n ${iters} -s 1
                    -d ${MS_FUZZ_DIR}/dict/${name}.dict -o fuzz-crash-${name}
                    ${MS_FUZZ_DIR}/corpus/${name}
            WORKING_DIRECTORY ${CMAKE_BINARY_DIR})

@@ -651,9 +651,17 @@ static int r_string(const rctx *r, hid_t loc, const char *grp, const char *name,
     hid_t t = dataset ? H5Dget_type(o) : H5Aget_type(o);
     int rc = MS_OK;
     size_t sz = t >= 0 ? H5Tget_size(t) : 0;
+    /* one element only: the buffer below holds one string (a hostile file
+     * with a string array would overflow it; found by fuzz_checkpoint) */
+    hid_t sp = dataset ? H5Dget_space(o) : H5Aget_space(o);
+    hssize_t npts = sp >= 0 ? H5Sget_simple_extent_npoints(sp) : -1;
+    if (sp >= 0)
+        H5Sclose(sp);
     if (t < 0 || H5Tget_class(t) != H5T_STRING || H5Tis_variable_str(t) != 0 || sz == 0 ||
         sz > ((size_t)1 << 24)) {
         rc = r_fail(r, grp, name, "not a fixed-length string");
+    } else if (npts != 1) {
+        rc = r_fail(r, grp, name, "not a single string (an array or an empty dataspace)");
     } else {
         char *s = calloc(sz + 1, 1);
         if (!s)

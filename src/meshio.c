@@ -1524,9 +1524,10 @@ void ms_pvd_free(ms_pvd *p)
  * CDATA are refused.  The element structure is checked against the VTK
  * layout (VTKFile > PolyData > Piece > PointData | CellData | Points |
  * Polys | Verts | Lines | Strips > DataArray); other elements (FieldData,
- * ...) are skipped whole.  A DataArray's character data is base64 in
- * groups of four characters (whitespace between characters allowed, '='
- * padding at the end of any group, so concatenated streams decode too);
+ * ...) are skipped whole, also between <PolyData> and <Piece>.  A
+ * DataArray's character data is base64 in groups of four characters
+ * (whitespace between characters allowed, '=' padding at the end of any
+ * group, so concatenated streams decode too);
  * anything else is "truncated or corrupt base64".  Its decoded bytes are a
  * UInt64 (or UInt32 with header_type="UInt32") byte count N followed by
  * exactly N data bytes, and N must be ntuple * ncomp * element size of the
@@ -2240,6 +2241,30 @@ static int xr_expect_start(xreader *r, xtag *t, const char *name)
     return MS_OK;
 }
 
+/* As xr_expect_start, but elements before it (FieldData, ...) are skipped
+ * whole, as VTK allows between <PolyData> and <Piece>. */
+static int xr_expect_start_skip(xreader *r, xtag *t, const char *name)
+{
+    char qb[QBUF];
+    for (;;) {
+        MS_TRY(xr_next(r, t));
+        if (!text_blank(t->text, t->tlen))
+            return xr_err(r, t->at, "unexpected text before <%s>", name);
+        if (t->kind == XT_EOF)
+            return xr_err(r, t->at, "missing <%s> (file truncated?)", name);
+        if (t->kind == XT_START && tag_is(t, name))
+            return MS_OK;
+        if (t->kind == XT_START) {
+            MS_TRY(xr_skip(r, t));
+            continue;
+        }
+        if (t->kind == XT_EMPTY && !tag_is(t, name))
+            continue;
+        return xr_err(r, t->at, "expected <%s>, found <%s%s>", name,
+                      t->kind == XT_END ? "/" : "", quote_n(t->name, t->nlen, qb));
+    }
+}
+
 static int xr_expect_end(xreader *r, const char *name)
 {
     char qb[QBUF];
@@ -2383,7 +2408,7 @@ int ms_vtp_read(const char *path, ms_vtp *out, ms_err *err)
     xtag t;
     if ((rc = xr_vtkfile(&r, "PolyData", &hsize)) < 0 ||
         (rc = xr_expect_start(&r, &t, "PolyData")) < 0 ||
-        (rc = xr_expect_start(&r, &t, "Piece")) < 0)
+        (rc = xr_expect_start_skip(&r, &t, "Piece")) < 0)
         goto done;
     piece_at = t.at;
     if ((rc = attr_long(&r, &t, "NumberOfPoints", 0, MS_MESHIO_MAX_COUNT, -1, &nv)) < 0 ||
