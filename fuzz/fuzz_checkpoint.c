@@ -55,9 +55,10 @@
  * (counts at exit), MS_FUZZ_CKPT_RAW=0 (no plain-byte mode; =only: every
  * input in the plain-byte mode, byte 0 then only carries bits 4 to 7),
  * MS_FUZZ_CKPT_KNOWN=0 (not the inputs of the bug marked FIXED BUG below,
- * string arrays where one string is expected).  The checkpoints are written as files of the
- * scratch directory (fuzz_dir_path), not memfds: libhdf5 resolves the path
- * of a file it opens, and /proc/self/fd/N of a memfd has none.
+ * string arrays where one string is expected).  The checkpoints are
+ * written as files of the scratch directory (fuzz_dir_path), not memfds:
+ * libhdf5 resolves the path of a file it opens, and /proc/self/fd/N of a
+ * memfd has none.
  */
 #include <hdf5.h>
 #include <math.h>
@@ -70,6 +71,11 @@
 #include "fuzz.h"
 #include "model.h"
 #include "watchdog.h"
+
+/* In the plain-byte mode libhdf5 asks for sizes read from the corrupt file
+ * (up to 2^63 bytes) and copes with NULL, as it does without ASan. */
+const char *__asan_default_options(void);
+const char *__asan_default_options(void) { return "allocator_may_return_null=1"; }
 
 /* ---- the base checkpoint ----------------------------------------------- */
 

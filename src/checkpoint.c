@@ -20,6 +20,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <hdf5.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -634,6 +635,8 @@ static int r_ai(const rctx *r, hid_t loc, const char *grp, const char *name, int
 {
     long x = 0;
     MS_TRY(r_al(r, loc, grp, name, &x));
+    if (x < INT_MIN || x > INT_MAX) /* 2^32 + 2 must not load as 2 (found by fuzz_checkpoint) */
+        return r_fail(r, grp, name, "does not fit an int");
     *v = (int)x;
     return MS_OK;
 }
