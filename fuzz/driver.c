@@ -273,7 +273,8 @@ static void save_crash(void)
     put("\n");
     int fd = open(cur.crashfile, O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) {
-        (void)!write(fd, cur.data, cur.size);
+        if (cur.data)
+            (void)!write(fd, cur.data, cur.size);
         close(fd);
     }
 }
@@ -490,6 +491,12 @@ int main(int argc, char **argv)
     snprintf(msg, sizeof msg, "fuzz driver: %zu corpus inputs + %ld mutants (seed %llu), "
              "no failure, %.2f s\n", corpus.n, iters, (unsigned long long)seed, sec);
     put(msg);
+    /* a failure after this (LeakSanitizer's check at exit) belongs to no
+     * single input: report it without the freed input and name */
+    cur.data = NULL;
+    cur.size = 0;
+    cur.iter = -1;
+    cur.what = "(none: leak check at exit; replay the inputs one by one with -n 0)";
     free(buf);
     free_blobs(&corpus);
     free_blobs(&dict);
