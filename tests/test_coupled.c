@@ -24,18 +24,25 @@ static void test_kappa_values(void)
     CHECK_NEAR(ms_kappa_of_neighbours(8, 0.022, 0.008), 0.00879, 1e-5);
 }
 
+/* the tests' coupled configuration: level 3, kappa from the neighbours,
+ * 5 % perturbation, 12 cells at eps = 0.03 */
+static void coupled_config(ms_config *c, double vr, double ramp)
+{
+    ms_config_defaults(c);
+    c->surface.level = 3;
+    c->surface.evolve = true;
+    c->surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
+    c->surface.perturbation = 0.05;
+    c->surface.reduced_volume = vr;
+    c->surface.ramp_time = ramp;
+    c->cells.n = 12;
+    c->cells.eps = 0.03;
+}
+
 static int coupled(ms_model *m, double vr, double ramp)
 {
     ms_config c;
-    ms_config_defaults(&c);
-    c.surface.level = 3;
-    c.surface.evolve = true;
-    c.surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
-    c.surface.perturbation = 0.05;
-    c.surface.reduced_volume = vr;
-    c.surface.ramp_time = ramp;
-    c.cells.n = 12;
-    c.cells.eps = 0.03;
+    coupled_config(&c, vr, ramp);
     ms_err e;
     int rc = ms_model_init(m, &c, &e);
     if (rc < 0)
@@ -51,13 +58,8 @@ static int coupled(ms_model *m, double vr, double ramp)
 static void test_split_near_sphere(void)
 {
     ms_config c;
-    ms_config_defaults(&c);
-    c.surface.level = 3;
-    c.surface.evolve = true;
-    c.surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
+    coupled_config(&c, 0.99, 5);
     c.surface.perturbation = 0.02;
-    c.surface.reduced_volume = 0.99;
-    c.surface.ramp_time = 5;
     c.cells.n = 32;
     c.cells.eps = 0.02;
     ms_model m;
@@ -93,16 +95,8 @@ static void test_split_near_sphere(void)
 static void test_hold_time(void)
 {
     ms_config c;
-    ms_config_defaults(&c);
-    c.surface.level = 3;
-    c.surface.evolve = true;
-    c.surface.kappa_mode = MS_KAPPA_NEIGHBOURS;
-    c.surface.perturbation = 0.05;
-    c.surface.reduced_volume = 0.95;
-    c.surface.ramp_time = 1;
+    coupled_config(&c, 0.95, 1);
     c.surface.hold_time = 0.01;
-    c.cells.n = 12;
-    c.cells.eps = 0.03;
     ms_model m;
     ms_err e;
     CHECK_INT_EQ(ms_model_init(&m, &c, &e), MS_OK);
