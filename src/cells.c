@@ -48,7 +48,9 @@
  * on a curved surface (e_i a fixed vector, its tangential part not
  * divergence-free) makes a moving cell gain or lose area — measured 1-2 %
  * within t = 1.5 for N = 12 at v0 = 0.16 — contradicting the model's
- * cells of constant area.
+ * cells of constant area.  The paper's form is the option
+ * MS_PROPULSION_ADVECTIVE, (v0 e_i . grad phi, psi); its area change is
+ * removed by the mass correction after each solve (below).
  *
  * Space: P1 on the fine mesh restricted to the cell's support (vertices
  * within `margin` hops of {phi > -1 + 1e-3}); phi = -1 outside.  Mass
@@ -124,6 +126,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->seed = 1;
     p->mu_form = MS_MU_MULTIPLIED;
     p->extrapolate = 0;
+    p->propulsion = MS_PROPULSION_CONSERVATIVE;
 }
 
 static void cell_free(ms_cell *cl)
@@ -646,34 +649,46 @@ static void accumulate(ms_cells *c)
 
 /* assemble, factor and solve one cell; returns status */
 /* Transport weights of triangle tt: wg[a] = -|T|/3 (V . grad psi_a) with V
- * the tangential part of the relative material velocity -u plus the
- * self-propulsion v0 e; the transport of u = phi + 1 contributes
- * sum_b wg[a] u_b to row a.  Returns 0 (and zeros) when nothing moves. */
-static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3])
+ * the tangential part of the relative material velocity -u plus (in the
+ * conservative form) the self-propulsion v0 e; the transport of u = phi + 1
+ * contributes sum_b wg[a] u_b to row a.  In the advective form the
+ * self-propulsion instead contributes (v0 e . grad u, psi_a) = sum_b wc[b]
+ * u_b to every row a of the triangle, wc[b] = |T|/3 (v0 e . grad psi_b)
+ * (e tangential, projected onto the triangle).  Returns 0 (and zeros) when
+ * nothing moves. */
+static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3],
+                         double wc[3])
 {
     const ms_finemesh *fm = c->fm;
     wg[0] = wg[1] = wg[2] = 0;
+    wc[0] = wc[1] = wc[2] = 0;
     if (!c->mesh_velocity && c->p.v0 == 0)
         return 0;
+    const int advective = c->p.propulsion == MS_PROPULSION_ADVECTIVE;
     const double *nT = fm->geom.face_normal + 3 * tt;
-    double V[3] = {0, 0, 0};
+    double V[3] = {0, 0, 0}, E[3] = {0, 0, 0};
     if (c->mesh_velocity) {
         const int *q = fm->mesh.f + 3 * tt;
         for (int a = 0; a < 3; ++a)
             for (int d = 0; d < 3; ++d)
                 V[d] -= c->mesh_velocity[3 * q[a] + d] / 3;
     }
-    for (int d = 0; d < 3; ++d)
-        V[d] += c->p.v0 * cl->e[d];
+    for (int d = 0; d < 3; ++d) {
+        if (advective)
+            E[d] = c->p.v0 * cl->e[d];
+        else
+            V[d] += c->p.v0 * cl->e[d];
+    }
     double vn = V[0] * nT[0] + V[1] * nT[1] + V[2] * nT[2];
     for (int d = 0; d < 3; ++d)
-        V[d] -= vn * nT[d];
+        V[d] -= vn * nT[d]; /* (E's normal part drops out against the in-plane gradients) */
     double area = fm->geom.face_area[tt];
     for (int a = 0; a < 3; ++a) {
         double e3[3] = {0, 0, 0}, ga[3];
         e3[a] = 1;
         tri_grad(fm, tt, e3, ga);
         wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
+        wc[a] = (area / 3) * (E[0] * ga[0] + E[1] * ga[1] + E[2] * ga[2]);
     }
     return 1;
 }
@@ -731,15 +746,15 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * = -sum_b |T|/3 (V . grad psi_a) u_b, with the velocity V on this
          * triangle the relative material velocity w = -(tangential part of
          * the mesh velocity) plus the self-propulsion v0 e (tangential part) */
-        double wg[3];
-        if (tri_transport(c, cl, tt, wg))
+        double wg[3], wc[3];
+        if (tri_transport(c, cl, tt, wg, wc))
             for (int a = 0; a < 3; ++a)
                 wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         for (int a = 0; a < 3; ++a) {
             g[lq[a]] += area / 3 * g2;
             for (int b = 0; b < 3; ++b) {
                 int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
-                A->val[pp] += wg[a];                            /* (phi row, phi col) */
+                A->val[pp] += wg[a] + wc[b];                    /* (phi row, phi col) */
                 A->val[pp + 1] += S[a][b];                      /* (phi row, mu col) */
                 A->val[mp] -= p->eps / p->Ca * (mult ? 1.0 : bT) * S[a][b]; /* (mu row, phi col) */
             }

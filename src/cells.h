@@ -22,6 +22,10 @@
  * the de Gennes form multiplied through by g = 1/b. */
 enum { MS_MU_EQUILIBRIUM = 0, MS_MU_FULL = 1, MS_MU_MULTIPLIED = 2 };
 
+/* The self-propulsion term: v0 div(e (phi + 1)) (conserves the cell's area)
+ * or the paper's v0 e . grad phi (cells.c). */
+enum { MS_PROPULSION_CONSERVATIVE = 0, MS_PROPULSION_ADVECTIVE = 1 };
+
 typedef struct ms_cell_params {
     double eps;     /* interface width parameter epsilon */
     double Ca;      /* capillary number */
@@ -37,7 +41,8 @@ typedef struct ms_cell_params {
     int extrapolate; /* 1: coefficients at phi* = 2 phi^n - phi^{n-1} (clipped to [-1, 1]):
                         free cells then move at 0.97 v0 instead of 0.39 v0 at tau = 0.005,
                         but relaxing packings blow up within ~40 steps; 0 (default): phi^n */
-    int mu_form;     /* MS_MU_EQUILIBRIUM (default), MS_MU_FULL or MS_MU_MULTIPLIED (cells.c) */
+    int mu_form;     /* MS_MU_MULTIPLIED (default), MS_MU_FULL or MS_MU_EQUILIBRIUM (cells.c) */
+    int propulsion;  /* MS_PROPULSION_CONSERVATIVE (default) or MS_PROPULSION_ADVECTIVE (cells.c) */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,

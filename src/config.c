@@ -60,6 +60,7 @@ static const char *const branch_names[] = {"prolate", "oblate", NULL};
 static const char *const placement_names[] = {"thomson", "random", NULL};
 static const char *const kappa_mode_names[] = {"constant", "neighbours", NULL};
 static const char *const degennes_names[] = {"equilibrium", "full", "multiplied", NULL};
+static const char *const propulsion_names[] = {"conservative", "advective", NULL};
 
 static const ms_config_section sections[] = {
     {"surface", "The closed membrane surface: start shape, volume target, bending."},
@@ -178,6 +179,12 @@ static const ms_config_entry entries[] = {
             "variational derivative of int b (W/eps + eps|grad phi|^2/2), b lagged: pins moving "
             "interfaces) or equilibrium (full with the gradient part of the b' term at its "
             "equilibrium value); src/cells.c"},
+    {.section = "cells", .key = "propulsion", .type = MS_CFG_ENUM, FIELD(cells, propulsion),
+     .def = "conservative", .choices = propulsion_names, .unit = "",
+     .doc = "form of the self-propulsion term: conservative (v0 div(e (phi + 1)), keeps the "
+            "cell's area on a curved surface) or advective (the paper's v0 e . grad phi; the "
+            "area change it causes is removed by the mass correction after each solve); "
+            "src/cells.c"},
     {.section = "cells", .key = "resolution", .type = MS_CFG_DOUBLE, FIELD(cells, resolution),
      .def = "4", GE(4), LE(20), .unit = "",
      .doc = "fine-mesh points across the interface (4.16 eps / h); the fine mesh is the "

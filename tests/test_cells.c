@@ -199,8 +199,9 @@ static void test_interaction_profile(void)
 }
 
 /* A free active cell (v0 = 0.16, no noise): moves along e and keeps its
- * area (conservative transport of phi + 1); its speed is reported. */
-static double moving_cell(int form)
+ * area (conservative transport of phi + 1, or the advective form with the
+ * mass correction after each solve); its speed is reported. */
+static double moving_cell(int form, int propulsion)
 {
     ms_finemesh fm;
     ms_err e;
@@ -211,6 +212,7 @@ static double moving_cell(int form)
     p.v0 = 0.16;
     p.D_r = 0;
     p.mu_form = form;
+    p.propulsion = propulsion;
     ms_cells c;
     CHECK_INT_EQ(ms_cells_init(&c, &fm, &p, &e), MS_OK);
     double *phi = malloc((size_t)fm.mesh.nv * sizeof(double));
@@ -235,9 +237,9 @@ static double moving_cell(int form)
     double cosang = (d[0] * e0[0] + d[1] * e0[1] + d[2] * e0[2]) / dl;
     /* the centre moves on a sphere of radius < 1: the chord of the arc
      * 0.16 at radius ~0.96 is within 0.1 % of the arc */
-    ms_test_note("free cell (mu form %d), v0 = 0.16, t = 1: moved %.4f (speed %.2f v0) along e "
-                 "(cos %.4f), area drift %.1e, %d support rebuilds, %ld convex steps",
-                 form, dl, dl / 0.16, cosang, (cl->mass - m0) / m0, cl->support_updates,
+    ms_test_note("free cell (mu form %d, %s propulsion), v0 = 0.16, t = 1: moved %.4f (speed %.2f "
+                 "v0) along e (cos %.4f), area drift %.1e, %d support rebuilds, %ld convex steps",
+                 form, propulsion == MS_PROPULSION_ADVECTIVE ? "advective" : "conservative", dl, dl / 0.16, cosang, (cl->mass - m0) / m0, cl->support_updates,
                  cl->n_convex);
     CHECK_LE(fabs(cl->mass - m0) / m0, 1e-10);
     CHECK(cosang > 0.99);
@@ -252,10 +254,15 @@ static double moving_cell(int form)
  * interface (their speeds are reported). */
 static void test_moving_cell(void)
 {
-    double s_mult = moving_cell(MS_MU_MULTIPLIED);
-    double s_eq = moving_cell(MS_MU_EQUILIBRIUM);
+    double s_mult = moving_cell(MS_MU_MULTIPLIED, MS_PROPULSION_CONSERVATIVE);
+    double s_eq = moving_cell(MS_MU_EQUILIBRIUM, MS_PROPULSION_CONSERVATIVE);
     CHECK(s_mult >= 0.9 && s_mult <= 1.05);
     CHECK(s_eq > 0.1); /* moves, slowly: the documented artefact of that form */
+    /* the paper's advective form: the same speed to within the difference
+     * of the two forms' transport of a curved-surface disk (reported) */
+    double s_adv = moving_cell(MS_MU_MULTIPLIED, MS_PROPULSION_ADVECTIVE);
+    CHECK(s_adv >= 0.9 && s_adv <= 1.05);
+    CHECK_NEAR(s_adv, s_mult, 0.05);
 }
 
 /* N = 92 at the default resolution (4.4 points): from the Voronoi start
