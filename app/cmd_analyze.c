@@ -6,7 +6,8 @@
  * spherical-harmonic descriptors (src/shapesh.h; frames that are not
  * star-shaped about the origin are skipped with a warning); cells.csv ->
  * neighbour statistics, the six axes when exactly 12 cells have five
- * neighbours, and the global velocity field over a lag (cells.pvd gives the
+ * neighbours, the collective rotation of the centres (angular momentum and
+ * a rigid-rotation fit), and the global velocity field over a lag (cells.pvd gives the
  * phase-field weights; without it a Gaussian of the cell radius is used).
  * Tidy CSV tables go to RUN_DIR/analysis/ (or --out), each figure as a
  * gnuplot script next to its PNG (gnuplot is run when installed).
@@ -77,6 +78,7 @@ typedef struct run_row {
     double v0, vr_target, final_time, final_vr, final_energy;
     double mean_H, mean_grad_H, mean_H5, mean_H6, neigh_mean, neigh_std;
     double qt0, qt2, qt3, rel_change, abs_change, mean_speed;
+    double angular_momentum, rigid_fraction; /* rotation.csv means */
 } run_row;
 
 static int join(char *buf, const char *dir, const char *file)
@@ -926,6 +928,50 @@ static int cells_tables(run_ctx *x, const cells_series *cs, const ms_pvd *spvd,
             return rc;
     }
 
+    /* collective rotation: centred differences of the centres over the
+     * neighbouring frames, the rigid-rotation fit (analysis.h) */
+    row->angular_momentum = row->rigid_fraction = NAN;
+    if (nt >= 3) {
+        double *v = malloc((size_t)nc * 3 * sizeof *v);
+        if (!v) {
+            cli_error("out of memory");
+            return EXIT_NUMERIC;
+        }
+        double sl = 0, sr = 0;
+        int nrot = 0;
+        rc = of_open(&a, x->out, "rotation.csv",
+                     "time,angular_momentum,omega_x,omega_y,omega_z,omega,rigid_fraction,"
+                     "mean_cell_speed");
+        for (int n = 1; !rc && n + 1 < nt; ++n) {
+            double h = cs->t[n + 1] - cs->t[n - 1];
+            if (!(h > 0))
+                continue;
+            ms_anl_cell_velocities(nc, cs->c + (size_t)(n - 1) * (size_t)nc * 3,
+                                   cs->c + (size_t)(n + 1) * (size_t)nc * 3, h, v);
+            double om[3], L, R2, sp = 0;
+            ms_anl_rotation(nc, cs->c + (size_t)n * (size_t)nc * 3, v, om, &L, &R2);
+            for (int i = 0; i < nc; ++i)
+                sp += sqrt(v[3 * i] * v[3 * i] + v[3 * i + 1] * v[3 * i + 1] +
+                           v[3 * i + 2] * v[3 * i + 2]) / nc;
+            fprintf(a.fp, "%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g\n", cs->t[n], L, om[0],
+                    om[1], om[2], sqrt(om[0] * om[0] + om[1] * om[1] + om[2] * om[2]), R2, sp);
+            if (cs->t[n] >= x->o->t_start - 1e-12) {
+                sl += L;
+                sr += R2;
+                nrot++;
+            }
+        }
+        free(v);
+        if (!rc)
+            rc = of_close(&a);
+        if (rc)
+            return rc;
+        if (nrot) {
+            row->angular_momentum = sl / nrot;
+            row->rigid_fraction = sr / nrot;
+        }
+    }
+
     /* velocity field over the lag */
     int nvel = 0;
     double speed_sum = 0;
@@ -1064,6 +1110,7 @@ static int analyze_run(const anl_opts *o, const char *dir, const char *outdir, r
     row->mean_H = row->mean_grad_H = row->mean_H5 = row->mean_H6 = NAN;
     row->neigh_mean = row->neigh_std = row->qt0 = row->qt2 = row->qt3 = NAN;
     row->rel_change = row->abs_change = row->mean_speed = NAN;
+    row->angular_momentum = row->rigid_fraction = NAN;
     if (!is_dir(dir)) {
         cli_error("%s: no such run directory", dir);
         return EXIT_USAGE;
@@ -1312,13 +1359,15 @@ static int cmp_rows(const void *a, const void *b)
     return 0;
 }
 
-/* The numeric columns 3..19 of runs.csv: v[col - 3]. */
-static void row_values(const run_row *r, double v[17])
+/* The numeric columns 3..21 of runs.csv: v[col - 3]. */
+enum { RUN_NVAL = 19 };
+static void row_values(const run_row *r, double v[RUN_NVAL])
 {
-    const double w[17] = {r->v0, r->vr_target, r->final_time, r->final_vr, r->final_energy,
-                          r->mean_H, r->mean_grad_H, r->mean_H5, r->mean_H6, r->neigh_mean,
-                          r->neigh_std, r->qt0, r->qt2, r->qt3, r->rel_change, r->abs_change,
-                          r->mean_speed};
+    const double w[RUN_NVAL] = {r->v0, r->vr_target, r->final_time, r->final_vr,
+                                r->final_energy, r->mean_H, r->mean_grad_H, r->mean_H5,
+                                r->mean_H6, r->neigh_mean, r->neigh_std, r->qt0, r->qt2,
+                                r->qt3, r->rel_change, r->abs_change, r->mean_speed,
+                                r->angular_momentum, r->rigid_fraction};
     memcpy(v, w, sizeof w);
 }
 
@@ -1347,7 +1396,8 @@ static int write_runs(const anl_opts *o, run_row *rows, int n, int *gnuplot_miss
                      "run,n_cells,v0,reduced_volume_target,final_time,final_reduced_volume,"
                      "final_energy_over_8pi,mean_H,mean_abs_grad_H,mean_H_5,mean_H_6,"
                      "neighbours_mean,neighbours_std,q_tilde_0,q_tilde_2,q_tilde_3,"
-                     "relative_shape_change,absolute_shape_change,mean_speed");
+                     "relative_shape_change,absolute_shape_change,mean_speed,"
+                     "angular_momentum,rigid_fraction");
     if (rc)
         return rc;
     for (int i = 0; i < n; ++i) {
@@ -1356,10 +1406,10 @@ static int write_runs(const anl_opts *o, run_row *rows, int n, int *gnuplot_miss
             continue;
         csv_string(f.fp, r->dir);
         fprintf(f.fp, "%d,", r->ncells);
-        double v[17];
+        double v[RUN_NVAL];
         row_values(r, v);
-        for (int k = 0; k < 17; ++k)
-            csv_num(f.fp, v[k], k == 16);
+        for (int k = 0; k < RUN_NVAL; ++k)
+            csv_num(f.fp, v[k], k == RUN_NVAL - 1);
     }
     if ((rc = of_close(&f)))
         return rc;
@@ -1390,12 +1440,14 @@ static int write_runs(const anl_opts *o, run_row *rows, int n, int *gnuplot_miss
              {18, "absolute_shape_change", "absolute shape change"},
              {7, "final_energy_over_8pi", "F / 8 pi"},
              {15, "q_tilde_2", "q~_2"},
-             {16, "q_tilde_3", "q~_3"}};
+             {16, "q_tilde_3", "q~_3"},
+             {20, "angular_momentum", "normalised angular momentum L"},
+             {21, "rigid_fraction", "rigid-rotation fraction R2"}};
     char body[8192];
     for (size_t k = 0; k < sizeof q / sizeof q[0]; ++k) {
         int finite = 0;
         for (int i = 0; i < n; ++i) {
-            double v[17];
+            double v[RUN_NVAL];
             row_values(&rows[i], v);
             finite += rows[i].ok && isfinite(v[q[k].col - 3]) && isfinite(v[3]);
         }

@@ -359,6 +359,54 @@ void ms_anl_cell_velocities(int ncell, const double *c0, const double *c1, doubl
         v[i] = (c1[i] - c0[i]) / lag;
 }
 
+void ms_anl_rotation(int ncell, const double *c, const double *v, double omega[3], double *L,
+                     double *R2)
+{
+    double A[3][3] = {{0}}, b[3] = {0, 0, 0}, norm = 0, vv = 0;
+    omega[0] = omega[1] = omega[2] = 0;
+    *L = *R2 = 0;
+    for (int i = 0; i < ncell; ++i) {
+        const double *x = c + 3 * i, *u = v + 3 * i;
+        double xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        double uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+        for (int p = 0; p < 3; ++p)
+            for (int q = 0; q < 3; ++q)
+                A[p][q] += (p == q ? xx : 0) - x[p] * x[q];
+        b[0] += x[1] * u[2] - x[2] * u[1];
+        b[1] += x[2] * u[0] - x[0] * u[2];
+        b[2] += x[0] * u[1] - x[1] * u[0];
+        norm += sqrt(xx * uu);
+        vv += uu;
+    }
+    if (!(norm > 0) || !(vv > 0))
+        return;
+    *L = sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]) / norm;
+    /* omega = A^{-1} b by the adjugate (A symmetric positive semidefinite) */
+    double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) -
+                 A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+                 A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+    double tr = A[0][0] + A[1][1] + A[2][2];
+    if (!(fabs(det) > 1e-12 * tr * tr * tr))
+        return;
+    double inv[3][3];
+    for (int p = 0; p < 3; ++p)
+        for (int q = 0; q < 3; ++q) {
+            int p1 = (q + 1) % 3, p2 = (q + 2) % 3, q1 = (p + 1) % 3, q2 = (p + 2) % 3;
+            inv[p][q] = (A[p1][q1] * A[p2][q2] - A[p1][q2] * A[p2][q1]) / det;
+        }
+    for (int p = 0; p < 3; ++p)
+        omega[p] = inv[p][0] * b[0] + inv[p][1] * b[1] + inv[p][2] * b[2];
+    double res = 0;
+    for (int i = 0; i < ncell; ++i) {
+        const double *x = c + 3 * i, *u = v + 3 * i;
+        double w[3] = {omega[1] * x[2] - omega[2] * x[1], omega[2] * x[0] - omega[0] * x[2],
+                       omega[0] * x[1] - omega[1] * x[0]};
+        for (int d = 0; d < 3; ++d)
+            res += (u[d] - w[d]) * (u[d] - w[d]);
+    }
+    *R2 = 1 - res / vv;
+}
+
 /* Normals of the target (given or computed), split into vn and vt. */
 static int split_normal(const ms_mesh *target, const double *normal, double *vel, double *vn,
                         double *vt, ms_err *err)

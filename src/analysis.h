@@ -105,6 +105,21 @@ int ms_anl_shape_change_terms(int nt, const double *times, const double *qtilde,
 void ms_anl_cell_velocities(int ncell, const double *c0, const double *c1, double lag,
                             double *v /* [ncell][3] */);
 
+/* Collective rotation of the cell centres c_i with velocities v_i about
+ * the origin:
+ *   angular momentum  L = |sum_i c_i x v_i| / sum_i |c_i| |v_i|
+ *   rigid fit         omega = argmin sum_i |v_i - omega x c_i|^2, i.e.
+ *                     [sum_i (|c_i|^2 I - c_i c_i^T)] omega = sum_i c_i x v_i
+ *   rigid fraction    R2 = 1 - sum_i |v_i - omega x c_i|^2 / sum_i |v_i|^2
+ * L is 1 only for velocities all perpendicular to their c_i about one
+ * axis; a rigid rotation of 12 icosahedral centres gives 8 / sum_i sin
+ * theta_i <= 0.894.  R2 is 1 for any rigid rotation and ~3/N for
+ * independent random velocities.  All three are 0 when nothing moves;
+ * omega and R2 are 0 when the fit is singular (all centres on one line
+ * through the origin). */
+void ms_anl_rotation(int ncell, const double *c /* [ncell][3] */, const double *v /* [ncell][3] */,
+                     double omega[3], double *L, double *R2);
+
 int ms_anl_velocity_phase(const ms_mesh *target, const double *normal, int ncell,
                           const double *vcell, double R, const ms_mesh *sample,
                           const int *cell1, const double *phi1, const int *cell2,

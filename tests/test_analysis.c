@@ -464,6 +464,71 @@ static void test_velocity_rotation(void)
     ms_mesh_free(&fine);
 }
 
+/* Rigid-rotation fit: for 12 unit icosahedral centres sum c c^T = 4 I, so
+ * a rigid rotation omega gives sum c x v = 8 omega and L = 8 / sum sin
+ * theta_i (theta_i the angle between c_i and omega), R2 = 1 and omega
+ * back; the tangential projection of a constant vector (no rotation, sum
+ * c = 0) gives L = R2 = 0; a rotation plus an equal-energy orthogonal
+ * (irrotational) part gives R2 = 1/2. */
+static void test_rotation_fit(void)
+{
+    double p[12][3], c[36], v[36], om[3], L, R2;
+    icosahedron(p);
+    for (int i = 0; i < 12; ++i) {
+        double r = sqrt(p[i][0] * p[i][0] + p[i][1] * p[i][1] + p[i][2] * p[i][2]);
+        for (int d = 0; d < 3; ++d)
+            c[3 * i + d] = p[i][d] / r;
+    }
+    const double w[3] = {0.3, -0.2, 0.5}, a[3] = {0.1, 0.4, -0.25};
+    double wl = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]), ssin = 0;
+    for (int i = 0; i < 12; ++i) {
+        const double *x = c + 3 * i;
+        v[3 * i] = w[1] * x[2] - w[2] * x[1];
+        v[3 * i + 1] = w[2] * x[0] - w[0] * x[2];
+        v[3 * i + 2] = w[0] * x[1] - w[1] * x[0];
+        double cs = (w[0] * x[0] + w[1] * x[1] + w[2] * x[2]) / wl;
+        ssin += sqrt(fmax(0, 1 - cs * cs));
+    }
+    ms_anl_rotation(12, c, v, om, &L, &R2);
+    ms_test_note("rigid rotation of 12 icosahedral centres: L = %.6f (8 / sum sin = %.6f), R2 = %.3g",
+                 L, 8 / ssin, R2);
+    CHECK_NEAR(L, 8 / ssin, 1e-12);
+    CHECK_NEAR(R2, 1, 1e-12);
+    for (int d = 0; d < 3; ++d)
+        CHECK_NEAR(om[d], w[d], 1e-12);
+    /* the irrotational field: tangential projections of a */
+    double u[36], uu = 0, vv = 0;
+    for (int i = 0; i < 12; ++i) {
+        const double *x = c + 3 * i;
+        double ax = a[0] * x[0] + a[1] * x[1] + a[2] * x[2];
+        for (int d = 0; d < 3; ++d)
+            u[3 * i + d] = a[d] - ax * x[d];
+    }
+    ms_anl_rotation(12, c, u, om, &L, &R2);
+    CHECK_LE(L, 1e-12);
+    CHECK_LE(fabs(R2), 1e-12);
+    CHECK_LE(fabs(om[0]) + fabs(om[1]) + fabs(om[2]), 1e-12);
+    /* equal energies: R2 = 1/2 (the two parts are orthogonal: sum c x u = 0) */
+    for (int k = 0; k < 36; ++k) {
+        uu += u[k] * u[k];
+        vv += v[k] * v[k];
+    }
+    double mix[36];
+    for (int k = 0; k < 36; ++k)
+        mix[k] = v[k] + sqrt(vv / uu) * u[k];
+    ms_anl_rotation(12, c, mix, om, &L, &R2);
+    CHECK_NEAR(R2, 0.5, 1e-12);
+    for (int d = 0; d < 3; ++d)
+        CHECK_NEAR(om[d], w[d], 1e-12);
+    /* nothing moves, or collinear centres: zeros */
+    double z[36] = {0};
+    ms_anl_rotation(12, c, z, om, &L, &R2);
+    CHECK(L == 0 && R2 == 0 && om[0] == 0);
+    double line[6] = {0, 0, 1, 0, 0, -1}, vl[6] = {1, 0, 0, -1, 0, 0};
+    ms_anl_rotation(2, line, vl, om, &L, &R2);
+    CHECK(R2 == 0 && om[0] == 0 && om[1] == 0 && om[2] == 0);
+}
+
 static void test_bad_input(void)
 {
     ms_err err = {0};
@@ -492,6 +557,7 @@ int main(void)
     RUN(test_axes);
     RUN(test_shape_change_terms);
     RUN(test_velocity_rotation);
+    RUN(test_rotation_fit);
     RUN(test_bad_input);
     return ms_test_summary();
 }

@@ -83,6 +83,11 @@ check "neighbour mean in [0, 12]" 'NR > 1 && !($2 >= 0 && $2 <= 12 && $3 >= 0) {
 # slowly: < 10 length units per time unit)
 check "velocity rows" 'NR > 1 && !($5 >= 0 && $5 < 10 && $6 >= 0 && $6 < 10) { b = 1 } END { exit b || NR != 3 }' \
   "$A/velocity.csv"
+header "$A/rotation.csv" \
+  "time,angular_momentum,omega_x,omega_y,omega_z,omega,rigid_fraction,mean_cell_speed"
+# 3 frames: one interior frame with centred differences; L and R2 in [0, 1]
+check "rotation row, L and R2 in [0, 1]" 'NR > 1 && !($2 >= 0 && $2 <= 1 && $7 <= 1 && $8 >= 0) { b = 1 } END { exit b || NR != 2 }' \
+  "$A/rotation.csv"
 header "$A/minkowski.csv" "time,cell,n_neigh,p,mu_p"
 # 12 cells x 7 orders (2..8) x 3 frames, every mu_p in [0, 1]; a cell's
 # contour is a rounded polygon, so its best p (4..6 here) clearly dominates
@@ -120,7 +125,7 @@ if [ ! -e "$S/neighbours.csv" ] && [ -z "$(ls "$S"/*.gp 2>/dev/null)" ]; then ok
 # ---- several runs ----------------------------------------------------------
 expect 0 "2 of 2 runs" -- "$M" analyze "$T/cells" "$T/shape" --out "$T/multi" --lag 0.01 --no-plots
 header "$T/multi/runs.csv" \
-  "run,n_cells,v0,reduced_volume_target,final_time,final_reduced_volume,final_energy_over_8pi,mean_H,mean_abs_grad_H,mean_H_5,mean_H_6,neighbours_mean,neighbours_std,q_tilde_0,q_tilde_2,q_tilde_3,relative_shape_change,absolute_shape_change,mean_speed"
+  "run,n_cells,v0,reduced_volume_target,final_time,final_reduced_volume,final_energy_over_8pi,mean_H,mean_abs_grad_H,mean_H_5,mean_H_6,neighbours_mean,neighbours_std,q_tilde_0,q_tilde_2,q_tilde_3,relative_shape_change,absolute_shape_change,mean_speed,angular_momentum,rigid_fraction"
 check "runs.csv: 2 rows, V_r in (0.9, 1]" 'NR > 1 && !($6 > 0.9 && $6 <= 1.0000001) { b = 1 } END { exit b || NR != 3 }' \
   "$T/multi/runs.csv"
 
