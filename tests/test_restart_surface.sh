@@ -116,12 +116,13 @@ else bad "converged run continued: $(tail -n 1 <<<"$out")"; fi
 echo "     bitwise part: $(awk -v a="$t_start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }') s"
 
 # ---- 2. SIGTERM --------------------------------------------------------------
-# fixed dt, no equilibrium stop: 2000 steps, so the signal always arrives mid-run (with the
-# adaptive steps a fast build could finish before it)
-"$M" run "${ADAPT[@]}" --set time.adaptive=false --set time.dt=0.01 --set time.t_end=20 \
+# fixed dt, no equilibrium stop: 10,000 steps, so the signal always arrives mid-run (with the
+# adaptive steps a fast build could finish before it; 2000 steps of a sanitizer build on a
+# loaded machine once ended before the signal came); the continuation stops at t = 20
+"$M" run "${ADAPT[@]}" --set time.adaptive=false --set time.dt=0.01 --set time.t_end=100 \
   --set time.stop_at_equilibrium=false --out "$T/sig" >"$T/sig.out" 2>&1 &
 pid=$!
-for _ in $(seq 1 100); do [ -s "$T/sig/checkpoint.h5" ] && break; sleep 0.05; done
+for _ in $(seq 1 400); do [ -s "$T/sig/checkpoint.h5" ] && break; sleep 0.05; done
 sleep 0.3
 kill -TERM "$pid"
 wait "$pid"
@@ -133,7 +134,7 @@ else
 fi
 [ -s "$T/sig/summary.json" ] && [ -s "$T/sig/final.vtp" ] && [ -s "$T/sig/final.png" ] &&
   ok "SIGTERM: end outputs written" || bad "SIGTERM: end outputs missing"
-if "$M" run --restart "$T/sig" --quiet >/dev/null 2>&1 && awk -F': ' '/^  "time": / { exit !($2 + 0 > 19.999) }' "$T/sig/summary.json"; then
+if "$M" run --restart "$T/sig" --set time.t_end=20 --quiet >/dev/null 2>&1 && awk -F': ' '/^  "time": / { exit !($2 + 0 > 19.999) }' "$T/sig/summary.json"; then
   ok "SIGTERM: the continuation reaches t_end = 20"
 else bad "SIGTERM: continuation failed"; fi
 
