@@ -372,9 +372,10 @@ void ms_anl_rotation(int ncell, const double *c, const double *v, double omega[3
         for (int p = 0; p < 3; ++p)
             for (int q = 0; q < 3; ++q)
                 A[p][q] += (p == q ? xx : 0) - x[p] * x[q];
-        b[0] += x[1] * u[2] - x[2] * u[1];
-        b[1] += x[2] * u[0] - x[0] * u[2];
-        b[2] += x[0] * u[1] - x[1] * u[0];
+        double xu[3];
+        cross3(x, u, xu);
+        for (int d = 0; d < 3; ++d)
+            b[d] += xu[d];
         norm += sqrt(xx * uu);
         vv += uu;
     }
@@ -399,8 +400,8 @@ void ms_anl_rotation(int ncell, const double *c, const double *v, double omega[3
     double res = 0;
     for (int i = 0; i < ncell; ++i) {
         const double *x = c + 3 * i, *u = v + 3 * i;
-        double w[3] = {omega[1] * x[2] - omega[2] * x[1], omega[2] * x[0] - omega[0] * x[2],
-                       omega[0] * x[1] - omega[1] * x[0]};
+        double w[3];
+        cross3(omega, x, w);
         for (int d = 0; d < 3; ++d)
             res += (u[d] - w[d]) * (u[d] - w[d]);
     }

@@ -688,7 +688,8 @@ static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg
         e3[a] = 1;
         tri_grad(fm, tt, e3, ga);
         wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
-        wc[a] = (area / 3) * (E[0] * ga[0] + E[1] * ga[1] + E[2] * ga[2]);
+        if (advective)
+            wc[a] = (area / 3) * (E[0] * ga[0] + E[1] * ga[1] + E[2] * ga[2]);
     }
     return 1;
 }
@@ -745,7 +746,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         /* transport of u = phi + 1 in conservative form, -(u V, grad psi_a)
          * = -sum_b |T|/3 (V . grad psi_a) u_b, with the velocity V on this
          * triangle the relative material velocity w = -(tangential part of
-         * the mesh velocity) plus the self-propulsion v0 e (tangential part) */
+         * the mesh velocity) plus the self-propulsion v0 e (tangential part);
+         * in the advective form the self-propulsion comes as wc[b] instead */
         double wg[3], wc[3];
         if (tri_transport(c, cl, tt, wg, wc))
             for (int a = 0; a < 3; ++a)

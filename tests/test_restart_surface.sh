@@ -22,10 +22,7 @@ SRC="$2"
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 export OMP_NUM_THREADS=1
-pass=0
-fail=0
-ok() { pass=$((pass + 1)); echo "ok   $*"; }
-bad() { fail=$((fail + 1)); echo "FAIL $*"; }
+. "$SRC/tests/support/compare_runs.sh" # ok, bad, same_checkpoint
 
 # expect CODE PATTERN -- command...
 expect() {
@@ -55,15 +52,11 @@ equal() {
   cmp -s <(scalars "$a") <(scalars "$b")
 }
 
-# same A B WHAT: as equal, one line per kind of output
+# same A B WHAT: as equal, one line per kind of output (the surface-only runs' files;
+# replaces compare_runs.sh's same, which compares runs with cells)
 same() {
   local a="$1" b="$2" what="$3" f nd=0
-  if h5diff -q --exclude-path /config_ini "$a/checkpoint.h5" "$b/checkpoint.h5" >/dev/null 2>&1; then
-    ok "$what: checkpoint datasets bitwise equal"
-  else
-    bad "$what: checkpoints differ"
-    h5diff --exclude-path /config_ini "$a/checkpoint.h5" "$b/checkpoint.h5" 2>&1 | head -n 6 | sed 's/^/     /'
-  fi
+  same_checkpoint "$a" "$b" "$what"
   for f in series.csv surface.pvd final.vtp final.off; do
     if cmp -s "$a/$f" "$b/$f"; then ok "$what: $f equal"; else bad "$what: $f differs"; fi
   done
