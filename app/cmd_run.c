@@ -168,17 +168,21 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_num(&j, "h", m->fm.h);
     ms_json_num(&j, "points_across_interface", 4.16 * m->cells.p.eps / m->fm.h);
     ms_json_end(&j, 0);
-    long total = 0, convex = 0, nfac = 0, nsol = 0;
+    long total = 0, convex = 0, nfac = 0, nsol = 0, nmg = 0, nfall = 0;
     for (int i = 0; i < m->cells.n; ++i) {
         total += m->cells.cell[i].n;
         convex += m->cells.cell[i].n_convex;
         nfac += m->cells.cell[i].n_factor;
         nsol += m->cells.cell[i].n_solves;
+        nmg += m->cells.cell[i].n_mg_setup;
+        nfall += m->cells.cell[i].n_mg_fallback;
     }
     ms_json_int(&j, "support_vertices_total", total);
     ms_json_int(&j, "convex_steps", convex);
     ms_json_int(&j, "cell_factorisations", nfac);
     ms_json_int(&j, "cell_solves", nsol);
+    ms_json_int(&j, "cell_multigrid_setups", nmg);
+    ms_json_int(&j, "cell_multigrid_fallbacks", nfall);
     ms_json_int(&j, "dt_splits", m->n_split);
     ms_json_int(&j, "mpi_ranks", ms_par_size());
     if (ms_par_size() > 1) /* summed over the ranks, the whole run (docs/performance.md) */

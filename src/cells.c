@@ -127,6 +127,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->mu_form = MS_MU_MULTIPLIED;
     p->extrapolate = 0;
     p->propulsion = MS_PROPULSION_CONSERVATIVE;
+    p->solver = MS_CELL_SOLVER_MULTIGRID;
 }
 
 static void cell_free(ms_cell *cl)
@@ -142,6 +143,7 @@ static void cell_free(ms_cell *cl)
     free(cl->hop);
     free(cl->slot);
     ms_csr_free(&cl->A);
+    ms_mg_free(&cl->mg);
     ms_lu_free(&cl->lu);
     memset(cl, 0, sizeof *cl);
 }
@@ -172,10 +174,12 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     memset(c, 0, sizeof *c);
     if (!(p->eps > 0) || !(p->Ca > 0) || !(p->In > 0) || !(p->a_rep >= 0) ||
         !(p->a_att >= 0) || !(p->v0 >= 0) || !(p->D_r >= 0) || !(p->delta > 0) ||
-        p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1))
+        p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1) ||
+        (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
         return ms_err_set(err, MS_ERR_ARG,
                           "cell parameters out of range (eps, Ca, In, delta > 0; a_rep, a_att, "
-                          "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1)");
+                          "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1; solver multigrid or "
+                          "lu)");
     double points = 4.16 * p->eps / fm->h;
     if (points < 4.0)
         return ms_err_set(err, MS_ERR_ARG,
@@ -451,6 +455,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
                 free(cl->slot);
                 ms_csr_free(&cl->A);
                 ms_lu_free(&cl->lu);
+                ms_mg_free(&cl->mg);
                 cl->n = n;
                 cl->vid = vid;
                 cl->hop = hop;
@@ -694,6 +699,41 @@ static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg
     return 1;
 }
 
+/* multigrid: coarsen supports down to about this many vertices; GMRES
+ * iterations (V-cycles) before a step falls back to the LU path (a running
+ * simulation needs about 11 at the default solver_rtol) */
+#define MG_MIN_COARSE 64
+#define MG_MAX_ITERATIONS 60
+
+/* Levels of the cells' multigrid: coarsen while the coarse level keeps at
+ * least one mesh point across the interface (h <= 4.16 eps).  Deeper
+ * levels cannot represent the linearised double well of the interface
+ * (anti-diffusive where W'' < 0), and their coarse corrections amplify a
+ * few interface modes: measured on one relaxed cell at 4.4 points, the
+ * V-cycle as a stationary iteration contracts with 3 levels (1.1 points on
+ * the coarsest) and diverges by a factor 5-7.6 per cycle with 4 or 5. */
+static int mg_levels(const ms_cells *c)
+{
+    double points = 4.16 * c->p.eps / c->fm->h;
+    int l = 1;
+    while (points >= 2.0 && l < MS_MG_MAX_LEVELS) {
+        points /= 2;
+        l++;
+    }
+    return l;
+}
+
+typedef struct mg_ctx {
+    ms_mg *mg;
+    const ms_csr *A;
+} mg_ctx;
+
+static int mg_apply(void *ctx, double *z, const double *v, ms_err *err)
+{
+    mg_ctx *q = ctx;
+    return ms_mg_apply(q->mg, q->A, z, v, err);
+}
+
 static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
                       ms_gmres_ws *ws, ms_err *err)
 {
@@ -812,6 +852,41 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         x[2 * k + 1] = cl->mu[k];
     }
     int need = !cl->lu.numeric || cl->lu.n != A->n || cl->lu_dt != dt || cl->lu_age >= 100;
+    if (p->solver == MS_CELL_SOLVER_MULTIGRID) {
+        /* a V-cycle on the support's refinement levels (multigrid.c), set up
+         * for this step's matrix; if it fails to converge (seen only on
+         * rough starts: corners of the random Voronoi start at 4.4 points,
+         * where the Newton-linearised double well is anti-diffusive) or
+         * meets a singular block, this step goes to the LU path below */
+        double tf = now();
+        ms_err e2;
+        int rc = MS_OK;
+        if (cl->mg.nlev == 0)
+            rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
+        if (rc == MS_OK)
+            rc = ms_mg_numeric(&cl->mg, A, &e2);
+        cl->t_factor += now() - tf;
+        if (rc == MS_ERR_NOMEM)
+            return ms_err_set(err, rc, "%s", e2.msg);
+        if (rc == MS_OK) {
+            cl->n_mg_setup++;
+            mg_ctx q = {&cl->mg, A};
+            ms_precond M = {mg_apply, &q};
+            long s0 = ws->n_solves;
+            int its = 0;
+            double tg = now();
+            rc = ms_gmres_prec(A, &M, rhs, x, p->solver_rtol, MG_MAX_ITERATIONS, &its, ws, &e2);
+            cl->t_gmres += now() - tg;
+            cl->n_solves += ws->n_solves - s0;
+            if (rc == MS_OK)
+                goto solved;
+        }
+        cl->n_mg_fallback++;
+        for (int k = 0; k < n; ++k) {
+            x[2 * k] = cl->phi[k];
+            x[2 * k + 1] = cl->mu[k];
+        }
+    }
     for (int attempt = 0; attempt < 2; ++attempt) {
         if (need) {
             cl->lu.use_amd = 1; /* reentrant: cells are factorised in parallel */
@@ -848,6 +923,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             x[2 * k + 1] = cl->mu[k];
         }
     }
+solved:
     /* The exact discrete solution conserves sum_k m_k (phi_k + 1) (the
      * stiffness columns sum to zero, and so do the transport rows): the
      * iterative solve leaves a defect of the size of its residual,
@@ -1008,7 +1084,7 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
     }
     for (int i = 0; i < c->n; ++i)
-        counts[c->owner[i]] += 2 * c->cell[i].n + 3;
+        counts[c->owner[i]] += 2 * c->cell[i].n + 5;
     long long total = 0;
     for (int r = 0; r < P; ++r) {
         displs[r] = (int)total;
@@ -1032,6 +1108,8 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
         *q++ = (double)cl->n_factor;
         *q++ = (double)cl->n_solves;
         *q++ = (double)cl->n_convex;
+        *q++ = (double)cl->n_mg_setup;
+        *q++ = (double)cl->n_mg_fallback;
     }
     ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
     for (int r = 0; r < P; ++r) {
@@ -1051,7 +1129,9 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
             cl->n_factor = (long)p[0];
             cl->n_solves = (long)p[1];
             cl->n_convex = (long)p[2];
-            p += 3;
+            cl->n_mg_setup = (long)p[3];
+            cl->n_mg_fallback = (long)p[4];
+            p += 5;
         }
     }
     free(buf);
@@ -1331,6 +1411,7 @@ void ms_cells_reset_solvers(ms_cells *c)
     for (int i = 0; i < c->n; ++i) {
         ms_cell *cl = &c->cell[i];
         ms_lu_free(&cl->lu);
+        ms_mg_free(&cl->mg);
         memset(&cl->lu, 0, sizeof cl->lu);
         cl->lu.use_amd = 1;
         cl->lu_age = 0;

@@ -14,6 +14,7 @@
 #include <stdint.h>
 
 #include "finemesh.h"
+#include "multigrid.h"
 #include "sparse.h"
 #include "thomson.h"
 
@@ -25,6 +26,10 @@ enum { MS_MU_EQUILIBRIUM = 0, MS_MU_FULL = 1, MS_MU_MULTIPLIED = 2 };
 /* The self-propulsion term: v0 div(e (phi + 1)) (conserves the cell's area)
  * or the paper's v0 e . grad phi (cells.c). */
 enum { MS_PROPULSION_CONSERVATIVE = 0, MS_PROPULSION_ADVECTIVE = 1 };
+
+/* The preconditioner of the cells' GMRES solves (cells.c): a multigrid
+ * V-cycle set up every step, or the LU factorisation of an earlier step. */
+enum { MS_CELL_SOLVER_MULTIGRID = 0, MS_CELL_SOLVER_LU = 1 };
 
 typedef struct ms_cell_params {
     double eps;     /* interface width parameter epsilon */
@@ -43,6 +48,7 @@ typedef struct ms_cell_params {
                         but relaxing packings blow up within ~40 steps; 0 (default): phi^n */
     int mu_form;     /* MS_MU_MULTIPLIED (default), MS_MU_FULL or MS_MU_EQUILIBRIUM (cells.c) */
     int propulsion;  /* MS_PROPULSION_CONSERVATIVE (default) or MS_PROPULSION_ADVECTIVE (cells.c) */
+    int solver;      /* MS_CELL_SOLVER_MULTIGRID (default) or MS_CELL_SOLVER_LU */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,
@@ -73,9 +79,11 @@ typedef struct ms_cell {
     ms_csr A;
     int *slot;      /* [nt][3][3][4] slots of the element blocks (pp, pm, mp, mm) */
     ms_lu lu;       /* factorisation of an earlier step's matrix (GMRES preconditioner) */
+    ms_mg mg;       /* multigrid hierarchy of the support (solver = multigrid) */
     double lu_dt, lu_cost;
     int lu_age;
-    long n_factor, n_solves;
+    long n_factor, n_solves; /* LU factorisations, preconditioner applications */
+    long n_mg_setup, n_mg_fallback; /* multigrid set-ups; steps it did not converge (LU used) */
     double t_assemble, t_factor, t_gmres; /* this step's thread-seconds (ms_cells_step sums them) */
     int support_updates;
     long n_convex;      /* steps redone with the convex splitting (cells.c) */

@@ -61,6 +61,7 @@ static const char *const placement_names[] = {"thomson", "random", NULL};
 static const char *const kappa_mode_names[] = {"constant", "neighbours", NULL};
 static const char *const degennes_names[] = {"equilibrium", "full", "multiplied", NULL};
 static const char *const propulsion_names[] = {"conservative", "advective", NULL};
+static const char *const cell_solver_names[] = {"multigrid", "lu", NULL};
 
 static const ms_config_section sections[] = {
     {"surface", "The closed membrane surface: start shape, volume target, bending."},
@@ -192,11 +193,17 @@ static const ms_config_entry entries[] = {
     {.section = "cells", .key = "margin", .type = MS_CFG_INT, FIELD(cells, margin), .def = "8",
      GE(2), LE(64), .unit = "",
      .doc = "support margin in fine-mesh hops beyond phi > -1 + 1e-3"},
+    {.section = "cells", .key = "solver", .type = MS_CFG_ENUM, FIELD(cells, solver),
+     .def = "multigrid", .choices = cell_solver_names, .unit = "",
+     .doc = "preconditioner of the cells' GMRES solves: multigrid (a V-cycle on the support's "
+            "refinement levels, set up every step; falls back to lu for a step where it does "
+            "not converge) or lu (UMFPACK factorisation of an earlier step, renewed when "
+            "solves get costly); src/multigrid.c, docs/performance.md"},
     {.section = "cells", .key = "solver_rtol", .type = MS_CFG_DOUBLE, FIELD(cells, solver_rtol),
      .def = "3e-7", GE(1e-12), LE(1e-3), .unit = "",
-     .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops (preconditioned by "
-            "an earlier step's LU); the cell's area is restored exactly after the solve, so this "
-            "sets only the error of phi, mu (docs/performance.md)"},
+     .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops; the cell's area is "
+            "restored exactly after the solve, so this sets only the error of phi, mu "
+            "(docs/performance.md)"},
     {.section = "cells", .key = "seed", .type = MS_CFG_INT, FIELD(cells, seed), .def = "1",
      GE(0), .unit = "",
      .doc = "run seed: placement and one random stream per cell, (seed, cell id)"},

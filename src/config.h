@@ -155,6 +155,7 @@ typedef struct ms_config_cells {
     double resolution; /* fine-mesh points across the interface */
     int margin;        /* support margin (hops) */
     double solver_rtol; /* relative residual of the cells' GMRES solves */
+    int solver;        /* cells.h solver: 0 multigrid, 1 lu */
     int seed;          /* run seed */
 } ms_config_cells;
 

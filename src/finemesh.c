@@ -23,6 +23,7 @@ void ms_finemesh_free(ms_finemesh *fm)
     ms_geom_free(&fm->geom);
     free(fm->par);
     free(fm->w);
+    free(fm->edge_par);
     memset(fm, 0, sizeof *fm);
 }
 
@@ -87,7 +88,9 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
     int nv = macro->nv;
     fm->par = malloc((size_t)nv * 3 * sizeof(int));
     fm->w = malloc((size_t)nv * 3 * sizeof(double));
-    if (!fm->par || !fm->w) {
+    fm->edge_par = malloc((size_t)nv * 2 * sizeof(int));
+    fm->nv_level[0] = nv;
+    if (!fm->par || !fm->w || !fm->edge_par) {
         ms_finemesh_free(fm);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
     }
@@ -95,6 +98,7 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         fm->par[3 * v] = fm->par[3 * v + 1] = fm->par[3 * v + 2] = v;
         fm->w[3 * v] = 1;
         fm->w[3 * v + 1] = fm->w[3 * v + 2] = 0;
+        fm->edge_par[2 * v] = fm->edge_par[2 * v + 1] = -1;
     }
     for (int l = 0; l < levels; ++l) {
         ms_topo t;
@@ -111,7 +115,10 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         double *w = realloc(fm->w, (size_t)fine.nv * 3 * sizeof(double));
         if (w)
             fm->w = w;
-        if (!par || !w) {
+        int *ep = realloc(fm->edge_par, (size_t)fine.nv * 2 * sizeof(int));
+        if (ep)
+            fm->edge_par = ep;
+        if (!par || !w || !ep) {
             ms_topo_free(&t);
             ms_mesh_free(&fine);
             rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
@@ -119,6 +126,8 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         }
         for (int e = 0; e < t.ne; ++e) {
             int a = t.edge[2 * e], b = t.edge[2 * e + 1], v = fm->mesh.nv + e;
+            fm->edge_par[2 * v] = a;
+            fm->edge_par[2 * v + 1] = b;
             if (!merge(fm->par + 3 * a, fm->w + 3 * a, fm->par + 3 * b, fm->w + 3 * b,
                        fm->par + 3 * v, fm->w + 3 * v)) {
                 ms_topo_free(&t);
@@ -130,6 +139,7 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         ms_topo_free(&t);
         ms_mesh_free(&fm->mesh);
         fm->mesh = fine;
+        fm->nv_level[l + 1] = fine.nv;
     }
     fm->levels = levels;
     if ((rc = ms_topo_build(&fm->topo, &fm->mesh, err)) < 0)

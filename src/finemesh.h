@@ -11,6 +11,12 @@
  * on a macro edge has two nonzero weights, a macro vertex one).  After the
  * macro mesh moved, ms_finemesh_update recomputes all fine positions and
  * the fine geometry.  Mesh size: h_fine = h_macro / 2^levels.
+ *
+ * The refinement hierarchy is kept for multigrid (multigrid.h): vertex
+ * numbers nest, the vertices of level l are 0 .. nv_level[l] - 1 (level 0
+ * the macro mesh, level `levels` the fine mesh), and a vertex created at
+ * level l is the midpoint of the level-(l-1) edge (edge_par[2v],
+ * edge_par[2v+1]); macro vertices have -1 there.
  */
 #ifndef MS_FINEMESH_H
 #define MS_FINEMESH_H
@@ -26,6 +32,8 @@ typedef struct ms_finemesh {
     int *par;        /* [nv][3] macro parent vertices (repeated where weight 0) */
     double *w;       /* [nv][3] barycentric weights, sum 1 */
     double h;        /* mean fine edge length at build time */
+    int *edge_par;   /* [nv][2] the coarser-level edge a vertex is the midpoint of, -1 -1 */
+    int nv_level[9]; /* vertices of levels 0 .. levels */
 } ms_finemesh;
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);

@@ -225,8 +225,27 @@ static double vnorm(const double *x, int n)
     return sqrt(s);
 }
 
+typedef struct lu_prec {
+    ms_lu *lu;
+    const ms_csr *P;
+} lu_prec;
+
+static int lu_apply(void *ctx, double *z, const double *v, ms_err *err)
+{
+    lu_prec *q = ctx;
+    return ms_lu_solve(q->lu, q->P, z, v, err);
+}
+
 int ms_gmres(const ms_csr *A, ms_lu *prec, const ms_csr *P, const double *b, double *x,
              double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err)
+{
+    lu_prec q = {prec, P};
+    ms_precond M = {lu_apply, &q};
+    return ms_gmres_prec(A, &M, b, x, rtol, maxit, iters, w, err);
+}
+
+int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double *x,
+                  double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err)
 {
     const int n = A->n, m = w->m;
     /* Z keeps the preconditioned directions P^{-1} v_k (flexible-GMRES
@@ -262,7 +281,7 @@ int ms_gmres(const ms_csr *A, ms_lu *prec, const ms_csr *P, const double *b, dou
         for (; k < m && total < maxit; ++k, ++total) {
             double *vk = V + (size_t)k * n, *vn = V + (size_t)(k + 1) * n;
             double *zk = Z + (size_t)k * n;
-            MS_TRY(ms_lu_solve(prec, P, zk, vk, err));
+            MS_TRY(M->apply(M->ctx, zk, vk, err));
             w->n_solves++;
             ms_csr_matvec(A, zk, vn);
             double *h = Hm + (size_t)k * (m + 1);

@@ -73,4 +73,13 @@ void ms_gmres_ws_free(ms_gmres_ws *w);
 int ms_gmres(const ms_csr *A, ms_lu *prec, const ms_csr *P, const double *b, double *x,
              double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err);
 
+/* The same with any preconditioner: apply(ctx, z, v) sets z = M^{-1} v.
+ * Flexible: M may change between applications (the directions are kept). */
+typedef struct ms_precond {
+    int (*apply)(void *ctx, double *z, const double *v, ms_err *err);
+    void *ctx;
+} ms_precond;
+int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double *x,
+                  double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err);
+
 #endif

@@ -73,6 +73,9 @@ static void one_cell(int form)
     ms_cell_params p;
     ms_cell_params_default(&p);
     p.mu_form = form;
+    /* the scheme's energy law holds for the exact discrete solution: solve
+     * far below the energy change per step near equilibrium (~1e-11 F) */
+    p.solver_rtol = 1e-10;
     ms_cells c;
     CHECK_INT_EQ(ms_cells_init(&c, &fm, &p, &e), MS_OK);
     /* an elongated cell (semi-axes 0.35 x 0.175 rad) at the north pole */

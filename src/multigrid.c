@@ -1,0 +1,447 @@
+/*
+ * Geometric multigrid on a cell support (see multigrid.h).
+ *
+ * Levels.  Level 0 is the support: vertices vid[k] of the fine mesh, which
+ * is refinement level L = fm->levels of the macro mesh.  Level l + 1 is
+ * built from level l (refinement level G = L - l): a vertex v of level l
+ * that already exists on refinement level G - 1 (v < nv_level[G-1]) has
+ * itself as its only parent (weight 1); a vertex created on level G is the
+ * midpoint of the level-(G-1) edge (a, b) and has the parents a, b with
+ * weights 1/2.  The coarse vertex set is the union of all parents, so it
+ * covers the support and reaches one coarse ring beyond its rim.  The
+ * prolongation P (fine value = sum of weight x parent value, the same for
+ * phi and mu) is the P1 interpolation of the nested spaces, because fine
+ * vertices lie in the planes of their macro triangles.
+ *
+ * Operators.  A_{l+1} = P^T A_l P (Galerkin), computed block by block: the
+ * fine 2x2 block (i, j) adds w_I(i) w_J(j) times itself to the coarse
+ * block (I, J) for every parent I of i and J of j.  For the Laplacian
+ * part this reproduces the coarse-mesh stiffness exactly; the lumped
+ * masses become consistent-like coarse masses.  Row sums are preserved
+ * (P reproduces constants), so the conservation structure of the cell
+ * equation survives on every level.
+ *
+ * Cycle.  V-cycle, zero initial guess: `pre` forward point-block
+ * Gauss-Seidel sweeps (each vertex's 2x2 block solved exactly for
+ * (phi_k, mu_k) with the neighbours' latest values), residual, restriction
+ * P^T r, the coarse correction (recursively; UMFPACK on the coarsest
+ * level), prolongation, `post` backward sweeps.  The forward/backward pair
+ * makes the cycle a fixed linear operator, which flexible GMRES needs only
+ * to be nonsingular.  Point-block relaxation of the coupled (phi, mu)
+ * system is the classical smoother for Cahn-Hilliard multigrid (Kim, Kang
+ * and Lowengrub, J. Comput. Phys. 193, 2004).
+ */
+#include "multigrid.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "status.h"
+
+static void level_free(ms_mg_level *L)
+{
+    ms_csr_free(&L->A);
+    free(L->dpos);
+    free(L->dinv);
+    free(L->cp);
+    free(L->cw);
+    free(L->rap);
+    free(L->x);
+    free(L->b);
+    free(L->r);
+    memset(L, 0, sizeof *L);
+}
+
+void ms_mg_free(ms_mg *mg)
+{
+    if (!mg)
+        return;
+    for (int l = 0; l < MS_MG_MAX_LEVELS; ++l)
+        level_free(&mg->lev[l]);
+    ms_lu_free(&mg->lu);
+    memset(mg, 0, sizeof *mg);
+}
+
+static int cmp_int(const void *a, const void *b)
+{
+    int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+static int cmp_u64(const void *a, const void *b)
+{
+    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
+    return (x > y) - (x < y);
+}
+
+/* index of key in sorted a[0..n-1], or -1 */
+static int find_int(const int *a, int n, int key)
+{
+    int lo = 0, hi = n - 1;
+    while (lo <= hi) {
+        int mid = (lo + hi) / 2;
+        if (a[mid] < key)
+            lo = mid + 1;
+        else if (a[mid] > key)
+            hi = mid - 1;
+        else
+            return mid;
+    }
+    return -1;
+}
+
+/* blocks in vertex row k of a 2x2-block CSR */
+static inline int nblk(const ms_csr *A, int k)
+{
+    return (A->ptr[2 * k + 1] - A->ptr[2 * k]) / 2;
+}
+
+/* check the layout the cycle relies on: full 2x2 blocks, rows 2k and
+ * 2k+1 with one column list, a diagonal block in every row */
+static int check_blocks(const ms_csr *A, int n, int *dpos)
+{
+    if (A->n != 2 * n)
+        return 0;
+    for (int k = 0; k < n; ++k) {
+        int p0 = A->ptr[2 * k], p1 = A->ptr[2 * k + 1], p2 = A->ptr[2 * k + 2];
+        if ((p1 - p0) != (p2 - p1) || (p1 - p0) % 2)
+            return 0;
+        dpos[k] = -1;
+        for (int b = 0; b < (p1 - p0) / 2; ++b) {
+            int c0 = A->col[p0 + 2 * b];
+            if (c0 % 2 || A->col[p0 + 2 * b + 1] != c0 + 1 || A->col[p1 + 2 * b] != c0 ||
+                A->col[p1 + 2 * b + 1] != c0 + 1)
+                return 0;
+            if (c0 / 2 == k)
+                dpos[k] = b;
+        }
+        if (dpos[k] < 0)
+            return 0;
+    }
+    return 1;
+}
+
+static int alloc_work(ms_mg_level *L)
+{
+    size_t n2 = 2 * (size_t)(L->n ? L->n : 1);
+    L->x = malloc(n2 * sizeof(double));
+    L->b = malloc(n2 * sizeof(double));
+    L->r = malloc(n2 * sizeof(double));
+    L->dinv = malloc(n2 * 2 * sizeof(double));
+    return L->x && L->b && L->r && L->dinv;
+}
+
+int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const ms_csr *A,
+                int min_coarse, int max_levels, ms_err *err)
+{
+    ms_mg_free(mg);
+    mg->pre = mg->post = 1;
+    int *gid = malloc((size_t)(n ? n : 1) * sizeof(int)); /* level vertex -> fine-mesh id */
+    if (!gid)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
+    memcpy(gid, vid, (size_t)n * sizeof(int));
+    ms_mg_level *L0 = &mg->lev[0];
+    L0->n = n;
+    L0->dpos = malloc((size_t)(n ? n : 1) * sizeof(int));
+    if (!L0->dpos || !alloc_work(L0)) {
+        free(gid);
+        ms_mg_free(mg);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
+    }
+    if (!check_blocks(A, n, L0->dpos)) {
+        free(gid);
+        ms_mg_free(mg);
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid: matrix without the 2x2 block layout");
+    }
+    mg->nlev = 1;
+    int G = fm->levels;
+    const ms_csr *Af = A;
+    if (max_levels > MS_MG_MAX_LEVELS)
+        max_levels = MS_MG_MAX_LEVELS;
+    while (G > 0 && mg->nlev < max_levels && mg->lev[mg->nlev - 1].n > min_coarse) {
+        ms_mg_level *F = &mg->lev[mg->nlev - 1], *C = &mg->lev[mg->nlev];
+        int nf = F->n, nv_coarse = fm->nv_level[G - 1];
+        F->cp = malloc((size_t)nf * 2 * sizeof(int));
+        F->cw = malloc((size_t)nf * 2 * sizeof(double));
+        int *cg = malloc((size_t)nf * 2 * sizeof(int));
+        if (!F->cp || !F->cw || !cg) {
+            free(cg);
+            goto nomem;
+        }
+        int m = 0;
+        for (int k = 0; k < nf; ++k) {
+            int v = gid[k];
+            if (v < nv_coarse) {
+                cg[m++] = v;
+            } else {
+                cg[m++] = fm->edge_par[2 * v];
+                cg[m++] = fm->edge_par[2 * v + 1];
+            }
+        }
+        qsort(cg, (size_t)m, sizeof(int), cmp_int);
+        int nc = 0;
+        for (int q = 0; q < m; ++q)
+            if (q == 0 || cg[q] != cg[nc - 1])
+                cg[nc++] = cg[q];
+        for (int k = 0; k < nf; ++k) {
+            int v = gid[k];
+            if (v < nv_coarse) {
+                F->cp[2 * k] = find_int(cg, nc, v);
+                F->cp[2 * k + 1] = -1;
+                F->cw[2 * k] = 1;
+                F->cw[2 * k + 1] = 0;
+            } else {
+                F->cp[2 * k] = find_int(cg, nc, fm->edge_par[2 * v]);
+                F->cp[2 * k + 1] = find_int(cg, nc, fm->edge_par[2 * v + 1]);
+                F->cw[2 * k] = F->cw[2 * k + 1] = 0.5;
+            }
+        }
+        /* coarse block pattern: (I, J) for every parent I of i, J of j over
+         * the fine blocks (i, j); keys I * nc + J, sorted and unique */
+        long nbf = Af->ptr[2 * nf] / 4, nkeys = 0;
+        uint64_t *key = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(uint64_t));
+        if (!key) {
+            free(cg);
+            goto nomem;
+        }
+        for (int i = 0; i < nf; ++i)
+            for (int b = 0; b < nblk(Af, i); ++b) {
+                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
+                for (int p = 0; p < 2; ++p)
+                    for (int r = 0; r < 2; ++r) {
+                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
+                        if (I >= 0 && J >= 0)
+                            key[nkeys++] = (uint64_t)I * (uint64_t)nc + (uint64_t)J;
+                    }
+            }
+        qsort(key, (size_t)nkeys, sizeof(uint64_t), cmp_u64);
+        long nu = 0;
+        for (long q = 0; q < nkeys; ++q)
+            if (q == 0 || key[q] != key[nu - 1])
+                key[nu++] = key[q];
+        int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
+        int *col = malloc((size_t)(nu ? nu : 1) * 4 * sizeof(int));
+        int *rowstart = malloc(((size_t)nc + 1) * sizeof(int)); /* first key of coarse row I */
+        F->rap = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));
+        if (!ptr || !col || !rowstart || !F->rap) {
+            free(ptr);
+            free(col);
+            free(rowstart);
+            free(key);
+            free(cg);
+            goto nomem;
+        }
+        for (int I = 0; I <= nc; ++I)
+            rowstart[I] = 0;
+        for (long q = 0; q < nu; ++q)
+            rowstart[key[q] / (uint64_t)nc + 1]++;
+        for (int I = 0; I < nc; ++I)
+            rowstart[I + 1] += rowstart[I];
+        ptr[0] = 0;
+        for (int I = 0; I < nc; ++I) {
+            int cnt = rowstart[I + 1] - rowstart[I];
+            for (int s = 0; s < 2; ++s) {
+                int row = 2 * I + s, q = ptr[row];
+                for (int e = rowstart[I]; e < rowstart[I + 1]; ++e) {
+                    int J = (int)(key[e] % (uint64_t)nc);
+                    col[q++] = 2 * J;
+                    col[q++] = 2 * J + 1;
+                }
+                ptr[row + 1] = q;
+            }
+            (void)cnt;
+        }
+        /* block index of (I, J) within coarse row I, for each fine block */
+        for (int i = 0; i < nf; ++i)
+            for (int b = 0; b < nblk(Af, i); ++b) {
+                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
+                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
+                for (int p = 0; p < 2; ++p)
+                    for (int r = 0; r < 2; ++r) {
+                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r], pos = -1;
+                        if (I >= 0 && J >= 0) {
+                            uint64_t kk = (uint64_t)I * (uint64_t)nc + (uint64_t)J;
+                            int lo = rowstart[I], hi = rowstart[I + 1] - 1;
+                            while (lo <= hi) {
+                                int mid = (lo + hi) / 2;
+                                if (key[mid] < kk)
+                                    lo = mid + 1;
+                                else if (key[mid] > kk)
+                                    hi = mid - 1;
+                                else {
+                                    pos = mid - rowstart[I];
+                                    break;
+                                }
+                            }
+                        }
+                        slot[2 * p + r] = pos;
+                    }
+            }
+        free(rowstart);
+        free(key);
+        C->n = nc;
+        int rc = ms_csr_init(&C->A, 2 * nc, ptr, col, err);
+        free(ptr);
+        free(col);
+        C->dpos = malloc((size_t)(nc ? nc : 1) * sizeof(int));
+        if (rc < 0 || !C->dpos || !alloc_work(C)) {
+            free(cg);
+            free(gid);
+            ms_mg_free(mg);
+            return rc < 0 ? rc : ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
+        }
+        if (!check_blocks(&C->A, nc, C->dpos)) {
+            free(cg);
+            free(gid);
+            ms_mg_free(mg);
+            return ms_err_set(err, MS_ERR_INTERNAL, "multigrid: coarse operator without diagonal block");
+        }
+        free(gid);
+        gid = cg;
+        mg->nlev++;
+        G--;
+        Af = &C->A;
+    }
+    free(gid);
+    return MS_OK;
+nomem:
+    free(gid);
+    ms_mg_free(mg);
+    return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
+}
+
+/* inverses of the diagonal blocks; 0 if one is singular */
+static int diag_inverses(ms_mg_level *L, const ms_csr *A)
+{
+    for (int k = 0; k < L->n; ++k) {
+        int p0 = A->ptr[2 * k] + 2 * L->dpos[k], p1 = A->ptr[2 * k + 1] + 2 * L->dpos[k];
+        double a = A->val[p0], b = A->val[p0 + 1], c = A->val[p1], d = A->val[p1 + 1];
+        double det = a * d - b * c;
+        if (!(det != 0) || !isfinite(det))
+            return 0;
+        double *q = L->dinv + 4 * k;
+        q[0] = d / det;
+        q[1] = -b / det;
+        q[2] = -c / det;
+        q[3] = a / det;
+    }
+    return 1;
+}
+
+int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
+{
+    if (mg->nlev < 1)
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    const ms_csr *Af = A;
+    for (int l = 0; l < mg->nlev; ++l) {
+        ms_mg_level *F = &mg->lev[l];
+        if (!diag_inverses(F, Af))
+            return ms_err_set(err, MS_ERR_SOLVE, "multigrid: singular 2x2 diagonal block on level %d", l);
+        if (l == mg->nlev - 1)
+            break;
+        ms_csr *Ac = &mg->lev[l + 1].A;
+        ms_csr_zero(Ac);
+        for (int i = 0; i < F->n; ++i) {
+            int r0 = Af->ptr[2 * i], r1 = Af->ptr[2 * i + 1];
+            for (int b = 0; b < (r1 - r0) / 2; ++b) {
+                int j = Af->col[r0 + 2 * b] / 2;
+                double a00 = Af->val[r0 + 2 * b], a01 = Af->val[r0 + 2 * b + 1];
+                double a10 = Af->val[r1 + 2 * b], a11 = Af->val[r1 + 2 * b + 1];
+                const int *slot = F->rap + 4 * ((long)r0 / 4 + b);
+                for (int p = 0; p < 2; ++p) {
+                    int I = F->cp[2 * i + p];
+                    if (I < 0)
+                        continue;
+                    for (int r = 0; r < 2; ++r) {
+                        int pos = slot[2 * p + r];
+                        if (pos < 0)
+                            continue;
+                        double w = F->cw[2 * i + p] * F->cw[2 * j + r];
+                        double *c0 = Ac->val + Ac->ptr[2 * I] + 2 * pos;
+                        double *c1 = Ac->val + Ac->ptr[2 * I + 1] + 2 * pos;
+                        c0[0] += w * a00;
+                        c0[1] += w * a01;
+                        c1[0] += w * a10;
+                        c1[1] += w * a11;
+                    }
+                }
+            }
+        }
+        Af = Ac;
+    }
+    if (mg->nlev > 1) {
+        mg->lu.use_amd = 1; /* reentrant: cells set up their hierarchies in parallel */
+        return ms_lu_factor(&mg->lu, &mg->lev[mg->nlev - 1].A, err);
+    }
+    return ms_lu_factor(&mg->lu, A, err); /* one level: a plain LU */
+}
+
+/* one point-block Gauss-Seidel sweep, forward (dir > 0) or backward */
+static void block_gs(const ms_mg_level *L, const ms_csr *A, double *x, const double *b, int dir)
+{
+    int n = L->n;
+    for (int s = 0; s < n; ++s) {
+        int k = dir > 0 ? s : n - 1 - s;
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
+        double s0 = b[2 * k], s1 = b[2 * k + 1];
+        for (int q = 0; q < nb; ++q) {
+            if (q == dk)
+                continue;
+            int c = A->col[r0 + 2 * q];
+            double x0 = x[c], x1 = x[c + 1];
+            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
+            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
+        }
+        const double *d = L->dinv + 4 * k;
+        x[2 * k] = d[0] * s0 + d[1] * s1;
+        x[2 * k + 1] = d[2] * s0 + d[3] * s1;
+    }
+}
+
+static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b, ms_err *err)
+{
+    ms_mg_level *L = &mg->lev[l];
+    int n2 = 2 * L->n;
+    if (l == mg->nlev - 1 || l + 1 >= MS_MG_MAX_LEVELS)
+        return ms_lu_solve(&mg->lu, A, x, b, err);
+    ms_mg_level *C = &mg->lev[l + 1];
+    memset(x, 0, (size_t)n2 * sizeof(double));
+    for (int s = 0; s < mg->pre; ++s)
+        block_gs(L, A, x, b, +1);
+    ms_csr_matvec(A, x, L->r);
+    for (int i = 0; i < n2; ++i)
+        L->r[i] = b[i] - L->r[i];
+    memset(C->b, 0, 2 * (size_t)C->n * sizeof(double));
+    for (int k = 0; k < L->n; ++k)
+        for (int p = 0; p < 2; ++p) {
+            int I = L->cp[2 * k + p];
+            if (I < 0)
+                continue;
+            double w = L->cw[2 * k + p];
+            C->b[2 * I] += w * L->r[2 * k];
+            C->b[2 * I + 1] += w * L->r[2 * k + 1];
+        }
+    MS_TRY(vcycle(mg, l + 1, &C->A, C->x, C->b, err));
+    for (int k = 0; k < L->n; ++k)
+        for (int p = 0; p < 2; ++p) {
+            int I = L->cp[2 * k + p];
+            if (I < 0)
+                continue;
+            double w = L->cw[2 * k + p];
+            x[2 * k] += w * C->x[2 * I];
+            x[2 * k + 1] += w * C->x[2 * I + 1];
+        }
+    for (int s = 0; s < mg->post; ++s)
+        block_gs(L, A, x, b, -1);
+    return MS_OK;
+}
+
+int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *err)
+{
+    if (mg->nlev < 1)
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    mg->n_cycles++;
+    return vcycle(mg, 0, A, z, v, err);
+}

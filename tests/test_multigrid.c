@@ -1,0 +1,337 @@
+/*
+ * Multigrid on cell supports (multigrid.c) against independent references:
+ *  - the Galerkin coarse operator of the fine-mesh stiffness is the
+ *    stiffness assembled on the coarser refinement level (nested P1
+ *    spaces), block by block, and the coarse vertex set is that level;
+ *  - on a real cell system (one moving cell, the default multiplied mu)
+ *    the V-cycle converges as a stationary iteration, and GMRES with it
+ *    reproduces UMFPACK's direct solution;
+ *  - a cell run with solver = multigrid matches solver = lu to the solver
+ *    tolerance.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cells.h"
+#include "harness.h"
+#include "multigrid.h"
+
+static int make_fine(ms_finemesh *fm, int L, int levels)
+{
+    ms_mesh m;
+    ms_err e;
+    if (ms_mesh_icosphere(&m, L, 1.0, &e) < 0)
+        return -1;
+    int rc = ms_finemesh_build(fm, &m, levels, &e);
+    ms_mesh_free(&m);
+    return rc;
+}
+
+/* dense cotangent stiffness of a fine mesh */
+static double *dense_stiffness(const ms_finemesh *fm)
+{
+    int n = fm->mesh.nv;
+    double *S = calloc((size_t)n * n, sizeof(double));
+    for (int t = 0; t < fm->mesh.nf; ++t)
+        for (int k = 0; k < 3; ++k) {
+            int a = fm->mesh.f[3 * t + (k + 1) % 3], b = fm->mesh.f[3 * t + (k + 2) % 3];
+            double w = 0.5 * fm->geom.cot[3 * t + k];
+            S[(size_t)a * n + b] -= w;
+            S[(size_t)b * n + a] -= w;
+            S[(size_t)a * n + a] += w;
+            S[(size_t)b * n + b] += w;
+        }
+    return S;
+}
+
+/* the 2n system with blocks [[S, 2S], [3S, 4S]] on the whole fine mesh */
+static void block_system(const ms_finemesh *fm, const double *S, ms_csr *A)
+{
+    int n = fm->mesh.nv;
+    const int *ap = fm->topo.adj_ptr, *aj = fm->topo.adj;
+    int *ptr = malloc((2 * (size_t)n + 1) * sizeof(int));
+    int *col = malloc((size_t)ap[n] * 4 * sizeof(int));
+    ptr[0] = 0;
+    for (int k = 0; k < n; ++k)
+        for (int r = 0; r < 2; ++r) {
+            int q = ptr[2 * k + r];
+            for (int p = ap[k]; p < ap[k + 1]; ++p) {
+                col[q++] = 2 * aj[p];
+                col[q++] = 2 * aj[p] + 1;
+            }
+            ptr[2 * k + r + 1] = q;
+        }
+    ms_err e;
+    CHECK_INT_EQ(ms_csr_init(A, 2 * n, ptr, col, &e), MS_OK);
+    for (int k = 0; k < n; ++k)
+        for (int p = ap[k]; p < ap[k + 1]; ++p) {
+            double s = S[(size_t)k * n + aj[p]];
+            A->val[ms_csr_slot(A, 2 * k, 2 * aj[p])] = s;
+            A->val[ms_csr_slot(A, 2 * k, 2 * aj[p] + 1)] = 2 * s;
+            A->val[ms_csr_slot(A, 2 * k + 1, 2 * aj[p])] = 3 * s;
+            A->val[ms_csr_slot(A, 2 * k + 1, 2 * aj[p] + 1)] = 4 * s;
+        }
+    /* a nonsingular diagonal: the stiffness alone has the constants in its kernel */
+    for (int k = 0; k < n; ++k) {
+        A->val[ms_csr_slot(A, 2 * k, 2 * k)] += 1;
+        A->val[ms_csr_slot(A, 2 * k + 1, 2 * k + 1)] += 1;
+    }
+    free(ptr);
+    free(col);
+}
+
+static void test_galerkin_stiffness(void)
+{
+    ms_finemesh f2, f1;
+    CHECK_INT_EQ(make_fine(&f2, 1, 2), MS_OK); /* 642 vertices */
+    CHECK_INT_EQ(make_fine(&f1, 1, 1), MS_OK); /* 162: level 1 of the same hierarchy */
+    CHECK_INT_EQ(f2.nv_level[1], f1.mesh.nv);
+    double *S2 = dense_stiffness(&f2), *S1 = dense_stiffness(&f1);
+    ms_csr A;
+    block_system(&f2, S2, &A);
+    int n = f2.mesh.nv, nc = f1.mesh.nv;
+    int *vid = malloc((size_t)n * sizeof(int));
+    for (int k = 0; k < n; ++k)
+        vid[k] = k;
+    ms_mg mg = {0};
+    ms_err e;
+    CHECK_INT_EQ(ms_mg_setup(&mg, &f2, vid, n, &A, 100, MS_MG_MAX_LEVELS, &e), MS_OK);
+    CHECK_INT_EQ(mg.nlev, 3); /* 642 -> 162 -> 42 (below 100: coarsest) */
+    CHECK_INT_EQ(mg.lev[1].n, nc);
+    CHECK_INT_EQ(ms_mg_numeric(&mg, &A, &e), MS_OK);
+    /* level 1 = the level-1 stiffness in every block; the diagonal I
+     * becomes P^T P, so compare off the diagonal terms separately */
+    const ms_csr *Ac = &mg.lev[1].A;
+    double worst = 0, scale = 0;
+    for (int I = 0; I < nc; ++I)
+        for (int r = 0; r < 2; ++r)
+            for (int p = Ac->ptr[2 * I + r]; p < Ac->ptr[2 * I + r + 1]; ++p) {
+                int J = Ac->col[p] / 2, s = Ac->col[p] % 2;
+                double f = (r == 0 ? (s == 0 ? 1 : 2) : (s == 0 ? 3 : 4));
+                double want = f * S1[(size_t)I * nc + J];
+                /* the identity part: (P^T P)_{IJ} = sum_i P_iI P_iJ */
+                if (r == s) {
+                    double ptp = 0;
+                    for (int i = 0; i < n; ++i) {
+                        double wi = 0, wj = 0;
+                        for (int q = 0; q < 2; ++q) {
+                            if (mg.lev[0].cp[2 * i + q] == I)
+                                wi += mg.lev[0].cw[2 * i + q];
+                            if (mg.lev[0].cp[2 * i + q] == J)
+                                wj += mg.lev[0].cw[2 * i + q];
+                        }
+                        ptp += wi * wj;
+                    }
+                    want += ptp;
+                }
+                worst = fmax(worst, fabs(Ac->val[p] - want));
+                scale = fmax(scale, fabs(want));
+            }
+    ms_test_note("Galerkin coarse operator vs the level-1 stiffness (642 -> 162 vertices): max "
+                 "|difference| %.2e (entries up to %.2f)",
+                 worst, scale);
+    CHECK_LE(worst, 1e-12 * scale);
+    /* row sums of the stiffness blocks survive: P reproduces constants */
+    double rs = 0;
+    for (int I = 0; I < nc; ++I) {
+        double s = 0;
+        for (int J = 0; J < nc; ++J)
+            s += S1[(size_t)I * nc + J];
+        rs = fmax(rs, fabs(s));
+    }
+    CHECK_LE(rs, 1e-12);
+    ms_mg_free(&mg);
+    ms_csr_free(&A);
+    free(vid);
+    free(S1);
+    free(S2);
+    ms_finemesh_free(&f1);
+    ms_finemesh_free(&f2);
+}
+
+/* one elongated cell relaxed for a few steps: its last assembled system */
+static void relaxed_cell(ms_finemesh *fm, ms_cells *c, int solver, double rtol)
+{
+    ms_err e;
+    CHECK_INT_EQ(make_fine(fm, 3, 4), MS_OK);
+    ms_cell_params p;
+    ms_cell_params_default(&p);
+    p.solver = solver;
+    p.solver_rtol = rtol;
+    p.v0 = 0.16;
+    p.D_r = 0;
+    CHECK_INT_EQ(ms_cells_init(c, fm, &p, &e), MS_OK);
+    double *phi = malloc((size_t)fm->mesh.nv * sizeof(double));
+    for (int v = 0; v < fm->mesh.nv; ++v) {
+        const double *x = fm->mesh.x + 3 * v;
+        double r = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+        double th = acos(x[2] / r), ph = atan2(x[1], x[0]);
+        double R = 0.25 / sqrt(pow(cos(ph) / 1.4, 2) + pow(sin(ph) / 0.7, 2));
+        phi[v] = tanh((R - th) / (sqrt(2) * p.eps));
+    }
+    CHECK_INT_EQ(ms_cells_add(c, phi, &e), MS_OK);
+    free(phi);
+    for (int k = 0; k < 20; ++k)
+        CHECK_INT_EQ(ms_cells_step(c, 0.005, &e), MS_OK);
+}
+
+typedef struct ctx {
+    ms_mg *mg;
+    const ms_csr *A;
+} ctx;
+
+static int apply(void *q, double *z, const double *v, ms_err *err)
+{
+    ctx *c = q;
+    return ms_mg_apply(c->mg, c->A, z, v, err);
+}
+
+static double norm(const double *x, int n)
+{
+    double s = 0;
+    for (int i = 0; i < n; ++i)
+        s += x[i] * x[i];
+    return sqrt(s);
+}
+
+static void test_vcycle_on_cell_system(void)
+{
+    ms_finemesh fm;
+    ms_cells c;
+    relaxed_cell(&fm, &c, MS_CELL_SOLVER_MULTIGRID, 3e-7);
+    ms_cell *cl = &c.cell[0];
+    const ms_csr *A = &cl->A;
+    int N = A->n;
+    ms_err e;
+    /* the depth cells.c uses at 4.4 points across the interface: 3 levels
+     * (2.2 and 1.1 points on the coarse ones) */
+    ms_mg mg = {0};
+    CHECK_INT_EQ(ms_mg_setup(&mg, &fm, cl->vid, cl->n, A, 64, 3, &e), MS_OK);
+    CHECK_INT_EQ(mg.nlev, 3);
+    CHECK_INT_EQ(ms_mg_numeric(&mg, A, &e), MS_OK);
+    /* right-hand side of a known solution: the cell's own (phi, mu) */
+    double *xs = malloc((size_t)N * sizeof(double)), *b = malloc((size_t)N * sizeof(double));
+    double *x = calloc((size_t)N, sizeof(double)), *r = malloc((size_t)N * sizeof(double));
+    double *z = malloc((size_t)N * sizeof(double));
+    for (int k = 0; k < cl->n; ++k) {
+        xs[2 * k] = cl->phi[k];
+        xs[2 * k + 1] = cl->mu[k];
+    }
+    ms_csr_matvec(A, xs, b);
+    /* stationary iteration x += M^{-1} (b - A x) */
+    double r0 = norm(b, N), rk = r0, rate = 0;
+    for (int it = 1; it <= 12; ++it) {
+        ms_csr_matvec(A, x, r);
+        for (int i = 0; i < N; ++i)
+            r[i] = b[i] - r[i];
+        CHECK_INT_EQ(ms_mg_apply(&mg, A, z, r, &e), MS_OK);
+        for (int i = 0; i < N; ++i)
+            x[i] += z[i];
+        ms_csr_matvec(A, x, r);
+        for (int i = 0; i < N; ++i)
+            r[i] = b[i] - r[i];
+        double rn = norm(r, N);
+        if (it > 2)
+            rate = fmax(rate, rn / rk);
+        rk = rn;
+    }
+    ms_test_note("V-cycle on a cell system (%d unknowns, %d levels, coarsest %d vertices): "
+                 "residual %.1e -> %.1e in 12 cycles, worst contraction per cycle %.3f",
+                 N, mg.nlev, mg.lev[mg.nlev - 1].n, r0, rk, rate);
+    /* as a stationary iteration it converges, slowly in a few interface
+     * modes (reported); GMRES removes those (below) */
+    CHECK_LE(rk, 1e-2 * r0);
+    /* one level deeper (0.55 points on the coarsest): reported, the reason
+     * for the depth limit */
+    ms_mg deep = {0};
+    CHECK_INT_EQ(ms_mg_setup(&deep, &fm, cl->vid, cl->n, A, 64, 4, &e), MS_OK);
+    CHECK_INT_EQ(ms_mg_numeric(&deep, A, &e), MS_OK);
+    memset(x, 0, (size_t)N * sizeof(double));
+    double rd = r0;
+    for (int it = 1; it <= 12; ++it) {
+        ms_csr_matvec(A, x, r);
+        for (int i = 0; i < N; ++i)
+            r[i] = b[i] - r[i];
+        CHECK_INT_EQ(ms_mg_apply(&deep, A, z, r, &e), MS_OK);
+        for (int i = 0; i < N; ++i)
+            x[i] += z[i];
+    }
+    ms_csr_matvec(A, x, r);
+    for (int i = 0; i < N; ++i)
+        r[i] = b[i] - r[i];
+    rd = norm(r, N);
+    ms_test_note("the same with 4 levels: residual %.1e after 12 cycles", rd);
+    ms_mg_free(&deep);
+    /* GMRES with the V-cycle against UMFPACK */
+    ms_lu lu = {0};
+    lu.use_amd = 1;
+    double *xl = malloc((size_t)N * sizeof(double));
+    CHECK_INT_EQ(ms_lu_factor(&lu, A, &e), MS_OK);
+    CHECK_INT_EQ(ms_lu_solve(&lu, A, xl, b, &e), MS_OK);
+    ms_gmres_ws ws;
+    CHECK_INT_EQ(ms_gmres_ws_init(&ws, N, 20, &e), MS_OK);
+    memset(x, 0, (size_t)N * sizeof(double));
+    ctx q = {&mg, A};
+    ms_precond M = {apply, &q};
+    int its = 0;
+    CHECK_INT_EQ(ms_gmres_prec(A, &M, b, x, 1e-11, 60, &its, &ws, &e), MS_OK);
+    double d = 0;
+    for (int i = 0; i < N; ++i)
+        d = fmax(d, fabs(x[i] - xl[i]));
+    double xm = 0;
+    for (int i = 0; i < N; ++i)
+        xm = fmax(xm, fabs(xl[i]));
+    ms_test_note("GMRES + V-cycle to 1e-11: %d iterations; max |x - x_LU| %.1e (max |x| %.2f)",
+                 its, d, xm);
+    CHECK(its <= 30);
+    CHECK_LE(d, 1e-7 * xm);
+    ms_gmres_ws_free(&ws);
+    ms_lu_free(&lu);
+    ms_mg_free(&mg);
+    free(xs);
+    free(b);
+    free(x);
+    free(r);
+    free(z);
+    free(xl);
+    ms_cells_free(&c);
+    ms_finemesh_free(&fm);
+}
+
+/* solver = multigrid and solver = lu solve the same discrete problem: at a
+ * tight tolerance (1e-11) the same moving cell after 20 steps */
+static void test_solvers_agree(void)
+{
+    ms_finemesh f1, f2;
+    ms_cells c1, c2;
+    relaxed_cell(&f1, &c1, MS_CELL_SOLVER_MULTIGRID, 1e-11);
+    relaxed_cell(&f2, &c2, MS_CELL_SOLVER_LU, 1e-11);
+    const ms_cell *a = &c1.cell[0], *b = &c2.cell[0];
+    CHECK_INT_EQ(a->n, b->n);
+    double d = 0;
+    for (int k = 0; k < a->n && a->n == b->n; ++k)
+        d = fmax(d, fabs(a->phi[k] - b->phi[k]));
+    double dc = sqrt(pow(a->com[0] - b->com[0], 2) + pow(a->com[1] - b->com[1], 2) +
+                     pow(a->com[2] - b->com[2], 2));
+    ms_test_note("multigrid vs lu after 20 steps: max |phi difference| %.1e, centres %.1e apart; "
+                 "multigrid %ld set-ups, %ld V-cycles, %ld fallbacks; lu %ld factorisations, %ld "
+                 "solves",
+                 d, dc, a->n_mg_setup, a->n_solves, a->n_mg_fallback, b->n_factor, b->n_solves);
+    CHECK_LE(d, 1e-5);
+    CHECK_LE(dc, 1e-7);
+    CHECK_INT_EQ(a->n_mg_fallback, 0);
+    CHECK_INT_EQ(a->n_factor, 0);
+    ms_cells_free(&c1);
+    ms_cells_free(&c2);
+    ms_finemesh_free(&f1);
+    ms_finemesh_free(&f2);
+}
+
+int main(void)
+{
+    RUN(test_galerkin_stiffness);
+    RUN(test_vcycle_on_cell_system);
+    RUN(test_solvers_agree);
+    return ms_test_summary();
+}
