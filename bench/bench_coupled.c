@@ -298,10 +298,11 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
                           r->support + r->neighbours);
     const long sup1 = total_support(&m);
     r->dofs_rate = 2.0 * 0.5 * (double)(sup0 + sup1) / r->step;
-    long nf = -nf0, ns = -ns0;
+    long nf = -nf0, ns = -ns0, nfall = 0;
     for (int i = 0; i < m.cells.n; ++i) {
         nf += m.cells.cell[i].n_factor;
         ns += m.cells.cell[i].n_solves;
+        nfall += m.cells.cell[i].n_mg_fallback;
     }
     /* self-check */
     double mass_drift = 0;
@@ -356,10 +357,12 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
     if (o->io)
         printf("  I/O: one frame (cells + surface .vtp, %.1f MB) %.3f s\n", (double)io_bytes / 1e6,
                r->io);
-    printf("  support %ld -> %ld vertices (%.2f x fine); %.3g dof*steps/s; factorisations/cell/"
-           "step %.2f, solves/cell/step %.1f; peak RSS %.0f MB\n",
-           sup0, sup1, (double)sup1 / m.fm.mesh.nv, r->dofs_rate, (double)nf / (S * n),
-           (double)ns / (S * n), (double)r->peak_kb / 1024);
+    printf("  support %ld -> %ld vertices (%.2f x fine); %.3g dof*steps/s; solver %s: "
+           "factorisations/cell/step %.2f, preconditioner applications/cell/step %.1f, multigrid "
+           "fallbacks to LU over the run %ld; peak RSS %.0f MB\n",
+           sup0, sup1, (double)sup1 / m.fm.mesh.nv, r->dofs_rate,
+           m.cells.p.solver == MS_CELL_SOLVER_LU ? "lu" : "multigrid", (double)nf / (S * n),
+           (double)ns / (S * n), nfall, (double)r->peak_kb / 1024);
     printf("  surface: V_r %.6f -> %.6f, max |dX| %.3g, max |v_n| %.3g; |A - A0|/A0 %.1e, "
            "|V - V_target|/V %.1e\n",
            vr0, ms_reduced_volume(g->area, g->volume), moved, vmax, area_err, vol_err);

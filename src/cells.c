@@ -620,20 +620,35 @@ static void degennes(double phi, double delta, double *b, double *db)
 }
 
 /* gradient of the P1 function u on fine triangle t (corner values u3) */
-static void tri_grad(const ms_finemesh *fm, int t, const double *u3, double *g)
+/* n x (x_{a+2} - x_{a+1}) for the corners a of triangle t: 2|T| times the
+ * gradient of the hat function of corner a */
+static void tri_basis(const ms_finemesh *fm, int t, double gr[3][3])
 {
     const int *q = fm->mesh.f + 3 * t;
     const double *n = fm->geom.face_normal + 3 * t;
-    double A2 = 2 * fm->geom.face_area[t];
-    g[0] = g[1] = g[2] = 0;
     for (int a = 0; a < 3; ++a) {
         const double *x1 = fm->mesh.x + 3 * q[(a + 1) % 3], *x2 = fm->mesh.x + 3 * q[(a + 2) % 3];
         double e[3] = {x2[0] - x1[0], x2[1] - x1[1], x2[2] - x1[2]};
-        double gr[3] = {n[1] * e[2] - n[2] * e[1], n[2] * e[0] - n[0] * e[2],
-                        n[0] * e[1] - n[1] * e[0]};
-        for (int d = 0; d < 3; ++d)
-            g[d] += u3[a] * gr[d] / A2;
+        gr[a][0] = n[1] * e[2] - n[2] * e[1];
+        gr[a][1] = n[2] * e[0] - n[0] * e[2];
+        gr[a][2] = n[0] * e[1] - n[1] * e[0];
     }
+}
+
+/* gradient of the P1 function with corner values u3 from tri_basis */
+static void grad_from_basis(double gr[3][3], double A2, const double *u3, double *g)
+{
+    g[0] = g[1] = g[2] = 0;
+    for (int a = 0; a < 3; ++a)
+        for (int d = 0; d < 3; ++d)
+            g[d] += u3[a] * gr[a][d] / A2;
+}
+
+static void tri_grad(const ms_finemesh *fm, int t, const double *u3, double *g)
+{
+    double gr[3][3];
+    tri_basis(fm, t, gr);
+    grad_from_basis(gr, 2 * fm->geom.face_area[t], u3, g);
 }
 
 /* the interaction sums S1, S2 over all cells at t^n */
@@ -661,8 +676,8 @@ static void accumulate(ms_cells *c)
  * u_b to every row a of the triangle, wc[b] = |T|/3 (v0 e . grad psi_b)
  * (e tangential, projected onto the triangle).  Returns 0 (and zeros) when
  * nothing moves. */
-static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3],
-                         double wc[3])
+static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double gr[3][3],
+                         double wg[3], double wc[3])
 {
     const ms_finemesh *fm = c->fm;
     wg[0] = wg[1] = wg[2] = 0;
@@ -688,10 +703,9 @@ static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg
     for (int d = 0; d < 3; ++d)
         V[d] -= vn * nT[d]; /* (E's normal part drops out against the in-plane gradients) */
     double area = fm->geom.face_area[tt];
+    double A2 = 2 * area;
     for (int a = 0; a < 3; ++a) {
-        double e3[3] = {0, 0, 0}, ga[3];
-        e3[a] = 1;
-        tri_grad(fm, tt, e3, ga);
+        double ga[3] = {gr[a][0] / A2, gr[a][1] / A2, gr[a][2] / A2};
         wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
         if (advective)
             wc[a] = (area / 3) * (E[0] * ga[0] + E[1] * ga[1] + E[2] * ga[2]);
@@ -769,8 +783,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         const int *lq = cl->ltri + 3 * t;
         const int *sl = cl->slot + 18 * t;
         double area = fm->geom.face_area[tt];
-        double u3[3] = {lin[lq[0]], lin[lq[1]], lin[lq[2]]}, gr[3];
-        tri_grad(fm, tt, u3, gr);
+        double u3[3] = {lin[lq[0]], lin[lq[1]], lin[lq[2]]}, gr[3], basis[3][3];
+        tri_basis(fm, tt, basis);
+        grad_from_basis(basis, 2 * area, u3, gr);
         double g2 = gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2];
         double bT = (bn[lq[0]] + bn[lq[1]] + bn[lq[2]]) / 3;
         /* stiffness entries from cotangents */
@@ -789,7 +804,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * the mesh velocity) plus the self-propulsion v0 e (tangential part);
          * in the advective form the self-propulsion comes as wc[b] instead */
         double wg[3], wc[3];
-        if (tri_transport(c, cl, tt, wg, wc))
+        if (tri_transport(c, cl, tt, basis, wg, wc))
             for (int a = 0; a < 3; ++a)
                 wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         for (int a = 0; a < 3; ++a) {

@@ -157,6 +157,7 @@ fail:
 
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
+#pragma omp parallel for schedule(static) if (fm->mesh.nv > 20000)
     for (int v = 0; v < fm->mesh.nv; ++v) {
         const int *p = fm->par + 3 * v;
         const double *w = fm->w + 3 * v;

@@ -29,6 +29,8 @@ void ms_geom_free(ms_geom *g)
     free(g->K);
     free(g->curv);
     free(g->H);
+    free(g->scratch);
+    free(g->vstatus);
     memset(g, 0, sizeof *g);
 }
 
@@ -47,8 +49,10 @@ int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err)
     g->K = malloc(nv * sizeof(double));
     g->curv = malloc(3 * nv * sizeof(double));
     g->H = malloc(nv * sizeof(double));
+    g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
+    g->vstatus = malloc((nv ? nv : 1) * sizeof(int));
     if (!g->face_area || !g->face_normal || !g->cot || !g->mass || !g->omega || !g->normal ||
-        !g->K || !g->curv || !g->H) {
+        !g->K || !g->curv || !g->H || !g->scratch || !g->vstatus) {
         ms_geom_free(g);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     }
@@ -78,6 +82,31 @@ static void cross3(double *r, const double *a, const double *b)
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
 {
     const int nv = m->nv, nf = m->nf;
+    double *ang = g->scratch, *fvol = g->scratch + 3 * (size_t)nf;
+    /* 1. per face, in parallel: area, normal, cotangents and angles */
+#pragma omp parallel for schedule(static) if (nf > 20000)
+    for (int t = 0; t < nf; ++t) {
+        const int *q = m->f + 3 * t;
+        const double *x[3] = {m->x + 3 * q[0], m->x + 3 * q[1], m->x + 3 * q[2]};
+        double e01[3], e02[3], n[3];
+        sub3(e01, x[1], x[0]);
+        sub3(e02, x[2], x[0]);
+        cross3(n, e01, e02);
+        double twice = sqrt(dot3(n, n));
+        g->face_area[t] = 0.5 * twice;
+        for (int k = 0; k < 3; ++k)
+            g->face_normal[3 * t + k] = n[k] / twice;
+        fvol[t] = dot3(x[0], n) / 6.0; /* x0 . (e01 x e02) = x0 . (x1 x x2) */
+        for (int k = 0; k < 3; ++k) {
+            double u[3], w[3], c[3];
+            sub3(u, x[(k + 1) % 3], x[k]);
+            sub3(w, x[(k + 2) % 3], x[k]);
+            cross3(c, u, w);
+            g->cot[3 * t + k] = dot3(u, w) / sqrt(dot3(c, c));
+            ang[3 * t + k] = atan2(sqrt(dot3(c, c)), dot3(u, w));
+        }
+    }
+    /* 2. sums over faces, serial in face order */
     memset(g->mass, 0, (size_t)nv * sizeof(double));
     memset(g->omega, 0, 3 * (size_t)nv * sizeof(double));
     memset(g->curv, 0, 3 * (size_t)nv * sizeof(double));
@@ -86,34 +115,21 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
     double area = 0, vol = 0, amin = INFINITY, aspect = 0;
     for (int t = 0; t < nf; ++t) {
         const int *q = m->f + 3 * t;
-        const double *x[3] = {m->x + 3 * q[0], m->x + 3 * q[1], m->x + 3 * q[2]};
-        double e01[3], e02[3], n[3];
-        sub3(e01, x[1], x[0]);
-        sub3(e02, x[2], x[0]);
-        cross3(n, e01, e02);
-        double twice = sqrt(dot3(n, n)), a = 0.5 * twice;
+        double a = g->face_area[t], twice = 2 * a;
         if (!(twice > 0) || !isfinite(twice))
             return ms_err_set(err, MS_ERR_NUMERIC, "face %d is degenerate or not finite", t);
-        g->face_area[t] = a;
-        for (int k = 0; k < 3; ++k)
-            g->face_normal[3 * t + k] = n[k] / twice;
         area += a;
-        vol += dot3(x[0], n) / 6.0; /* x0 . (e01 x e02) = x0 . (x1 x x2) */
+        vol += fvol[t];
         if (a < amin)
             amin = a;
         double lmax = 0;
         for (int k = 0; k < 3; ++k) {
-            double u[3], w[3], c[3];
-            sub3(u, x[(k + 1) % 3], x[k]);
-            sub3(w, x[(k + 2) % 3], x[k]);
-            cross3(c, u, w);
-            double cot = dot3(u, w) / sqrt(dot3(c, c));
-            g->cot[3 * t + k] = cot;
-            double ang = atan2(sqrt(dot3(c, c)), dot3(u, w));
-            g->K[q[k]] -= ang;
+            g->K[q[k]] -= ang[3 * t + k];
             g->mass[q[k]] += a / 3.0;
             for (int d = 0; d < 3; ++d)
                 g->omega[3 * q[k] + d] += a * g->face_normal[3 * t + d];
+            double u[3];
+            sub3(u, m->x + 3 * q[(k + 1) % 3], m->x + 3 * q[k]);
             double l2 = dot3(u, u);
             if (l2 > lmax)
                 lmax = l2;
@@ -132,15 +148,22 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
             }
         }
     }
+    /* 3. per vertex, in parallel; the first failing vertex is reported */
+#pragma omp parallel for schedule(static) if (nv > 20000)
     for (int i = 0; i < nv; ++i) {
         double *om = g->omega + 3 * i, s = 3.0 * g->mass[i]; /* sum |T| */
-        if (!(s > 0))
-            return ms_err_set(err, MS_ERR_NUMERIC, "vertex %d has no area", i);
+        g->vstatus[i] = 0;
+        if (!(s > 0)) {
+            g->vstatus[i] = 1;
+            continue;
+        }
         for (int d = 0; d < 3; ++d)
             om[d] /= s;
         double len = sqrt(dot3(om, om));
-        if (!(len > 0))
-            return ms_err_set(err, MS_ERR_NUMERIC, "vertex %d has a zero normal", i);
+        if (!(len > 0)) {
+            g->vstatus[i] = 2;
+            continue;
+        }
         for (int d = 0; d < 3; ++d) {
             g->normal[3 * i + d] = om[d] / len;
             g->curv[3 * i + d] /= g->mass[i];
@@ -148,8 +171,15 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
         g->H[i] = dot3(g->curv + 3 * i, g->normal + 3 * i);
         g->K[i] /= g->mass[i];
         if (!isfinite(g->H[i]) || !isfinite(g->K[i]))
-            return ms_err_set(err, MS_ERR_NUMERIC, "curvature at vertex %d is not finite", i);
+            g->vstatus[i] = 3;
     }
+    for (int i = 0; i < nv; ++i)
+        switch (g->vstatus[i]) {
+        case 1: return ms_err_set(err, MS_ERR_NUMERIC, "vertex %d has no area", i);
+        case 2: return ms_err_set(err, MS_ERR_NUMERIC, "vertex %d has a zero normal", i);
+        case 3: return ms_err_set(err, MS_ERR_NUMERIC, "curvature at vertex %d is not finite", i);
+        default: break;
+        }
     g->area = area;
     g->volume = vol;
     g->min_face_area = amin;

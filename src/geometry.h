@@ -40,12 +40,17 @@ typedef struct ms_geom {
     double area, volume;
     double min_face_area; /* smallest |T| (mesh-quality watchdog) */
     double max_aspect;    /* largest longest-edge^2 / (2 |T|) over faces */
+    double *scratch;      /* [nf][4] corner angles and face volumes (ms_geom_refresh) */
+    int *vstatus;         /* [nv] per-vertex check of ms_geom_refresh */
 } ms_geom;
 
 /* Allocate for m's sizes and compute everything.  On failure *g is empty. */
 int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err);
 /* Recompute all fields after the vertices of m moved (same connectivity).
- * Returns MS_ERR_NUMERIC if a face is degenerate or a value is not finite. */
+ * Returns MS_ERR_NUMERIC if a face is degenerate or a value is not finite.
+ * The per-face and per-vertex work runs in OpenMP threads on large meshes;
+ * the sums over faces stay serial in face order, so the result does not
+ * depend on the number of threads (bitwise). */
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err);
 void ms_geom_free(ms_geom *g);
 

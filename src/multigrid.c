@@ -27,7 +27,11 @@
  * P^T r, the coarse correction (recursively; UMFPACK on the coarsest
  * level), prolongation, `post` backward sweeps.  The forward/backward pair
  * makes the cycle a fixed linear operator, which flexible GMRES needs only
- * to be nonsingular.  Point-block relaxation of the coupled (phi, mu)
+ * to be nonsingular.  cycle = 2 visits the coarse levels twice (W-cycle):
+ * on the res-7 proxy of docs/performance.md it cut the GMRES iterations
+ * from 10.3 to 6.9 per cell and step but cost 23 % more time, as did two
+ * sweeps each way (8.3 iterations, 22 % more); the defaults are one sweep
+ * and the V-cycle.  Point-block relaxation of the coupled (phi, mu)
  * system is the classical smoother for Cahn-Hilliard multigrid (Kim, Kang
  * and Lowengrub, J. Comput. Phys. 193, 2004).
  */
@@ -138,6 +142,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
 {
     ms_mg_free(mg);
     mg->pre = mg->post = 1;
+    mg->cycle = 1;
     int *gid = malloc((size_t)(n ? n : 1) * sizeof(int)); /* level vertex -> fine-mesh id */
     if (!gid)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
@@ -410,29 +415,32 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b,
     memset(x, 0, (size_t)n2 * sizeof(double));
     for (int s = 0; s < mg->pre; ++s)
         block_gs(L, A, x, b, +1);
-    ms_csr_matvec(A, x, L->r);
-    for (int i = 0; i < n2; ++i)
-        L->r[i] = b[i] - L->r[i];
-    memset(C->b, 0, 2 * (size_t)C->n * sizeof(double));
-    for (int k = 0; k < L->n; ++k)
-        for (int p = 0; p < 2; ++p) {
-            int I = L->cp[2 * k + p];
-            if (I < 0)
-                continue;
-            double w = L->cw[2 * k + p];
-            C->b[2 * I] += w * L->r[2 * k];
-            C->b[2 * I + 1] += w * L->r[2 * k + 1];
-        }
-    MS_TRY(vcycle(mg, l + 1, &C->A, C->x, C->b, err));
-    for (int k = 0; k < L->n; ++k)
-        for (int p = 0; p < 2; ++p) {
-            int I = L->cp[2 * k + p];
-            if (I < 0)
-                continue;
-            double w = L->cw[2 * k + p];
-            x[2 * k] += w * C->x[2 * I];
-            x[2 * k + 1] += w * C->x[2 * I + 1];
-        }
+    int visits = (mg->cycle == 2 && l + 2 < mg->nlev) ? 2 : 1; /* W-cycle: twice below */
+    for (int visit = 0; visit < visits; ++visit) {
+        ms_csr_matvec(A, x, L->r);
+        for (int i = 0; i < n2; ++i)
+            L->r[i] = b[i] - L->r[i];
+        memset(C->b, 0, 2 * (size_t)C->n * sizeof(double));
+        for (int k = 0; k < L->n; ++k)
+            for (int p = 0; p < 2; ++p) {
+                int I = L->cp[2 * k + p];
+                if (I < 0)
+                    continue;
+                double w = L->cw[2 * k + p];
+                C->b[2 * I] += w * L->r[2 * k];
+                C->b[2 * I + 1] += w * L->r[2 * k + 1];
+            }
+        MS_TRY(vcycle(mg, l + 1, &C->A, C->x, C->b, err));
+        for (int k = 0; k < L->n; ++k)
+            for (int p = 0; p < 2; ++p) {
+                int I = L->cp[2 * k + p];
+                if (I < 0)
+                    continue;
+                double w = L->cw[2 * k + p];
+                x[2 * k] += w * C->x[2 * I];
+                x[2 * k + 1] += w * C->x[2 * I + 1];
+            }
+    }
     for (int s = 0; s < mg->post; ++s)
         block_gs(L, A, x, b, -1);
     return MS_OK;

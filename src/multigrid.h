@@ -38,6 +38,7 @@ typedef struct ms_mg {
     ms_mg_level lev[MS_MG_MAX_LEVELS];
     ms_lu lu;        /* factorisation of the coarsest operator */
     int pre, post;   /* Gauss-Seidel sweeps before and after the coarse correction */
+    int cycle;       /* 1: V-cycle, 2: W-cycle */
     long n_cycles;   /* V-cycles applied so far */
 } ms_mg;
 
