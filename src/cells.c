@@ -516,6 +516,7 @@ static void refresh_mass(const ms_cells *c, ms_cell *cl)
 
 void ms_cells_geometry_changed(ms_cells *c)
 {
+#pragma omp parallel for schedule(dynamic)
     for (int i = 0; i < c->n; ++i)
         refresh_mass(c, &c->cell[i]);
 }
