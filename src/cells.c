@@ -29,6 +29,12 @@
  *    cell moves at 0.39 v0.
  * (Measured for one cell, eps = 0.02, 4.4 points across the interface.)
  *
+ * Linear solves: GMRES on the interleaved (phi, mu) system of each support,
+ * preconditioned by one multigrid V-cycle on the support's refinement
+ * levels (multigrid.c, solver = multigrid, the default) or by the LU
+ * factorisation of an earlier step's matrix (solver = lu, also the
+ * fallback for a step where the multigrid solve does not converge).
+ *
  * Time discretisation (linear, one solve per cell and step): b, g and S1,
  * S2 at t^n; W' Newton-linearised, W'(phi^{n+1}) ~ W'(phi^n) +
  * W''(phi^n)(phi^{n+1} - phi^n); the repulsion implicit in phi_i (it is
