@@ -755,6 +755,15 @@ static int mg_apply(void *ctx, double *z, const double *v, ms_err *err)
     return ms_mg_apply(q->mg, q->A, z, v, err);
 }
 
+/* the GMRES initial guess: this step's (phi, mu), interleaved */
+static void initial_guess(const ms_cell *cl, double *x)
+{
+    for (int k = 0; k < cl->n; ++k) {
+        x[2 * k] = cl->phi[k];
+        x[2 * k + 1] = cl->mu[k];
+    }
+}
+
 static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
                       ms_gmres_ws *ws, ms_err *err)
 {
@@ -869,10 +878,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
      * same renewal rule as the surface step: refactor when this step's
      * solves exceed the average cost per step since the last
      * factorisation); the old (phi, mu) is the initial guess */
-    for (int k = 0; k < n; ++k) {
-        x[2 * k] = cl->phi[k];
-        x[2 * k + 1] = cl->mu[k];
-    }
+    initial_guess(cl, x);
     int need = !cl->lu.numeric || cl->lu.n != A->n || cl->lu_dt != dt || cl->lu_age >= 100;
     if (p->solver == MS_CELL_SOLVER_MULTIGRID) {
         /* a V-cycle on the support's refinement levels (multigrid.c), set up
@@ -904,10 +910,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
                 goto solved;
         }
         cl->n_mg_fallback++;
-        for (int k = 0; k < n; ++k) {
-            x[2 * k] = cl->phi[k];
-            x[2 * k + 1] = cl->mu[k];
-        }
+        initial_guess(cl, x);
     }
     for (int attempt = 0; attempt < 2; ++attempt) {
         if (need) {
@@ -940,10 +943,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             return ms_err_set(err, MS_ERR_SOLVE, "cell system did not converge with a fresh "
                                                  "factorisation");
         need = 1;
-        for (int k = 0; k < n; ++k) {
-            x[2 * k] = cl->phi[k];
-            x[2 * k + 1] = cl->mu[k];
-        }
+        initial_guess(cl, x);
     }
 solved:
     /* The exact discrete solution conserves sum_k m_k (phi_k + 1) (the

@@ -246,7 +246,6 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             rowstart[I + 1] += rowstart[I];
         ptr[0] = 0;
         for (int I = 0; I < nc; ++I) {
-            int cnt = rowstart[I + 1] - rowstart[I];
             for (int s = 0; s < 2; ++s) {
                 int row = 2 * I + s, q = ptr[row];
                 for (int e = rowstart[I]; e < rowstart[I + 1]; ++e) {
@@ -256,34 +255,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
                 }
                 ptr[row + 1] = q;
             }
-            (void)cnt;
         }
-        /* block index of (I, J) within coarse row I, for each fine block */
-        for (int i = 0; i < nf; ++i)
-            for (int b = 0; b < nblk(Af, i); ++b) {
-                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
-                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
-                for (int p = 0; p < 2; ++p)
-                    for (int r = 0; r < 2; ++r) {
-                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r], pos = -1;
-                        if (I >= 0 && J >= 0) {
-                            uint64_t kk = (uint64_t)I * (uint64_t)nc + (uint64_t)J;
-                            int lo = rowstart[I], hi = rowstart[I + 1] - 1;
-                            while (lo <= hi) {
-                                int mid = (lo + hi) / 2;
-                                if (key[mid] < kk)
-                                    lo = mid + 1;
-                                else if (key[mid] > kk)
-                                    hi = mid - 1;
-                                else {
-                                    pos = mid - rowstart[I];
-                                    break;
-                                }
-                            }
-                        }
-                        slot[2 * p + r] = pos;
-                    }
-            }
         free(rowstart);
         free(key);
         C->n = nc;
@@ -303,6 +275,18 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             ms_mg_free(mg);
             return ms_err_set(err, MS_ERR_INTERNAL, "multigrid: coarse operator without diagonal block");
         }
+        /* block index of (I, J) within coarse row I, for each fine block */
+        for (int i = 0; i < nf; ++i)
+            for (int b = 0; b < nblk(Af, i); ++b) {
+                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
+                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
+                for (int p = 0; p < 2; ++p)
+                    for (int r = 0; r < 2; ++r) {
+                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
+                        int e = I >= 0 && J >= 0 ? ms_csr_slot(&C->A, 2 * I, 2 * J) : -1;
+                        slot[2 * p + r] = e < 0 ? -1 : (e - C->A.ptr[2 * I]) / 2;
+                    }
+            }
         free(gid);
         gid = cg;
         mg->nlev++;
