@@ -38,7 +38,6 @@
 #include "multigrid.h"
 
 #include <math.h>
-#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -71,12 +70,6 @@ void ms_mg_free(ms_mg *mg)
 static int cmp_int(const void *a, const void *b)
 {
     int x = *(const int *)a, y = *(const int *)b;
-    return (x > y) - (x < y);
-}
-
-static int cmp_u64(const void *a, const void *b)
-{
-    uint64_t x = *(const uint64_t *)a, y = *(const uint64_t *)b;
     return (x > y) - (x < y);
 }
 
@@ -204,60 +197,125 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             }
         }
         /* coarse block pattern: (I, J) for every parent I of i, J of j over
-         * the fine blocks (i, j); keys I * nc + J, sorted and unique */
-        long nbf = Af->ptr[2 * nf] / 4, nkeys = 0;
-        uint64_t *key = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(uint64_t));
-        if (!key) {
+         * the fine blocks (i, j).  The pairs are bucketed by coarse row I
+         * (counting sort), each row's columns made unique with a marker
+         * array and sorted (rows hold ~7-20 blocks), so the pattern costs
+         * O(fine blocks) instead of a sort of all pairs.  Each pair keeps
+         * its origin (fine block, p, r), which receives the pair's block
+         * index within row I: the rap slots of ms_mg_numeric. */
+        long nbf = Af->ptr[2 * nf] / 4;
+        int *rowstart = calloc((size_t)nc + 2, sizeof(int));
+        int *pj = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));    /* J of each pair */
+        long *porig = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(long)); /* its rap index */
+        int *mark = malloc((size_t)(nc ? nc : 1) * sizeof(int));
+        int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
+        F->rap = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));
+        if (!rowstart || !pj || !porig || !mark || !ptr || !F->rap) {
+            free(rowstart);
+            free(pj);
+            free(porig);
+            free(mark);
+            free(ptr);
             free(cg);
             goto nomem;
         }
         for (int i = 0; i < nf; ++i)
             for (int b = 0; b < nblk(Af, i); ++b) {
                 int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
+                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
                 for (int p = 0; p < 2; ++p)
                     for (int r = 0; r < 2; ++r) {
                         int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
+                        slot[2 * p + r] = -1;
                         if (I >= 0 && J >= 0)
-                            key[nkeys++] = (uint64_t)I * (uint64_t)nc + (uint64_t)J;
+                            rowstart[I + 2]++;
                     }
             }
-        qsort(key, (size_t)nkeys, sizeof(uint64_t), cmp_u64);
-        long nu = 0;
-        for (long q = 0; q < nkeys; ++q)
-            if (q == 0 || key[q] != key[nu - 1])
-                key[nu++] = key[q];
-        int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
-        int *col = malloc((size_t)(nu ? nu : 1) * 4 * sizeof(int));
-        int *rowstart = malloc(((size_t)nc + 1) * sizeof(int)); /* first key of coarse row I */
-        F->rap = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));
-        if (!ptr || !col || !rowstart || !F->rap) {
-            free(ptr);
-            free(col);
+        for (int I = 0; I < nc; ++I)
+            rowstart[I + 2] += rowstart[I + 1];
+        for (int i = 0; i < nf; ++i)
+            for (int b = 0; b < nblk(Af, i); ++b) {
+                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
+                long base = 4 * ((long)Af->ptr[2 * i] / 4 + b);
+                for (int p = 0; p < 2; ++p)
+                    for (int r = 0; r < 2; ++r) {
+                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
+                        if (I >= 0 && J >= 0) {
+                            int q = rowstart[I + 1]++;
+                            pj[q] = J;
+                            porig[q] = base + 2 * p + r;
+                        }
+                    }
+            }
+        /* now the pairs of row I are pj[rowstart[I] .. rowstart[I + 1]) */
+        for (int J = 0; J < nc; ++J)
+            mark[J] = -1;
+        int *ucol = NULL, ucap = 0, ntot = 0;
+        int *blkcount = malloc((size_t)(nc ? nc : 1) * sizeof(int));
+        if (!blkcount) {
             free(rowstart);
-            free(key);
+            free(pj);
+            free(porig);
+            free(mark);
+            free(ptr);
             free(cg);
             goto nomem;
         }
-        for (int I = 0; I <= nc; ++I)
-            rowstart[I] = 0;
-        for (long q = 0; q < nu; ++q)
-            rowstart[key[q] / (uint64_t)nc + 1]++;
-        for (int I = 0; I < nc; ++I)
-            rowstart[I + 1] += rowstart[I];
-        ptr[0] = 0;
-        for (int I = 0; I < nc; ++I) {
-            for (int s = 0; s < 2; ++s) {
-                int row = 2 * I + s, q = ptr[row];
-                for (int e = rowstart[I]; e < rowstart[I + 1]; ++e) {
-                    int J = (int)(key[e] % (uint64_t)nc);
-                    col[q++] = 2 * J;
-                    col[q++] = 2 * J + 1;
+        int grow_fail = 0;
+        for (int I = 0; I < nc && !grow_fail; ++I) {
+            int nu = 0, e0 = rowstart[I], e1 = rowstart[I + 1];
+            if (ntot + (e1 - e0) > ucap) {
+                int cap = 2 * (ntot + (e1 - e0)) + 64;
+                int *u = realloc(ucol, (size_t)cap * sizeof(int));
+                if (!u) {
+                    grow_fail = 1;
+                    break;
                 }
-                ptr[row + 1] = q;
+                ucol = u;
+                ucap = cap;
+            }
+            int *row = ucol + ntot;
+            for (int e = e0; e < e1; ++e)
+                if (mark[pj[e]] != I) {
+                    mark[pj[e]] = I;
+                    /* insertion into the sorted row */
+                    int J = pj[e], q = nu++;
+                    while (q > 0 && row[q - 1] > J) {
+                        row[q] = row[q - 1];
+                        --q;
+                    }
+                    row[q] = J;
+                }
+            for (int e = e0; e < e1; ++e)
+                F->rap[porig[e]] = find_int(row, nu, pj[e]);
+            blkcount[I] = nu;
+            ntot += nu;
+        }
+        free(pj);
+        free(porig);
+        free(mark);
+        free(rowstart);
+        int *col = grow_fail ? NULL : malloc((size_t)(ntot ? ntot : 1) * 4 * sizeof(int));
+        if (!col) {
+            free(ucol);
+            free(blkcount);
+            free(ptr);
+            free(cg);
+            goto nomem;
+        }
+        ptr[0] = 0;
+        for (int I = 0, u0 = 0; I < nc; u0 += blkcount[I], ++I) {
+            for (int s = 0; s < 2; ++s) {
+                int rrow = 2 * I + s, q = ptr[rrow];
+                for (int e = u0; e < u0 + blkcount[I]; ++e) {
+                    col[q++] = 2 * ucol[e];
+                    col[q++] = 2 * ucol[e] + 1;
+                }
+                ptr[rrow + 1] = q;
             }
         }
-        free(rowstart);
-        free(key);
+        free(ucol);
+        free(blkcount);
         C->n = nc;
         int rc = ms_csr_init(&C->A, 2 * nc, ptr, col, err);
         free(ptr);
@@ -275,18 +333,6 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             ms_mg_free(mg);
             return ms_err_set(err, MS_ERR_INTERNAL, "multigrid: coarse operator without diagonal block");
         }
-        /* block index of (I, J) within coarse row I, for each fine block */
-        for (int i = 0; i < nf; ++i)
-            for (int b = 0; b < nblk(Af, i); ++b) {
-                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
-                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
-                for (int p = 0; p < 2; ++p)
-                    for (int r = 0; r < 2; ++r) {
-                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
-                        int e = I >= 0 && J >= 0 ? ms_csr_slot(&C->A, 2 * I, 2 * J) : -1;
-                        slot[2 * p + r] = e < 0 ? -1 : (e - C->A.ptr[2 * I]) / 2;
-                    }
-            }
         free(gid);
         gid = cg;
         mg->nlev++;
