@@ -77,6 +77,139 @@ static double edge_len(const ms_mesh *m, int a, int b)
                 (p[2] - q[2]) * (p[2] - q[2]));
 }
 
+/* Exact nearest fine vertex to many query points.  The vertices are
+ * bucketed in a uniform grid of cubes of side s (counting sort, so each
+ * bucket lists its vertices in increasing index); a query scans the cubes
+ * at Chebyshev distance 0, 1, 2, ... from its own and stops once the best
+ * distance found is below the distance from the query to the faces of the
+ * block scanned so far, beyond which all unscanned vertices lie.  Ties go to the lowest vertex index, as in a
+ * plain scan.  The side is chosen so that the grid has about nv cubes. */
+typedef struct vgrid {
+    double lo[3], s;
+    int dim[3];
+    int *start, *vert; /* bucket b holds vert[start[b] .. start[b+1]) */
+} vgrid;
+
+static long vgrid_cube(const vgrid *g, const int c[3])
+{
+    return ((long)c[2] * g->dim[1] + c[1]) * g->dim[0] + c[0];
+}
+
+static void vgrid_coords(const vgrid *g, const double *p, int c[3])
+{
+    for (int d = 0; d < 3; ++d) {
+        long k = (long)floor((p[d] - g->lo[d]) / g->s);
+        c[d] = k < 0 ? 0 : k >= g->dim[d] ? g->dim[d] - 1 : (int)k;
+    }
+}
+
+static int vgrid_build(vgrid *g, const ms_mesh *m)
+{
+    double hi[3];
+    for (int d = 0; d < 3; ++d)
+        g->lo[d] = hi[d] = m->x[d];
+    for (int v = 1; v < m->nv; ++v)
+        for (int d = 0; d < 3; ++d) {
+            g->lo[d] = fmin(g->lo[d], m->x[3 * v + d]);
+            hi[d] = fmax(hi[d], m->x[3 * v + d]);
+        }
+    double ext = fmax(hi[0] - g->lo[0], fmax(hi[1] - g->lo[1], hi[2] - g->lo[2]));
+    g->s = ext > 0 ? ext / fmax(1.0, cbrt((double)m->nv)) : 1.0;
+    long ncube = 1;
+    for (int d = 0; d < 3; ++d) {
+        g->dim[d] = (int)((hi[d] - g->lo[d]) / g->s) + 1;
+        ncube *= g->dim[d];
+    }
+    g->start = calloc((size_t)ncube + 1, sizeof(int));
+    g->vert = malloc((size_t)m->nv * sizeof(int));
+    int *cube = malloc((size_t)m->nv * sizeof(int));
+    if (!g->start || !g->vert || !cube) {
+        free(cube);
+        return -1;
+    }
+    for (int v = 0; v < m->nv; ++v) {
+        int c[3];
+        vgrid_coords(g, m->x + 3 * v, c);
+        cube[v] = (int)vgrid_cube(g, c);
+        g->start[cube[v] + 1]++;
+    }
+    for (long b = 0; b < ncube; ++b)
+        g->start[b + 1] += g->start[b];
+    int *fill = malloc((size_t)ncube * sizeof(int));
+    if (!fill) {
+        free(cube);
+        return -1;
+    }
+    memcpy(fill, g->start, (size_t)ncube * sizeof(int));
+    for (int v = 0; v < m->nv; ++v)
+        g->vert[fill[cube[v]]++] = v;
+    free(fill);
+    free(cube);
+    return 0;
+}
+
+static int vgrid_nearest(const vgrid *g, const ms_mesh *m, const double *q)
+{
+    int c[3], best = -1;
+    double bd = INFINITY;
+    vgrid_coords(g, q, c);
+    for (int k = 0;; ++k) {
+        int a[3];
+        for (a[2] = c[2] - k; a[2] <= c[2] + k; ++a[2])
+            for (a[1] = c[1] - k; a[1] <= c[1] + k; ++a[1])
+                for (a[0] = c[0] - k; a[0] <= c[0] + k; ++a[0]) {
+                    if (abs(a[0] - c[0]) != k && abs(a[1] - c[1]) != k && abs(a[2] - c[2]) != k)
+                        continue; /* inner cubes were scanned at smaller k */
+                    if (a[0] < 0 || a[1] < 0 || a[2] < 0 || a[0] >= g->dim[0] ||
+                        a[1] >= g->dim[1] || a[2] >= g->dim[2])
+                        continue;
+                    long b = vgrid_cube(g, a);
+                    for (int e = g->start[b]; e < g->start[b + 1]; ++e) {
+                        int v = g->vert[e];
+                        const double *p = m->x + 3 * v;
+                        double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
+                                    (p[2] - q[2]) * (p[2] - q[2]);
+                        if (d2 < bd || (d2 == bd && v < best)) {
+                            bd = d2;
+                            best = v;
+                        }
+                    }
+                }
+        /* every unscanned vertex lies outside the block of cubes scanned
+         * so far (or beyond the grid, where there are none): stop once the
+         * best distance is below the distance from q to the block's open
+         * faces (negative if q lies outside the grid's box) */
+        double margin = INFINITY;
+        for (int d = 0; d < 3; ++d) {
+            if (c[d] - k > 0)
+                margin = fmin(margin, q[d] - (g->lo[d] + (c[d] - k) * g->s));
+            if (c[d] + k + 1 < g->dim[d])
+                margin = fmin(margin, g->lo[d] + (c[d] + k + 1) * g->s - q[d]);
+        }
+        if (best >= 0 && sqrt(bd) < margin)
+            break;
+        if (margin == INFINITY)
+            break; /* the whole grid has been scanned */
+    }
+    return best;
+}
+
+int ms_nearest_vertices(const ms_mesh *m, const double *q, int nq, int *out, ms_err *err)
+{
+    if (m->nv < 1)
+        return ms_err_set(err, MS_ERR_ARG, "nearest vertex on a mesh without vertices");
+    vgrid g = {0};
+    int rc = MS_OK;
+    if (vgrid_build(&g, m) < 0)
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a vertex grid");
+    else
+        for (int i = 0; i < nq; ++i)
+            out[i] = vgrid_nearest(&g, m, q + 3 * i);
+    free(g.start);
+    free(g.vert);
+    return rc;
+}
+
 int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
@@ -92,9 +225,11 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
     double *phi = malloc((size_t)nv * sizeof(double));
     int *touched = malloc((size_t)nv * sizeof(int));
     double *src = malloc((size_t)nv * 3 * sizeof(double));
+    int *by_owner = NULL, *owner_start = NULL; /* vertices of region i, ascending */
+    int *snap = malloc((size_t)n * sizeof(int));
     heap h = {0};
     int rc = MS_OK;
-    if (!owner || !dist || !sd || !phi || !touched || !src) {
+    if (!owner || !dist || !sd || !phi || !touched || !src || !snap) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
         goto done;
     }
@@ -105,18 +240,10 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
         sd[v] = NAN;
         phi[v] = -1;
     }
+    if ((rc = ms_nearest_vertices(m, pts, n, snap, err)) < 0)
+        goto done;
     for (int i = 0; i < n; ++i) {
-        int best = 0;
-        double bd = INFINITY;
-        for (int v = 0; v < nv; ++v) {
-            const double *p = m->x + 3 * v, *q = pts + 3 * i;
-            double d2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
-                        (p[2] - q[2]) * (p[2] - q[2]);
-            if (d2 < bd) {
-                bd = d2;
-                best = v;
-            }
-        }
+        int best = snap[i];
         if (owner[best] >= 0) {
             rc = ms_err_set(err, MS_ERR_ARG,
                             "seed points %d and %d fall on the same fine vertex: too many "
@@ -151,13 +278,27 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
             }
         }
     }
+    /* the vertices of each region, in increasing index (counting sort) */
+    by_owner = malloc((size_t)nv * sizeof(int));
+    owner_start = calloc((size_t)n + 2, sizeof(int));
+    if (!by_owner || !owner_start) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+        goto done;
+    }
+    for (int v = 0; v < nv; ++v)
+        if (owner[v] >= 0)
+            owner_start[owner[v] + 2]++;
+    for (int i = 0; i < n; ++i)
+        owner_start[i + 2] += owner_start[i + 1];
+    for (int v = 0; v < nv; ++v)
+        if (owner[v] >= 0)
+            by_owner[owner_start[owner[v] + 1]++] = v;
     /* one cell at a time: signed distance to its region's boundary */
     for (int i = 0; i < n && rc == MS_OK; ++i) {
         int nt = 0;
         h.n = 0;
-        for (int v = 0; v < nv; ++v) {
-            if (owner[v] != i)
-                continue;
+        for (int e = owner_start[i]; e < owner_start[i + 1]; ++e) {
+            int v = by_owner[e];
             for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
                 int u = t->adj[p];
                 if (owner[u] == i)
@@ -241,6 +382,8 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
         }
         for (int it = 0; it < 100; ++it) {
             double s0 = 0.5 * (lo + hi), a = 0;
+            if (s0 == lo || s0 == hi)
+                break; /* adjacent doubles: the bisection would not move again */
             for (int j = 0; j < nt; ++j) {
                 int w = touched[j];
                 double s = owner[w] == i ? sd[w] : -sd[w];
@@ -258,13 +401,16 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
             phi[w] = tanh((s - s0) / (sqrt(2) * eps));
         }
         (void)region;
-        rc = ms_cells_add(c, phi, err);
+        rc = ms_cells_add_from(c, phi, touched, nt, err);
         for (int j = 0; j < nt; ++j) {
             phi[touched[j]] = -1;
             sd[touched[j]] = NAN;
         }
     }
 done:
+    free(by_owner);
+    free(owner_start);
+    free(snap);
     free(owner);
     free(dist);
     free(sd);

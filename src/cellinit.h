@@ -16,6 +16,11 @@
 
 #include "cells.h"
 
+/* out[i] = the vertex of m nearest to q[3i..3i+2] (Euclidean; ties to the
+ * lowest index), for i < nq: a uniform grid of about nv cubes, O(nv + nq)
+ * for queries near the mesh.  Any query point is allowed. */
+int ms_nearest_vertices(const ms_mesh *m, const double *q, int nq, int *out, ms_err *err);
+
 /* Seed one cell per point (pts[3*i+k], need not lie on the surface: each
  * is snapped to the nearest fine vertex) with the given area each. */
 int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err);

@@ -168,6 +168,8 @@ void ms_cells_free(ms_cells *c)
     free(c->vf_ptr);
     free(c->vf);
     free(c->mark);
+    free(c->scatter_phi);
+    free(c->scatter_mu);
     free(c->loc);
     free(c->queue);
     free(c->tmark);
@@ -274,13 +276,15 @@ static double core_level(const ms_cell *cl, int margin)
 
 /*
  * (Re)build the support of a cell from the field values phi_all (global,
- * one per fine vertex, -1 outside): core = {phi > -1 + level}, dilated by
+ * one per fine vertex, -1 outside; cand[0..ncand) lists the vertices where
+ * phi_all may exceed -1 + level, or NULL for all of them, which costs a
+ * scan of the whole mesh): core = {phi > -1 + level}, dilated by
  * margin hops; vertices outside are dropped (the caller restores the mass
  * they carried).  Builds local triangles, lumped mass, the matrix pattern
  * and slots.
  */
 static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const double *mu_all,
-                         double level, ms_err *err)
+                         double level, const int *cand, int ncand, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     const ms_topo *tp = &fm->topo;
@@ -294,13 +298,19 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     int nq = 0;
     /* BFS from the core; c->loc holds the hop distance while marked */
     int nsrc = 0;
-    for (int v = 0; v < fm->mesh.nv; ++v)
-        if (phi_all[v] > -1 + level) {
+    /* the core's vertices, from the candidates if given (the set, the hop
+     * distances and, after the sort, the support do not depend on the
+     * order in which the sources are found) */
+    const int nscan = cand ? ncand : fm->mesh.nv;
+    for (int s = 0; s < nscan; ++s) {
+        int v = cand ? cand[s] : s;
+        if (phi_all[v] > -1 + level && c->mark[v] != stamp) {
             c->mark[v] = stamp;
             c->loc[v] = 0;
             c->queue[nq++] = v;
             nsrc++;
         }
+    }
     if (nsrc == 0)
         return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + %g", level);
     for (int q = 0; q < nq; ++q) {
@@ -594,6 +604,11 @@ static void rotate_about(double *e, const double *nrm, double ang)
 
 int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err)
 {
+    return ms_cells_add_from(c, phi_all, NULL, 0, err);
+}
+
+int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err)
+{
     if (c->n == c->cap) {
         int cap = c->cap ? 2 * c->cap : 16;
         ms_cell *p = realloc(c->cell, (size_t)cap * sizeof *p);
@@ -604,7 +619,7 @@ int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err)
     }
     ms_cell *cl = &c->cell[c->n];
     memset(cl, 0, sizeof *cl);
-    MS_TRY(build_support(c, cl, phi_all, NULL, 1e-3, err));
+    MS_TRY(build_support(c, cl, phi_all, NULL, 1e-3, cand, ncand, err));
     ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)c->n);
     double nrm[3];
     cell_centre(c, cl, nrm);
@@ -1001,19 +1016,29 @@ static double support_mass(const ms_cell *cl)
  * less.  Restore it exactly by shifting phi by one constant on the
  * interface band |phi| < 0.9, so the cell's area is conserved to round-off.
  */
-static int rebuild(ms_cells *c, ms_cell *cl, double *phi_all, double *mu_all, ms_err *err)
+static int rebuild(ms_cells *c, ms_cell *cl, ms_err *err)
 {
-    const int nv = c->fm->mesh.nv;
     double before = support_mass(cl), level = core_level(cl, c->p.margin);
-    for (int v = 0; v < nv; ++v) {
-        phi_all[v] = -1.0;
-        mu_all[v] = 0.0;
+    double *phi_all = c->scatter_phi, *mu_all = c->scatter_mu;
+    const int n_old = cl->n;
+    int *old = malloc((size_t)(n_old ? n_old : 1) * sizeof(int));
+    if (!old)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding a support");
+    memcpy(old, cl->vid, (size_t)n_old * sizeof(int));
+    /* the scatter arrays hold -1 and 0 everywhere between rebuilds; the
+     * new core lies inside the old support, so only its vertices need
+     * setting, scanning and (after the build) resetting */
+    for (int k = 0; k < n_old; ++k) {
+        phi_all[old[k]] = cl->phi[k];
+        mu_all[old[k]] = cl->mu[k];
     }
-    for (int k = 0; k < cl->n; ++k) {
-        phi_all[cl->vid[k]] = cl->phi[k];
-        mu_all[cl->vid[k]] = cl->mu[k];
+    int rc = build_support(c, cl, phi_all, mu_all, level, old, n_old, err);
+    for (int k = 0; k < n_old; ++k) {
+        phi_all[old[k]] = -1.0;
+        mu_all[old[k]] = 0.0;
     }
-    MS_TRY(build_support(c, cl, phi_all, mu_all, level, err));
+    free(old);
+    MS_TRY(rc);
     double after = support_mass(cl), band = 0;
     for (int k = 0; k < cl->n; ++k)
         if (fabs(cl->phi[k]) < 0.9)
@@ -1241,20 +1266,22 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                           c->t + dt, msg);
     }
     /* supports follow the cells (on every rank: the same data, the same result) */
-    double *phi_all = NULL, *mu_all = NULL;
     for (int i = 0; i < c->n && rc >= 0; ++i) {
         ms_cell *cl = &c->cell[i];
         if (!needs_rebuild(c, cl))
             continue;
-        if (!phi_all) {
-            phi_all = malloc((size_t)c->fm->mesh.nv * sizeof(double));
-            mu_all = malloc((size_t)c->fm->mesh.nv * sizeof(double));
-            if (!phi_all || !mu_all) {
+        if (!c->scatter_phi) { /* first rebuild: -1 and 0 everywhere, kept so */
+            const int nv = c->fm->mesh.nv;
+            c->scatter_phi = malloc((size_t)nv * sizeof(double));
+            c->scatter_mu = calloc((size_t)nv, sizeof(double));
+            if (!c->scatter_phi || !c->scatter_mu) {
                 rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding a support");
                 break;
             }
+            for (int v = 0; v < nv; ++v)
+                c->scatter_phi[v] = -1.0;
         }
-        if ((rc = rebuild(c, cl, phi_all, mu_all, err)) < 0) {
+        if ((rc = rebuild(c, cl, err)) < 0) {
             /* during a run a support that cannot be rebuilt is a numerical failure
              * (a cell that vanished), not bad input */
             rc = ms_err_prefix(err, rc == MS_ERR_NOMEM ? rc : MS_ERR_NUMERIC,
@@ -1262,8 +1289,6 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                                c->t + dt);
         }
     }
-    free(phi_all);
-    free(mu_all);
     if (rc < 0)
         return rc;
     c->timers.support += now() - t2;

@@ -117,6 +117,7 @@ typedef struct ms_cells {
     /* scratch for the serial parts (support building, neighbours) */
     int *vf_ptr, *vf; /* fine vertex -> incident triangles */
     int *mark, *loc, *queue, *tmark;
+    double *scatter_phi, *scatter_mu; /* [nv] support rebuilds: -1 and 0 between uses */
     int stamp;
     double t;
     long step;
@@ -135,6 +136,9 @@ void ms_cells_free(ms_cells *c);
  * (values <= -1 + 1e-3 count as outside); its direction angle theta0 is
  * drawn from its own random stream. */
 int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err);
+/* The same, where phi_all > -1 + 1e-3 only at the ncand vertices cand[]
+ * (any order, repeats allowed): O(support) instead of a scan of the mesh. */
+int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err);
 
 /* The fine mesh moved (its geometry was refreshed): update the cells'
  * lumped masses (the previous ones are kept for the time derivative).

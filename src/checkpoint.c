@@ -1001,7 +1001,7 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
         const int len = (int)(a->ptr[i + 1] - o);
         for (int k = 0; k < len; ++k)
             phi_all[a->vid[o + k]] = 0;
-        if (ms_cells_add(&m->cells, phi_all, &e) < 0) {
+        if (ms_cells_add_from(&m->cells, phi_all, a->vid + o, len, &e) < 0) {
             rc = ms_err_set(r->err, e.code, "%s: /cells/vid: cell %d: %s", r->path, i, e.msg);
             break;
         }

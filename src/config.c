@@ -148,9 +148,16 @@ static const ms_config_entry entries[] = {
      LE(20000), .unit = "", .doc = "number of cells (0 = surface only)"},
     {.section = "cells", .key = "placement", .type = MS_CFG_ENUM, FIELD(cells, placement),
      .def = "thomson", .choices = placement_names, .unit = "",
-     .doc = "seed points of the cells: thomson = the lowest of 64 local minima of the Thomson "
-            "energy; random = the local minimum reached from one set of uniform random points "
-            "(equal enough Voronoi areas for the packing, keeps that start's defects)"},
+     .doc = "seed points of the cells: thomson = the lowest of thomson_restarts local minima "
+            "of the Thomson energy; random = the local minimum reached from one set of uniform "
+            "random points (equal enough Voronoi areas for the packing, keeps that start's "
+            "defects)"},
+    {.section = "cells", .key = "thomson_restarts", .type = MS_CFG_INT,
+     FIELD(cells, thomson_restarts), .def = "0", GE(0), LE(100000), .unit = "",
+     .doc = "random starts of the Thomson minimiser for placement = thomson; 0 = automatic: "
+            "64 up to n = 512 (the global minimum for n = 12, 32, 92), above that fewer, "
+            "64 (512/n)^2.4 but at least 4, so that the set-up stays at about the cost of "
+            "n = 512 (docs/performance.md)"},
     {.section = "cells", .key = "packing", .type = MS_CFG_DOUBLE, FIELD(cells, packing),
      .def = "0.94", GT(0), LT(1), .unit = "",
      .doc = "total cell area / surface area; each cell gets packing * |Gamma| / n"},

@@ -143,6 +143,7 @@ typedef enum ms_placement { MS_PLACEMENT_THOMSON = 0, MS_PLACEMENT_RANDOM = 1 } 
 typedef struct ms_config_cells {
     int n;             /* number of cells, 0 = none */
     int placement;     /* ms_placement */
+    int thomson_restarts; /* random starts for thomson placement, 0 = automatic */
     double packing;    /* total cell area / surface area */
     double v0;         /* self-propulsion speed */
     double eps;        /* interface width */

@@ -4,7 +4,7 @@
  *
  * Fine mesh: the surface mesh refined k times, k the smallest level with
  * 4.16 eps / (h_surface / 2^k) >= [cells] resolution (h the mean edge
- * length).  Seeds: Thomson minimum (64 restarts) or uniform random points
+ * length).  Seeds: Thomson minimum (64 restarts; fewer above N = 512) or uniform random points
  * on the unit sphere, scaled by the surface radius and snapped to the
  * nearest fine vertex; each cell gets the area packing * |Gamma| / n.
  * Neighbours are recomputed after every step (they are cheap: one pass over
@@ -179,7 +179,10 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for seed points");
     }
     /* thomson: the lowest of 64 local minima of the Thomson energy (the
-     * global one for N = 12, 32, 92).  random: the local minimum reached
+     * global one for N = 12, 32, 92); above N = 512 fewer, so that the
+     * restarts (each O(N^2) per iteration, ~N^2.4 in all) cost about what
+     * 64 cost at N = 512: 5 at N = 1472, where the lowest of 64 is not the
+     * global minimum either (the minima then differ by ~1e-6 relative).  random: the local minimum reached
      * from one set of uniform random points.  Raw random points cannot be
      * used: their Voronoi regions are very unequal (for N = 92 the smallest
      * holds ~0.4 of the mean area, and even 200 Lloyd steps leave 0.885)
@@ -187,8 +190,16 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
      * local minimisation equalises the areas but keeps the defects its
      * random start falls into (for N = 92, 73 % of starts end away from the
      * global minimum) */
-    rc = ms_thomson(cc->n, (uint64_t)cc->seed, cc->placement == MS_PLACEMENT_THOMSON ? 64 : 1, x,
-                    NULL, err);
+    int restarts = 1;
+    if (cc->placement == MS_PLACEMENT_THOMSON) {
+        restarts = cc->thomson_restarts;
+        if (restarts == 0) {
+            restarts = 64;
+            if (cc->n > 512)
+                restarts = (int)fmax(4.0, ceil(64.0 * pow(512.0 / cc->n, 2.4)));
+        }
+    }
+    rc = ms_thomson(cc->n, (uint64_t)cc->seed, restarts, x, NULL, err);
     if (rc == MS_WARN_NOT_CONVERGED)
         rc = MS_OK;
     if (rc >= 0) {

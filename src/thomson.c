@@ -471,45 +471,72 @@ int ms_thomson(int n, uint64_t seed, int restarts, double *x, double *energy, ms
         return ms_err_set(err, MS_ERR_ARG, "ms_thomson: restarts = %d < 1", restarts);
     if (!x)
         return ms_err_set(err, MS_ERR_ARG, "ms_thomson: x is NULL");
+    size_t m = 3 * (size_t)n;
+    const double gtol_coarse = 1e-6, gtol_fine = 1e-11 * n + 1e-10;
+    const int maxit = 20000;
+    /* The restarts are independent: threads share them out, each keeps
+     * the lowest minimum of its own restarts (the first on ties), and the
+     * lowest of those over all threads (the lowest restart number on ties)
+     * is the one a serial loop keeps, bitwise, for any thread count. */
+    double best = INFINITY;
+    int best_r = -1, nomem = 0;
+#pragma omp parallel
+    {
+        lbfgs_ws w;
+        double *y = malloc(sizeof(double) * m), *mine = malloc(sizeof(double) * m);
+        int ok = y && mine && lbfgs_alloc(&w, n) == MS_OK;
+        double my_best = INFINITY;
+        int my_r = -1;
+        if (!ok) {
+#pragma omp atomic write
+            nomem = 1;
+        }
+#pragma omp for schedule(dynamic, 1)
+        for (int r = 0; r < restarts; ++r) {
+            if (!ok)
+                continue;
+            ms_rng rng;
+            double gm;
+            int its;
+            ms_rng_seed(&rng, seed, MS_RNG_STREAM_THOMSON + (uint64_t)r);
+            fill_random_points(&rng, n, y);
+            double e = lbfgs_minimise(&w, y, gtol_coarse, maxit, &gm, &its);
+            if (e < my_best || (e == my_best && r < my_r)) {
+                my_best = e;
+                my_r = r;
+                memcpy(mine, y, sizeof(double) * m);
+            }
+        }
+#pragma omp critical(ms_thomson_best)
+        if (my_r >= 0 && (my_best < best || (my_best == best && my_r < best_r))) {
+            best = my_best;
+            best_r = my_r;
+            memcpy(x, mine, sizeof(double) * m);
+        }
+        if (ok)
+            lbfgs_free(&w);
+        free(y);
+        free(mine);
+    }
+    if (nomem)
+        return ms_err_set(err, MS_ERR_NOMEM, "ms_thomson: out of memory for n = %d", n);
+    if (!isfinite(best))
+        return ms_err_set(err, MS_ERR_NUMERIC, "ms_thomson: no finite minimum found (n = %d)", n);
     lbfgs_ws w;
     if (lbfgs_alloc(&w, n) != MS_OK)
         return ms_err_set(err, MS_ERR_NOMEM, "ms_thomson: out of memory for n = %d", n);
-    size_t m = 3 * (size_t)n;
-    double *y = malloc(sizeof(double) * m);
-    if (!y) {
-        lbfgs_free(&w);
-        return ms_err_set(err, MS_ERR_NOMEM, "ms_thomson: out of memory for n = %d", n);
-    }
-    const double gtol_coarse = 1e-6, gtol_fine = 1e-11 * n + 1e-10;
-    const int maxit = 20000;
-    double best = INFINITY, gmax = 0.0;
-    int iters = 0;
-    for (int r = 0; r < restarts; ++r) {
-        ms_rng rng;
-        ms_rng_seed(&rng, seed, MS_RNG_STREAM_THOMSON + (uint64_t)r);
-        fill_random_points(&rng, n, y);
-        double e = lbfgs_minimise(&w, y, gtol_coarse, maxit, &gmax, &iters);
-        if (e < best) {
-            best = e;
-            memcpy(x, y, sizeof(double) * m);
-        }
-    }
-    int rc = MS_OK;
-    if (!isfinite(best)) {
-        rc = ms_err_set(err, MS_ERR_NUMERIC, "ms_thomson: no finite minimum found (n = %d)", n);
-    } else {
-        lbfgs_minimise(&w, x, gtol_fine, maxit, &gmax, &iters);
-        double e = ms_thomson_energy(n, x);
-        if (energy)
-            *energy = e;
-        if (!(gmax <= gtol_fine))
-            rc = ms_err_set(err, MS_WARN_NOT_CONVERGED,
-                            "ms_thomson: n = %d: max tangential gradient %.3g > %.3g", n, gmax,
-                            gtol_fine);
-        else
-            ms_err_clear(err);
-    }
-    free(y);
+    double gmax = 0.0;
+    int iters = 0, rc = MS_OK;
+    lbfgs_minimise(&w, x, gtol_fine, maxit, &gmax, &iters);
+    double e = ms_thomson_energy(n, x);
+    if (energy)
+        *energy = e;
+    if (!(gmax <= gtol_fine))
+        rc = ms_err_set(err, MS_WARN_NOT_CONVERGED,
+                        "ms_thomson: n = %d: max tangential gradient %.3g > %.3g", n, gmax,
+                        gtol_fine);
+    else
+        ms_err_clear(err);
     lbfgs_free(&w);
     return rc;
 }

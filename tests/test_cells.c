@@ -272,6 +272,64 @@ static void test_moving_cell(void)
  * the Newton linearisation leaves the physical range in some cells at the
  * first steps (the shrunk regions' corners); those steps are redone with
  * the convex splitting and the run goes on. */
+/* The grid nearest-vertex search against a plain scan over all vertices:
+ * points on, inside and far outside a refined sphere, vertices themselves
+ * (distance 0) and points equidistant from two vertices (edge midpoints:
+ * the lower index must win, as in the scan). */
+static void test_nearest_vertices(void)
+{
+    ms_finemesh fm;
+    CHECK_INT_EQ(make_fine(&fm, 2, 3), MS_OK);
+    const ms_mesh *m = &fm.mesh;
+    enum { NQ = 600 };
+    double *q = malloc(sizeof(double) * 3 * NQ);
+    int *got = malloc(sizeof(int) * NQ);
+    ms_rng rng;
+    ms_rng_seed(&rng, 7, 0);
+    for (int i = 0; i < NQ; ++i) {
+        double *p = q + 3 * i;
+        if (i < 100) { /* a vertex */
+            memcpy(p, m->x + 3 * ((i * 97) % m->nv), sizeof(double) * 3);
+        } else if (i < 200) { /* an edge midpoint */
+            int a = m->f[3 * (i * 13 % m->nf)], b = m->f[3 * (i * 13 % m->nf) + 1];
+            for (int d = 0; d < 3; ++d)
+                p[d] = 0.5 * (m->x[3 * a + d] + m->x[3 * b + d]);
+        } else { /* random directions at radii 0 .. 3 */
+            double r = 0, z[3];
+            for (int d = 0; d < 3; ++d) {
+                z[d] = ms_rng_normal(&rng);
+                r += z[d] * z[d];
+            }
+            double rad = i < 300 ? 1.0 : i < 400 ? 0.3 + ms_rng_uniform(&rng) : 3 * ms_rng_uniform(&rng);
+            for (int d = 0; d < 3; ++d)
+                p[d] = rad * z[d] / sqrt(r);
+        }
+    }
+    ms_err e;
+    CHECK_INT_EQ(ms_nearest_vertices(m, q, NQ, got, &e), MS_OK);
+    int wrong = 0;
+    for (int i = 0; i < NQ; ++i) {
+        int best = 0;
+        double bd = INFINITY;
+        for (int v = 0; v < m->nv; ++v) {
+            const double *x = m->x + 3 * v, *p = q + 3 * i;
+            double d2 = (x[0] - p[0]) * (x[0] - p[0]) + (x[1] - p[1]) * (x[1] - p[1]) +
+                        (x[2] - p[2]) * (x[2] - p[2]);
+            if (d2 < bd) {
+                bd = d2;
+                best = v;
+            }
+        }
+        wrong += got[i] != best;
+    }
+    ms_test_note("%d query points on a %d-vertex sphere: %d differ from the plain scan", NQ,
+                 m->nv, wrong);
+    CHECK_INT_EQ(wrong, 0);
+    free(q);
+    free(got);
+    ms_finemesh_free(&fm);
+}
+
 static void test_n92_start(void)
 {
     ms_config cfg;
@@ -530,6 +588,7 @@ static void test_bad_input(void)
 int main(void)
 {
     RUN(test_bad_input);
+    RUN(test_nearest_vertices);
     RUN(test_interaction_profile);
     RUN(test_one_cell_full);
     RUN(test_one_cell_equilibrium);
