@@ -435,6 +435,45 @@ static void block_gs(const ms_mg_level *L, const ms_csr *A, double *x, const dou
     }
 }
 
+/* The first forward sweep from x = 0 and the residual after it, for the
+ * cost of one matrix-vector product instead of two.  Row k of the sweep
+ * sees x_j = 0 for every j > k, so it needs only the blocks left of the
+ * diagonal: x_k = D_k^-1 (b_k - sum_{j<k} A_kj x_j).  Then D_k x_k plus
+ * that sum is b_k (to rounding), and the residual b - A x is what the
+ * blocks right of the diagonal contribute: r_k = -sum_{j>k} A_kj x_j.
+ * Columns within a row are ascending, so the diagonal block dpos[k]
+ * splits them. */
+static void block_gs_zero_residual(const ms_mg_level *L, const ms_csr *A, double *x,
+                                   const double *b, double *r)
+{
+    int n = L->n;
+    for (int k = 0; k < n; ++k) {
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], dk = L->dpos[k];
+        double s0 = b[2 * k], s1 = b[2 * k + 1];
+        for (int q = 0; q < dk; ++q) {
+            int c = A->col[r0 + 2 * q];
+            double x0 = x[c], x1 = x[c + 1];
+            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
+            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
+        }
+        const double *d = L->dinv + 4 * k;
+        x[2 * k] = d[0] * s0 + d[1] * s1;
+        x[2 * k + 1] = d[2] * s0 + d[3] * s1;
+    }
+    for (int k = 0; k < n; ++k) {
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
+        double s0 = 0, s1 = 0;
+        for (int q = dk + 1; q < nb; ++q) {
+            int c = A->col[r0 + 2 * q];
+            double x0 = x[c], x1 = x[c + 1];
+            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
+            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
+        }
+        r[2 * k] = s0;
+        r[2 * k + 1] = s1;
+    }
+}
+
 static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b, ms_err *err)
 {
     ms_mg_level *L = &mg->lev[l];
@@ -443,13 +482,19 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b,
         return ms_lu_solve(&mg->lu, A, x, b, err);
     ms_mg_level *C = &mg->lev[l + 1];
     memset(x, 0, (size_t)n2 * sizeof(double));
-    for (int s = 0; s < mg->pre; ++s)
-        block_gs(L, A, x, b, +1);
+    int fused = mg->pre == 1; /* one sweep from zero: sweep and residual fused */
+    if (fused)
+        block_gs_zero_residual(L, A, x, b, L->r);
+    else
+        for (int s = 0; s < mg->pre; ++s)
+            block_gs(L, A, x, b, +1);
     int visits = (mg->cycle == 2 && l + 2 < mg->nlev) ? 2 : 1; /* W-cycle: twice below */
     for (int visit = 0; visit < visits; ++visit) {
-        ms_csr_matvec(A, x, L->r);
-        for (int i = 0; i < n2; ++i)
-            L->r[i] = b[i] - L->r[i];
+        if (!(fused && visit == 0)) {
+            ms_csr_matvec(A, x, L->r);
+            for (int i = 0; i < n2; ++i)
+                L->r[i] = b[i] - L->r[i];
+        }
         memset(C->b, 0, 2 * (size_t)C->n * sizeof(double));
         for (int k = 0; k < L->n; ++k)
             for (int p = 0; p < 2; ++p) {
