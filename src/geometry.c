@@ -34,7 +34,19 @@ void ms_geom_free(ms_geom *g)
     memset(g, 0, sizeof *g);
 }
 
+static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err);
+
 int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err)
+{
+    return geom_init(g, m, 0, err);
+}
+
+int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err)
+{
+    return geom_init(g, m, 1, err);
+}
+
+static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
 {
     memset(g, 0, sizeof *g);
     size_t nv = (size_t)m->nv, nf = (size_t)m->nf;
@@ -46,13 +58,16 @@ int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err)
     g->mass = malloc(nv * sizeof(double));
     g->omega = malloc(3 * nv * sizeof(double));
     g->normal = malloc(3 * nv * sizeof(double));
-    g->K = malloc(nv * sizeof(double));
-    g->curv = malloc(3 * nv * sizeof(double));
-    g->H = malloc(nv * sizeof(double));
+    g->lite = lite;
+    if (!lite) {
+        g->K = malloc(nv * sizeof(double));
+        g->curv = malloc(3 * nv * sizeof(double));
+        g->H = malloc(nv * sizeof(double));
+    }
     g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
     g->vstatus = malloc((nv ? nv : 1) * sizeof(int));
     if (!g->face_area || !g->face_normal || !g->cot || !g->mass || !g->omega || !g->normal ||
-        !g->K || !g->curv || !g->H || !g->scratch || !g->vstatus) {
+        (!lite && (!g->K || !g->curv || !g->H)) || !g->scratch || !g->vstatus) {
         ms_geom_free(g);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     }
@@ -81,7 +96,7 @@ static void cross3(double *r, const double *a, const double *b)
 
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
 {
-    const int nv = m->nv, nf = m->nf;
+    const int nv = m->nv, nf = m->nf, lite = g->lite;
     double *ang = g->scratch, *fvol = g->scratch + 3 * (size_t)nf;
     /* 1. per face, in parallel: area, normal, cotangents and angles */
 #pragma omp parallel for schedule(static) if (nf > 20000)
@@ -103,15 +118,18 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
             sub3(w, x[(k + 2) % 3], x[k]);
             cross3(c, u, w);
             g->cot[3 * t + k] = dot3(u, w) / sqrt(dot3(c, c));
-            ang[3 * t + k] = atan2(sqrt(dot3(c, c)), dot3(u, w));
+            if (!lite)
+                ang[3 * t + k] = atan2(sqrt(dot3(c, c)), dot3(u, w));
         }
     }
     /* 2. sums over faces, serial in face order */
     memset(g->mass, 0, (size_t)nv * sizeof(double));
     memset(g->omega, 0, 3 * (size_t)nv * sizeof(double));
-    memset(g->curv, 0, 3 * (size_t)nv * sizeof(double));
-    for (int i = 0; i < nv; ++i)
-        g->K[i] = 2.0 * M_PI;
+    if (!lite) {
+        memset(g->curv, 0, 3 * (size_t)nv * sizeof(double));
+        for (int i = 0; i < nv; ++i)
+            g->K[i] = 2.0 * M_PI;
+    }
     double area = 0, vol = 0, amin = INFINITY, aspect = 0;
     for (int t = 0; t < nf; ++t) {
         const int *q = m->f + 3 * t;
@@ -124,7 +142,8 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
             amin = a;
         double lmax = 0;
         for (int k = 0; k < 3; ++k) {
-            g->K[q[k]] -= ang[3 * t + k];
+            if (!lite)
+                g->K[q[k]] -= ang[3 * t + k];
             g->mass[q[k]] += a / 3.0;
             for (int d = 0; d < 3; ++d)
                 g->omega[3 * q[k] + d] += a * g->face_normal[3 * t + d];
@@ -138,7 +157,7 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
             aspect = lmax / twice;
         /* (A X)_i: the side opposite corner k joins j = k+1 and l = k+2 with
          * weight cot_k / 2: (A X)_j += w (x_j - x_l), (A X)_l += w (x_l - x_j) */
-        for (int k = 0; k < 3; ++k) {
+        for (int k = 0; k < 3 && !lite; ++k) {
             int j = q[(k + 1) % 3], l = q[(k + 2) % 3];
             double w = 0.5 * g->cot[3 * t + k], d[3];
             sub3(d, m->x + 3 * j, m->x + 3 * l);
@@ -164,10 +183,12 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
             g->vstatus[i] = 2;
             continue;
         }
-        for (int d = 0; d < 3; ++d) {
+        for (int d = 0; d < 3; ++d)
             g->normal[3 * i + d] = om[d] / len;
+        if (lite)
+            continue;
+        for (int d = 0; d < 3; ++d)
             g->curv[3 * i + d] /= g->mass[i];
-        }
         g->H[i] = dot3(g->curv + 3 * i, g->normal + 3 * i);
         g->K[i] /= g->mass[i];
         if (!isfinite(g->H[i]) || !isfinite(g->K[i]))

@@ -42,10 +42,15 @@ typedef struct ms_geom {
     double max_aspect;    /* largest longest-edge^2 / (2 |T|) over faces */
     double *scratch;      /* [nf][4] corner angles and face volumes (ms_geom_refresh) */
     int *vstatus;         /* [nv] per-vertex check of ms_geom_refresh */
+    int lite;             /* 1: K, curv and H are not computed (NULL) */
 } ms_geom;
 
 /* Allocate for m's sizes and compute everything.  On failure *g is empty. */
 int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err);
+/* The same without the curvatures (K, curv, H stay NULL): what the cells'
+ * fine mesh needs (areas, normals, lumped masses, cotangents), without the
+ * corner angles' atan2 and the curvature sums. */
+int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err);
 /* Recompute all fields after the vertices of m moved (same connectivity).
  * Returns MS_ERR_NUMERIC if a face is degenerate or a value is not finite.
  * The per-face and per-vertex work runs in OpenMP threads on large meshes;
