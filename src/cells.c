@@ -770,6 +770,12 @@ static int mg_apply(void *ctx, double *z, const double *v, ms_err *err)
     return ms_mg_apply(q->mg, q->A, z, v, err);
 }
 
+static int mg_apply_mul(void *ctx, double *z, double *Az, const double *v, ms_err *err)
+{
+    mg_ctx *q = ctx;
+    return ms_mg_apply_mul(q->mg, q->A, z, Az, v, err);
+}
+
 /* the GMRES initial guess: this step's (phi, mu), interleaved */
 static void initial_guess(const ms_cell *cl, double *x)
 {
@@ -914,7 +920,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         if (rc == MS_OK) {
             cl->n_mg_setup++;
             mg_ctx q = {&cl->mg, A};
-            ms_precond M = {mg_apply, &q};
+            ms_precond M = {mg_apply, &q, mg_apply_mul};
             long s0 = ws->n_solves;
             int its = 0;
             double tg = now();

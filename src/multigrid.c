@@ -474,12 +474,61 @@ static void block_gs_zero_residual(const ms_mg_level *L, const ms_csr *A, double
     }
 }
 
-static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b, ms_err *err)
+/* The last backward sweep and the product A x after it, for the cost of
+ * one and a half matrix-vector products instead of two.  Row k of the
+ * backward sweep uses the new x_j for j > k and the old ones for j < k:
+ * D_k x_k = b_k - sum_{j<k} A_kj x_j^old - sum_{j>k} A_kj x_j, so
+ * (A x)_k = b_k + sum_{j<k} A_kj (x_j - x_j^old), the blocks left of the
+ * diagonal applied to the change d (kept in the level's r). */
+static void block_gs_backward_mul(const ms_mg_level *L, const ms_csr *A, double *x,
+                                  const double *b, double *Ax)
+{
+    int n = L->n;
+    double *d = L->r;
+    for (int k = n - 1; k >= 0; --k) {
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
+        double s0 = b[2 * k], s1 = b[2 * k + 1];
+        for (int q = 0; q < nb; ++q) {
+            if (q == dk)
+                continue;
+            int c = A->col[r0 + 2 * q];
+            double x0 = x[c], x1 = x[c + 1];
+            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
+            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
+        }
+        const double *di = L->dinv + 4 * k;
+        double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
+        d[2 * k] = n0 - x[2 * k];
+        d[2 * k + 1] = n1 - x[2 * k + 1];
+        x[2 * k] = n0;
+        x[2 * k + 1] = n1;
+    }
+    for (int k = 0; k < n; ++k) {
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], dk = L->dpos[k];
+        double s0 = b[2 * k], s1 = b[2 * k + 1];
+        for (int q = 0; q < dk; ++q) {
+            int c = A->col[r0 + 2 * q];
+            double d0 = d[c], d1 = d[c + 1];
+            s0 += A->val[r0 + 2 * q] * d0 + A->val[r0 + 2 * q + 1] * d1;
+            s1 += A->val[r1 + 2 * q] * d0 + A->val[r1 + 2 * q + 1] * d1;
+        }
+        Ax[2 * k] = s0;
+        Ax[2 * k + 1] = s1;
+    }
+}
+
+/* x = the cycle applied to b on level l; if Ax is not NULL also A x */
+static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, const double *b,
+                  ms_err *err)
 {
     ms_mg_level *L = &mg->lev[l];
     int n2 = 2 * L->n;
-    if (l == mg->nlev - 1 || l + 1 >= MS_MG_MAX_LEVELS)
-        return ms_lu_solve(&mg->lu, A, x, b, err);
+    if (l == mg->nlev - 1 || l + 1 >= MS_MG_MAX_LEVELS) {
+        MS_TRY(ms_lu_solve(&mg->lu, A, x, b, err));
+        if (Ax)
+            ms_csr_matvec(A, x, Ax);
+        return MS_OK;
+    }
     ms_mg_level *C = &mg->lev[l + 1];
     memset(x, 0, (size_t)n2 * sizeof(double));
     int fused = mg->pre == 1; /* one sweep from zero: sweep and residual fused */
@@ -505,7 +554,7 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b,
                 C->b[2 * I] += w * L->r[2 * k];
                 C->b[2 * I + 1] += w * L->r[2 * k + 1];
             }
-        MS_TRY(vcycle(mg, l + 1, &C->A, C->x, C->b, err));
+        MS_TRY(vcycle(mg, l + 1, &C->A, C->x, NULL, C->b, err));
         for (int k = 0; k < L->n; ++k)
             for (int p = 0; p < 2; ++p) {
                 int I = L->cp[2 * k + p];
@@ -516,8 +565,16 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, const double *b,
                 x[2 * k + 1] += w * C->x[2 * I + 1];
             }
     }
-    for (int s = 0; s < mg->post; ++s)
-        block_gs(L, A, x, b, -1);
+    if (Ax && mg->post >= 1) {
+        for (int s = 0; s < mg->post - 1; ++s)
+            block_gs(L, A, x, b, -1);
+        block_gs_backward_mul(L, A, x, b, Ax);
+    } else {
+        for (int s = 0; s < mg->post; ++s)
+            block_gs(L, A, x, b, -1);
+        if (Ax)
+            ms_csr_matvec(A, x, Ax);
+    }
     return MS_OK;
 }
 
@@ -526,5 +583,14 @@ int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *
     if (mg->nlev < 1)
         return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
     mg->n_cycles++;
-    return vcycle(mg, 0, A, z, v, err);
+    return vcycle(mg, 0, A, z, NULL, v, err);
+}
+
+int ms_mg_apply_mul(ms_mg *mg, const ms_csr *A, double *z, double *Az, const double *v,
+                    ms_err *err)
+{
+    if (mg->nlev < 1)
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    mg->n_cycles++;
+    return vcycle(mg, 0, A, z, Az, v, err);
 }

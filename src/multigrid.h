@@ -55,6 +55,10 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
 int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err);
 /* z = one V-cycle applied to v (zero initial guess). */
 int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *err);
+/* The same, and Az = A z, for less than the cost of a separate product
+ * (the last backward sweep yields it: multigrid.c).  A is level 0's matrix. */
+int ms_mg_apply_mul(ms_mg *mg, const ms_csr *A, double *z, double *Az, const double *v,
+                    ms_err *err);
 void ms_mg_free(ms_mg *mg);
 
 #endif

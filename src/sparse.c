@@ -240,7 +240,7 @@ int ms_gmres(const ms_csr *A, ms_lu *prec, const ms_csr *P, const double *b, dou
              double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err)
 {
     lu_prec q = {prec, P};
-    ms_precond M = {lu_apply, &q};
+    ms_precond M = {lu_apply, &q, NULL};
     return ms_gmres_prec(A, &M, b, x, rtol, maxit, iters, w, err);
 }
 
@@ -281,9 +281,13 @@ int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double 
         for (; k < m && total < maxit; ++k, ++total) {
             double *vk = V + (size_t)k * n, *vn = V + (size_t)(k + 1) * n;
             double *zk = Z + (size_t)k * n;
-            MS_TRY(M->apply(M->ctx, zk, vk, err));
+            if (M->apply_mul) {
+                MS_TRY(M->apply_mul(M->ctx, zk, vn, vk, err));
+            } else {
+                MS_TRY(M->apply(M->ctx, zk, vk, err));
+                ms_csr_matvec(A, zk, vn);
+            }
             w->n_solves++;
-            ms_csr_matvec(A, zk, vn);
             double *h = Hm + (size_t)k * (m + 1);
             for (int j = 0; j <= k; ++j) {
                 const double *vj = V + (size_t)j * n;

@@ -74,10 +74,14 @@ int ms_gmres(const ms_csr *A, ms_lu *prec, const ms_csr *P, const double *b, dou
              double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err);
 
 /* The same with any preconditioner: apply(ctx, z, v) sets z = M^{-1} v.
- * Flexible: M may change between applications (the directions are kept). */
+ * Flexible: M may change between applications (the directions are kept).
+ * apply_mul, if not NULL, is used instead: it also sets Az = A z, for
+ * preconditioners that get that product cheaper than a full one (the
+ * multigrid V-cycle's last sweep). */
 typedef struct ms_precond {
     int (*apply)(void *ctx, double *z, const double *v, ms_err *err);
     void *ctx;
+    int (*apply_mul)(void *ctx, double *z, double *Az, const double *v, ms_err *err);
 } ms_precond;
 int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double *x,
                   double rtol, int maxit, int *iters, ms_gmres_ws *w, ms_err *err);

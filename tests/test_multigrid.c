@@ -187,6 +187,12 @@ static int apply(void *q, double *z, const double *v, ms_err *err)
     return ms_mg_apply(c->mg, c->A, z, v, err);
 }
 
+static int apply_mul(void *p, double *z, double *Az, const double *v, ms_err *err)
+{
+    ctx *q = p;
+    return ms_mg_apply_mul(q->mg, q->A, z, Az, v, err);
+}
+
 static double norm(const double *x, int n)
 {
     double s = 0;
@@ -273,7 +279,7 @@ static void test_vcycle_on_cell_system(void)
     CHECK_INT_EQ(ms_gmres_ws_init(&ws, N, 20, &e), MS_OK);
     memset(x, 0, (size_t)N * sizeof(double));
     ctx q = {&mg, A};
-    ms_precond M = {apply, &q};
+    ms_precond M = {apply, &q, NULL};
     int its = 0;
     CHECK_INT_EQ(ms_gmres_prec(A, &M, b, x, 1e-11, 60, &its, &ws, &e), MS_OK);
     double d = 0;
@@ -286,6 +292,37 @@ static void test_vcycle_on_cell_system(void)
                  its, d, xm);
     CHECK(its <= 30);
     CHECK_LE(d, 1e-7 * xm);
+    /* the cycle with the product from its last sweep: the same z bitwise,
+     * A z to rounding, and the same GMRES solve */
+    {
+        double *z2 = malloc((size_t)N * sizeof(double)), *az = malloc((size_t)N * sizeof(double));
+        CHECK_INT_EQ(ms_mg_apply(&mg, A, z, b, &e), MS_OK);
+        CHECK_INT_EQ(ms_mg_apply_mul(&mg, A, z2, az, b, &e), MS_OK);
+        ms_csr_matvec(A, z2, r);
+        int same = 1;
+        double dz = 0, rm = 0;
+        for (int i = 0; i < N; ++i) {
+            same &= z[i] == z2[i];
+            dz = fmax(dz, fabs(az[i] - r[i]));
+            rm = fmax(rm, fabs(r[i]));
+        }
+        ms_test_note("V-cycle with its product: z %s, max |Az - A z| %.1e (max |A z| %.2f)",
+                     same ? "bitwise equal" : "DIFFERENT", dz, rm);
+        CHECK(same);
+        CHECK_LE(dz, 1e-12 * rm);
+        ms_precond M2 = {apply, &q, apply_mul};
+        int its2 = 0;
+        memset(z2, 0, (size_t)N * sizeof(double));
+        CHECK_INT_EQ(ms_gmres_prec(A, &M2, b, z2, 1e-11, 60, &its2, &ws, &e), MS_OK);
+        double d2 = 0;
+        for (int i = 0; i < N; ++i)
+            d2 = fmax(d2, fabs(z2[i] - xl[i]));
+        ms_test_note("GMRES with it: %d iterations, max |x - x_LU| %.1e", its2, d2);
+        CHECK(abs(its2 - its) <= 1);
+        CHECK_LE(d2, 1e-7 * xm);
+        free(z2);
+        free(az);
+    }
     ms_gmres_ws_free(&ws);
     ms_lu_free(&lu);
     ms_mg_free(&mg);
