@@ -148,6 +148,7 @@ static void cell_free(ms_cell *cl)
     free(cl->phi_old);
     free(cl->hop);
     free(cl->slot);
+    free(cl->dslot);
     ms_csr_free(&cl->A);
     ms_mg_free(&cl->mg);
     ms_lu_free(&cl->lu);
@@ -236,12 +237,6 @@ double ms_cell_phi_at(const ms_cell *cl, int v)
     return -1.0;
 }
 
-static int cmp_int(const void *a, const void *b)
-{
-    int x = *(const int *)a, y = *(const int *)b;
-    return (x > y) - (x < y);
-}
-
 static int cmp_i64(const void *a, const void *b)
 {
     long long x = *(const long long *)a, y = *(const long long *)b;
@@ -326,7 +321,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
             }
         }
     }
-    qsort(c->queue, (size_t)nq, sizeof(int), cmp_int);
+    ms_sort_ints(c->queue, nq);
     int n = nq;
     vid = malloc((size_t)n * sizeof(int));
     hop = malloc((size_t)n * sizeof(int));
@@ -369,7 +364,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     pptr = malloc(((size_t)n + 1) * sizeof(int));
     if (!ltri || !pcol || !pptr)
         goto nomem;
-    qsort(tri, (size_t)nt, sizeof(int), cmp_int);
+    ms_sort_ints(tri, nt);
     for (int j = 0; j < nt; ++j) {
         const int *q = fm->mesh.f + 3 * tri[j];
         for (int a = 0; a < 3; ++a)
@@ -449,10 +444,15 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
         rc = ms_csr_init(&A, N2, ptr, col, err);
         if (rc == MS_OK) {
             int *slot = malloc((size_t)(nt ? nt : 1) * 18 * sizeof(int));
-            if (!slot) {
+            int *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
+            if (!slot || !dslot) {
+                free(slot);
+                free(dslot);
                 ms_csr_free(&A);
                 rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell matrix");
             } else {
+                for (int k = 0; k < n; ++k)
+                    dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
                 for (int t = 0; t < nt; ++t)
                     for (int a = 0; a < 3; ++a)
                         for (int b = 0; b < 3; ++b) {
@@ -469,6 +469,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
                 free(cl->tri);
                 free(cl->ltri);
                 free(cl->slot);
+                free(cl->dslot);
                 ms_csr_free(&cl->A);
                 ms_lu_free(&cl->lu);
                 ms_mg_free(&cl->mg);
@@ -493,6 +494,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
                 cl->tri = tri;
                 cl->ltri = ltri;
                 cl->slot = slot;
+                cl->dslot = dslot;
                 cl->A = A;
                 vid = hop = NULL;
                 phi = mu = mloc = NULL;
@@ -856,10 +858,11 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     }
     for (int k = 0; k < n; ++k) {
         double m = cl->mloc[k];
+        /* the diagonal block (pp, pm / mp, mm): row 2k + 1 has row 2k's columns */
+        int dpp = cl->dslot[k], dmp = A->ptr[2 * k + 1] + (dpp - A->ptr[2 * k]), dmm = dmp + 1;
         if (m <= 0) { /* vertex without triangle: keep phi, mu = 0 */
-            int d = ms_csr_slot(A, 2 * k, 2 * k);
-            A->val[d] = 1;
-            A->val[ms_csr_slot(A, 2 * k + 1, 2 * k + 1)] = 1;
+            A->val[dpp] = 1;
+            A->val[dmm] = 1;
             rhs[2 * k] = cl->phi[k];
             rhs[2 * k + 1] = 0;
             continue;
@@ -874,8 +877,6 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             s1 = 0;
         if (s2 < 0)
             s2 = 0;
-        int dpp = ms_csr_slot(A, 2 * k, 2 * k), dmm = ms_csr_slot(A, 2 * k + 1, 2 * k + 1),
-            dmp = ms_csr_slot(A, 2 * k + 1, 2 * k);
         A->val[dpp] += m / dt;
         /* (m_new (phi^{n+1} + 1) - m_old (phi^n + 1))/tau + w-advection of (phi + 1) */
         rhs[2 * k] = (cl->mold[k] * (fn + 1) - m) / dt - wadv[k];

@@ -78,6 +78,7 @@ typedef struct ms_cell {
     /* linear algebra on the support: unknowns (phi_k, mu_k) interleaved */
     ms_csr A;
     int *slot;      /* [nt][3][3][4] slots of the element blocks (pp, pm, mp, mm) */
+    int *dslot;     /* [n] slot of the diagonal entry (2k, 2k) */
     ms_lu lu;       /* factorisation of an earlier step's matrix (GMRES preconditioner) */
     ms_mg mg;       /* multigrid hierarchy of the support (solver = multigrid) */
     double lu_dt, lu_cost;

@@ -67,12 +67,6 @@ void ms_mg_free(ms_mg *mg)
     memset(mg, 0, sizeof *mg);
 }
 
-static int cmp_int(const void *a, const void *b)
-{
-    int x = *(const int *)a, y = *(const int *)b;
-    return (x > y) - (x < y);
-}
-
 /* index of key in sorted a[0..n-1], or -1 */
 static int find_int(const int *a, int n, int key)
 {
@@ -178,7 +172,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
                 cg[m++] = fm->edge_par[2 * v + 1];
             }
         }
-        qsort(cg, (size_t)m, sizeof(int), cmp_int);
+        ms_sort_ints(cg, m);
         int nc = 0;
         for (int q = 0; q < m; ++q)
             if (q == 0 || cg[q] != cg[nc - 1])
@@ -530,13 +524,14 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, cons
         return MS_OK;
     }
     ms_mg_level *C = &mg->lev[l + 1];
-    memset(x, 0, (size_t)n2 * sizeof(double));
     int fused = mg->pre == 1; /* one sweep from zero: sweep and residual fused */
-    if (fused)
-        block_gs_zero_residual(L, A, x, b, L->r);
-    else
+    if (fused) {
+        block_gs_zero_residual(L, A, x, b, L->r); /* writes every x_k before reading it */
+    } else {
+        memset(x, 0, (size_t)n2 * sizeof(double));
         for (int s = 0; s < mg->pre; ++s)
             block_gs(L, A, x, b, +1);
+    }
     int visits = (mg->cycle == 2 && l + 2 < mg->nlev) ? 2 : 1; /* W-cycle: twice below */
     for (int visit = 0; visit < visits; ++visit) {
         if (!(fused && visit == 0)) {

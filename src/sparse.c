@@ -78,6 +78,46 @@ void ms_csr_free(ms_csr *A)
 
 void ms_csr_zero(ms_csr *A) { memset(A->val, 0, (size_t)A->nnz * sizeof(double)); }
 
+static int cmp_int_asc(const void *a, const void *b)
+{
+    int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+/* LSD radix sort in three passes of 11, 11 and 10 bits (stable counting
+ * sorts), ping-ponging between a and a scratch copy; qsort for short
+ * arrays, negative values or when the scratch cannot be allocated. */
+void ms_sort_ints(int *a, int n)
+{
+    if (n < 2)
+        return;
+    int neg = 0;
+    for (int i = 0; i < n && !neg; ++i)
+        neg = a[i] < 0;
+    int *tmp = (n >= 512 && !neg) ? malloc((size_t)n * sizeof(int)) : NULL;
+    if (!tmp) {
+        qsort(a, (size_t)n, sizeof(int), cmp_int_asc);
+        return;
+    }
+    int *src = a, *dst = tmp;
+    for (int pass = 0; pass < 3; ++pass) {
+        const int shift = 11 * pass, mask = pass < 2 ? 2047 : 1023;
+        int count[2048 + 1] = {0};
+        for (int i = 0; i < n; ++i)
+            count[((unsigned)src[i] >> shift & (unsigned)mask) + 1]++;
+        for (int b = 0; b < mask + 1; ++b)
+            count[b + 1] += count[b];
+        for (int i = 0; i < n; ++i)
+            dst[count[(unsigned)src[i] >> shift & (unsigned)mask]++] = src[i];
+        int *t = src;
+        src = dst;
+        dst = t;
+    }
+    /* three passes: the sorted data is in tmp */
+    memcpy(a, src, (size_t)n * sizeof(int));
+    free(tmp);
+}
+
 int ms_csr_slot(const ms_csr *A, int i, int j)
 {
     int lo = A->ptr[i], hi = A->ptr[i + 1] - 1;

@@ -28,6 +28,8 @@ typedef struct ms_csr {
 int ms_csr_init(ms_csr *A, int n, const int *ptr, const int *col, ms_err *err);
 void ms_csr_free(ms_csr *A);
 void ms_csr_zero(ms_csr *A);
+/* Sort n ints ascending (radix sort: O(n); the same result as qsort). */
+void ms_sort_ints(int *a, int n);
 /* Index into val of entry (i, j), or -1 if not in the pattern. */
 int ms_csr_slot(const ms_csr *A, int i, int j);
 /* y = A x */

@@ -7,7 +7,9 @@
  *    the V-cycle converges as a stationary iteration, and GMRES with it
  *    reproduces UMFPACK's direct solution;
  *  - a cell run with solver = multigrid matches solver = lu to the solver
- *    tolerance.
+ *    tolerance;
+ *  - the cycle's fused product and the radix sort of the set-up match a
+ *    separate product and qsort.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -16,6 +18,7 @@
 #include "cells.h"
 #include "harness.h"
 #include "multigrid.h"
+#include "thomson.h"
 
 static int make_fine(ms_finemesh *fm, int L, int levels)
 {
@@ -365,8 +368,45 @@ static void test_solvers_agree(void)
     ms_finemesh_free(&f2);
 }
 
+/* the radix sort against qsort: random values over the whole int range,
+ * small values with many repeats, sorted and reversed input, short arrays */
+static int cmp_ref(const void *a, const void *b)
+{
+    int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+static void test_sort_ints(void)
+{
+    ms_rng rng;
+    ms_rng_seed(&rng, 3, 0);
+    const int sizes[] = {0, 1, 7, 511, 512, 5000, 100000};
+    int bad = 0;
+    for (int si = 0; si < 7; ++si)
+        for (int kind = 0; kind < 4; ++kind) {
+            int n = sizes[si];
+            int *a = malloc(sizeof(int) * (n ? n : 1)), *r = malloc(sizeof(int) * (n ? n : 1));
+            for (int i = 0; i < n; ++i) {
+                double u = ms_rng_uniform(&rng);
+                a[i] = kind == 0   ? (int)(u * 2147483647.0)
+                       : kind == 1 ? (int)(u * 50)
+                       : kind == 2 ? i
+                                   : n - i;
+            }
+            memcpy(r, a, sizeof(int) * n);
+            qsort(r, (size_t)n, sizeof(int), cmp_ref);
+            ms_sort_ints(a, n);
+            bad += n && memcmp(a, r, sizeof(int) * n) != 0;
+            free(a);
+            free(r);
+        }
+    ms_test_note("ms_sort_ints against qsort: %d of 28 arrays differ", bad);
+    CHECK_INT_EQ(bad, 0);
+}
+
 int main(void)
 {
+    RUN(test_sort_ints);
     RUN(test_galerkin_stiffness);
     RUN(test_vcycle_on_cell_system);
     RUN(test_solvers_agree);
