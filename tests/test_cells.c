@@ -2,7 +2,8 @@
  * The cell scale on a fixed sphere (cells.c, cellinit.c): mass
  * conservation, energy decay and relaxation of one cell, the interaction
  * potential of two cells against a 1D quadrature, a passive N = 12 packing,
- * thread independence, the de Gennes regularisation, and bad input.
+ * thread independence, the exact time rescaling of the parameters, the
+ * de Gennes regularisation, the nearest-vertex grid, and bad input.
  *
  * Resolutions: eps = 0.01 on a level 3+4 fine mesh (h = 0.0094, 4.4 points
  * across the 4.16 eps interface) where one cell suffices; the N = 12 tests
@@ -490,6 +491,82 @@ static void test_packing_n32(void)
     ms_finemesh_free(&fm);
 }
 
+/* The exact rescaling of the cell equation (docs/experiments.md): in the
+ * time s = t / Ca only Ca v0, Ca / In and Ca D_r matter, and the discrete
+ * scheme keeps this when the time step scales too (tau' = tau Ca' / Ca;
+ * the noise increments sqrt(2 D_r tau) are then the same numbers).  Two
+ * active N = 12 runs, (v0, Ca, In, D_r, tau) = (0.05, 10, 0.05, 0.005,
+ * 0.005) and (0.16, 3.125, 0.015625, 0.016, 0.0015625), must give the same
+ * fields after the same number of steps, to the solver tolerance.  A check
+ * that Ca, In, v0, D_r and tau enter the solver exactly as the equation says. */
+static int active_run(double v0, double Ca, double In, double D_r, double dt, int steps,
+                      ms_cells *c, ms_finemesh *fm, double com0[36])
+{
+    ms_err e;
+    if (make_fine(fm, 3, 3) < 0)
+        return -1;
+    ms_cell_params p;
+    ms_cell_params_default(&p);
+    p.eps = 0.02;
+    p.v0 = v0;
+    p.Ca = Ca;
+    p.In = In;
+    p.D_r = D_r;
+    p.solver_rtol = 1e-11;
+    if (ms_cells_init(c, fm, &p, &e) < 0)
+        return -1;
+    double x[36];
+    ms_thomson(12, 1, MS_THOMSON_DEFAULT_RESTARTS, x, NULL, &e);
+    int rc = ms_cells_seed_voronoi(c, x, 12, 0.94 * 4 * M_PI / 12, &e);
+    for (int i = 0; i < c->n && rc >= 0; ++i)
+        memcpy(com0 + 3 * i, c->cell[i].com, 3 * sizeof(double));
+    for (int k = 0; k < steps && rc >= 0; ++k)
+        rc = ms_cells_step(c, dt, &e);
+    if (rc < 0)
+        ms_test_note("active run: %s", e.msg);
+    return rc;
+}
+
+static void test_time_rescaling(void)
+{
+    ms_cells a, b;
+    ms_finemesh fa, fb;
+    const double s = 3.125 / 10; /* Ca' / Ca */
+    double c0[36], c1[36];
+    CHECK_INT_EQ(active_run(0.05, 10, 0.05, 0.005, 0.005, 20, &a, &fa, c0), MS_OK);
+    CHECK_INT_EQ(active_run(0.05 / s, 10 * s, 0.05 * s, 0.005 / s, 0.005 * s, 20, &b, &fb, c1),
+                 MS_OK);
+    double dphi = 0, dc = 0, moved = 0;
+    int same_support = 1;
+    for (int i = 0; i < a.n; ++i) {
+        const ms_cell *p = &a.cell[i], *q = &b.cell[i];
+        if (p->n != q->n || memcmp(p->vid, q->vid, (size_t)p->n * sizeof(int))) {
+            same_support = 0;
+            continue;
+        }
+        for (int k = 0; k < p->n; ++k)
+            dphi = fmax(dphi, fabs(p->phi[k] - q->phi[k]));
+        double d2 = 0, m2 = 0;
+        for (int d = 0; d < 3; ++d) {
+            d2 += (p->com[d] - q->com[d]) * (p->com[d] - q->com[d]);
+            m2 += (p->com[d] - c0[3 * i + d]) * (p->com[d] - c0[3 * i + d]);
+        }
+        dc = fmax(dc, sqrt(d2));
+        moved = fmax(moved, sqrt(m2));
+    }
+    ms_test_note("20 steps of (v0, Ca, In, D_r, tau) and of the same scaled by Ca'/Ca = %.4f: "
+                 "supports %s, max |phi difference| %.1e, centres %.1e apart (cells moved up "
+                 "to %.1e)",
+                 s, same_support ? "equal" : "DIFFERENT", dphi, dc, moved);
+    CHECK(same_support);
+    CHECK_LE(dphi, 1e-8);
+    CHECK_LE(dc, 1e-3 * moved);
+    ms_cells_free(&a);
+    ms_cells_free(&b);
+    ms_finemesh_free(&fa);
+    ms_finemesh_free(&fb);
+}
+
 static void test_threads_and_rerun(void)
 {
     ms_cells a, b, r;
@@ -598,6 +675,7 @@ int main(void)
     RUN(test_packing_n12);
     RUN(test_packing_n32);
     RUN(test_threads_and_rerun);
+    RUN(test_time_rescaling);
     RUN(test_degennes_delta);
     return ms_test_summary();
 }
