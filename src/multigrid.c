@@ -27,7 +27,11 @@
  * P^T r, the coarse correction (recursively; UMFPACK on the coarsest
  * level), prolongation, `post` backward sweeps.  The forward/backward pair
  * makes the cycle a fixed linear operator, which flexible GMRES needs only
- * to be nonsingular.  cycle = 2 visits the coarse levels twice (W-cycle):
+ * to be nonsingular.  Two fusions save fine-level products: the first sweep
+ * from zero needs only the blocks left of the diagonal and the blocks right
+ * of it then give the residual (block_gs_zero_residual); the last backward
+ * sweep yields A z as b plus the left blocks applied to its change
+ * (block_gs_backward_mul, for GMRES through ms_mg_apply_mul).  cycle = 2 visits the coarse levels twice (W-cycle):
  * on the res-7 proxy of docs/performance.md it cut the GMRES iterations
  * from 10.3 to 6.9 per cell and step but cost 23 % more time, as did two
  * sweeps each way (8.3 iterations, 22 % more); the defaults are one sweep
