@@ -10,6 +10,11 @@
  * the field is phi_i = tanh((s_i - s0_i) / (sqrt(2) eps)), with s0_i >= 0
  * found by bisection so that int (phi_i + 1)/2 = area (lumped).  A region
  * smaller than the requested area is an error ("cells cannot fit").
+ *
+ * Cost: O(nv log nv) for the regions plus O(region + band) per cell; the
+ * seeds are snapped through a uniform grid (ms_nearest_vertices), and each
+ * cell's support is built from the vertices its distance field touched, so
+ * no step scans the whole mesh once per cell.
  */
 #ifndef MS_CELLINIT_H
 #define MS_CELLINIT_H
