@@ -206,13 +206,17 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         int *pj = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));    /* J of each pair */
         long *porig = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(long)); /* its rap index */
         int *mark = malloc((size_t)(nc ? nc : 1) * sizeof(int));
+        int *ucol = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int)); /* unique J per row */
+        int *blkcount = malloc((size_t)(nc ? nc : 1) * sizeof(int));
         int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
         F->rap = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));
-        if (!rowstart || !pj || !porig || !mark || !ptr || !F->rap) {
+        if (!rowstart || !pj || !porig || !mark || !ucol || !blkcount || !ptr || !F->rap) {
             free(rowstart);
             free(pj);
             free(porig);
             free(mark);
+            free(ucol);
+            free(blkcount);
             free(ptr);
             free(cg);
             goto nomem;
@@ -248,30 +252,9 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         /* now the pairs of row I are pj[rowstart[I] .. rowstart[I + 1]) */
         for (int J = 0; J < nc; ++J)
             mark[J] = -1;
-        int *ucol = NULL, ucap = 0, ntot = 0;
-        int *blkcount = malloc((size_t)(nc ? nc : 1) * sizeof(int));
-        if (!blkcount) {
-            free(rowstart);
-            free(pj);
-            free(porig);
-            free(mark);
-            free(ptr);
-            free(cg);
-            goto nomem;
-        }
-        int grow_fail = 0;
-        for (int I = 0; I < nc && !grow_fail; ++I) {
+        int ntot = 0;
+        for (int I = 0; I < nc; ++I) {
             int nu = 0, e0 = rowstart[I], e1 = rowstart[I + 1];
-            if (ntot + (e1 - e0) > ucap) {
-                int cap = 2 * (ntot + (e1 - e0)) + 64;
-                int *u = realloc(ucol, (size_t)cap * sizeof(int));
-                if (!u) {
-                    grow_fail = 1;
-                    break;
-                }
-                ucol = u;
-                ucap = cap;
-            }
             int *row = ucol + ntot;
             for (int e = e0; e < e1; ++e)
                 if (mark[pj[e]] != I) {
@@ -293,7 +276,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         free(porig);
         free(mark);
         free(rowstart);
-        int *col = grow_fail ? NULL : malloc((size_t)(ntot ? ntot : 1) * 4 * sizeof(int));
+        int *col = malloc((size_t)(ntot ? ntot : 1) * 4 * sizeof(int));
         if (!col) {
             free(ucol);
             free(blkcount);
@@ -411,6 +394,25 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
     return ms_lu_factor(&mg->lu, A, err); /* one level: a plain LU */
 }
 
+/* (s0, s1) -= sg * (block q of vertex row k) x_q for the blocks q0 <= q < q1
+ * other than skip; r0, r1 are the starts of the rows 2k and 2k + 1.  sg is
+ * 1 or -1 (then it adds, exactly as s += ... would). */
+static inline void row_blocks_sub(const ms_csr *A, int r0, int r1, int q0, int q1, int skip,
+                                  double sg, const double *x, double *s0, double *s1)
+{
+    double a0 = *s0, a1 = *s1;
+    for (int q = q0; q < q1; ++q) {
+        if (q == skip)
+            continue;
+        int c = A->col[r0 + 2 * q];
+        double x0 = x[c], x1 = x[c + 1];
+        a0 -= sg * (A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1);
+        a1 -= sg * (A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1);
+    }
+    *s0 = a0;
+    *s1 = a1;
+}
+
 /* one point-block Gauss-Seidel sweep, forward (dir > 0) or backward */
 static void block_gs(const ms_mg_level *L, const ms_csr *A, double *x, const double *b, int dir)
 {
@@ -419,14 +421,7 @@ static void block_gs(const ms_mg_level *L, const ms_csr *A, double *x, const dou
         int k = dir > 0 ? s : n - 1 - s;
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
         double s0 = b[2 * k], s1 = b[2 * k + 1];
-        for (int q = 0; q < nb; ++q) {
-            if (q == dk)
-                continue;
-            int c = A->col[r0 + 2 * q];
-            double x0 = x[c], x1 = x[c + 1];
-            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
-            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
-        }
+        row_blocks_sub(A, r0, r1, 0, nb, dk, 1.0, x, &s0, &s1);
         const double *d = L->dinv + 4 * k;
         x[2 * k] = d[0] * s0 + d[1] * s1;
         x[2 * k + 1] = d[2] * s0 + d[3] * s1;
@@ -448,12 +443,7 @@ static void block_gs_zero_residual(const ms_mg_level *L, const ms_csr *A, double
     for (int k = 0; k < n; ++k) {
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], dk = L->dpos[k];
         double s0 = b[2 * k], s1 = b[2 * k + 1];
-        for (int q = 0; q < dk; ++q) {
-            int c = A->col[r0 + 2 * q];
-            double x0 = x[c], x1 = x[c + 1];
-            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
-            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
-        }
+        row_blocks_sub(A, r0, r1, 0, dk, -1, 1.0, x, &s0, &s1);
         const double *d = L->dinv + 4 * k;
         x[2 * k] = d[0] * s0 + d[1] * s1;
         x[2 * k + 1] = d[2] * s0 + d[3] * s1;
@@ -461,12 +451,7 @@ static void block_gs_zero_residual(const ms_mg_level *L, const ms_csr *A, double
     for (int k = 0; k < n; ++k) {
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
         double s0 = 0, s1 = 0;
-        for (int q = dk + 1; q < nb; ++q) {
-            int c = A->col[r0 + 2 * q];
-            double x0 = x[c], x1 = x[c + 1];
-            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
-            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
-        }
+        row_blocks_sub(A, r0, r1, dk + 1, nb, -1, 1.0, x, &s0, &s1);
         r[2 * k] = s0;
         r[2 * k + 1] = s1;
     }
@@ -486,14 +471,7 @@ static void block_gs_backward_mul(const ms_mg_level *L, const ms_csr *A, double 
     for (int k = n - 1; k >= 0; --k) {
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
         double s0 = b[2 * k], s1 = b[2 * k + 1];
-        for (int q = 0; q < nb; ++q) {
-            if (q == dk)
-                continue;
-            int c = A->col[r0 + 2 * q];
-            double x0 = x[c], x1 = x[c + 1];
-            s0 -= A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1;
-            s1 -= A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1;
-        }
+        row_blocks_sub(A, r0, r1, 0, nb, dk, 1.0, x, &s0, &s1);
         const double *di = L->dinv + 4 * k;
         double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
         d[2 * k] = n0 - x[2 * k];
@@ -504,12 +482,7 @@ static void block_gs_backward_mul(const ms_mg_level *L, const ms_csr *A, double 
     for (int k = 0; k < n; ++k) {
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], dk = L->dpos[k];
         double s0 = b[2 * k], s1 = b[2 * k + 1];
-        for (int q = 0; q < dk; ++q) {
-            int c = A->col[r0 + 2 * q];
-            double d0 = d[c], d1 = d[c + 1];
-            s0 += A->val[r0 + 2 * q] * d0 + A->val[r0 + 2 * q + 1] * d1;
-            s1 += A->val[r1 + 2 * q] * d0 + A->val[r1 + 2 * q + 1] * d1;
-        }
+        row_blocks_sub(A, r0, r1, 0, dk, -1, -1.0, d, &s0, &s1); /* adds */
         Ax[2 * k] = s0;
         Ax[2 * k + 1] = s1;
     }

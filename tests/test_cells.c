@@ -358,25 +358,33 @@ static void test_n92_start(void)
     ms_model_free(&m);
 }
 
-static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_finemesh *fm)
+/* n cells from Thomson seeds at 94 % packing on the level 3+3 unit sphere */
+static int thomson_start(int n, const ms_cell_params *p, ms_cells *c, ms_finemesh *fm)
 {
     ms_err e;
     if (make_fine(fm, 3, 3) < 0)
         return -1;
-    ms_cell_params p;
-    ms_cell_params_default(&p);
-    p.eps = 0.02;
-    p.delta = delta;
-    if (ms_cells_init(c, fm, &p, &e) < 0)
+    if (ms_cells_init(c, fm, p, &e) < 0)
         return -1;
     double *x = malloc(3 * (size_t)n * sizeof(double));
     ms_thomson(n, 1, MS_THOMSON_DEFAULT_RESTARTS, x, NULL, &e);
     int rc = ms_cells_seed_voronoi(c, x, n, 0.94 * 4 * M_PI / n, &e);
     free(x);
-    if (rc < 0) {
+    if (rc < 0)
         ms_test_note("seed: %s", e.msg);
+    return rc;
+}
+
+static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_finemesh *fm)
+{
+    ms_err e;
+    ms_cell_params p;
+    ms_cell_params_default(&p);
+    p.eps = 0.02;
+    p.delta = delta;
+    int rc = thomson_start(n, &p, c, fm);
+    if (rc < 0)
         return rc;
-    }
 #ifdef _OPENMP
     int old = omp_get_max_threads();
     omp_set_num_threads(threads);
@@ -503,8 +511,6 @@ static int active_run(double v0, double Ca, double In, double D_r, double dt, in
                       ms_cells *c, ms_finemesh *fm, double com0[36])
 {
     ms_err e;
-    if (make_fine(fm, 3, 3) < 0)
-        return -1;
     ms_cell_params p;
     ms_cell_params_default(&p);
     p.eps = 0.02;
@@ -513,11 +519,7 @@ static int active_run(double v0, double Ca, double In, double D_r, double dt, in
     p.In = In;
     p.D_r = D_r;
     p.solver_rtol = 1e-11;
-    if (ms_cells_init(c, fm, &p, &e) < 0)
-        return -1;
-    double x[36];
-    ms_thomson(12, 1, MS_THOMSON_DEFAULT_RESTARTS, x, NULL, &e);
-    int rc = ms_cells_seed_voronoi(c, x, 12, 0.94 * 4 * M_PI / 12, &e);
+    int rc = thomson_start(12, &p, c, fm);
     for (int i = 0; i < c->n && rc >= 0; ++i)
         memcpy(com0 + 3 * i, c->cell[i].com, 3 * sizeof(double));
     for (int k = 0; k < steps && rc >= 0; ++k)
