@@ -45,6 +45,10 @@
  */
 #include "helfrich.h"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,6 +88,9 @@ void ms_helfrich_free(ms_helfrich *s)
     free(s->xh);
     ms_lu_free(&s->lu);
     ms_gmres_ws_free(&s->gmres);
+    ms_gmres_ws_free(&s->gmres_more[0]);
+    ms_gmres_ws_free(&s->gmres_more[1]);
+    free(s->rhs_more);
     free(s->work);
     memset(s, 0, sizeof *s);
 }
@@ -183,8 +190,14 @@ int ms_helfrich_init(ms_helfrich *s, const ms_mesh *m, const ms_helfrich_opts *o
     }
     if ((rc = build_system(s, err)) < 0)
         goto fail;
-    if ((rc = ms_gmres_ws_init(&s->gmres, 4 * nv, 30, err)) < 0)
+    if ((rc = ms_gmres_ws_init(&s->gmres, 4 * nv, 30, err)) < 0 ||
+        (rc = ms_gmres_ws_init(&s->gmres_more[0], 4 * nv, 30, err)) < 0 ||
+        (rc = ms_gmres_ws_init(&s->gmres_more[1], 4 * nv, 30, err)) < 0)
         goto fail;
+    if (!(s->rhs_more = malloc(8 * (size_t)nv * sizeof(double)))) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the surface flow");
+        goto fail;
+    }
     s->max_lu_age = 200;
     s->opts = *o;
     if (!(s->opts.area_target > 0))
@@ -364,14 +377,30 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         }
         long solves0 = s->gmres.n_solves;
         double ts = now();
-        int worst = 0, failed = 0;
-        for (int r = 0; r < 3 && !failed; ++r) {
-            memset(rhs, 0, 4 * (size_t)nv * sizeof(double));
+        /* The three solves share the factorisation and nothing else (own
+         * right-hand side, initial guess, GMRES workspace; ms_lu_solve is
+         * reentrant), so they run on up to three threads.  Each is the same
+         * computation on any number of threads, and errors are reported in
+         * the order of the right-hand sides, so results and messages do not
+         * depend on the thread count. */
+        double *rhs3[3] = {rhs, s->rhs_more, s->rhs_more + 4 * (size_t)nv};
+        ms_gmres_ws *ws3[3] = {&s->gmres, &s->gmres_more[0], &s->gmres_more[1]};
+        int rc3[3], its3[3];
+        ms_err e3[3];
+        long more0 = s->gmres_more[0].n_solves + s->gmres_more[1].n_solves;
+        int nthr = 1;
+#ifdef _OPENMP
+        nthr = omp_get_max_threads() < 3 ? omp_get_max_threads() : 3;
+#endif
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nthr) if (nv >= 1000)
+        for (int r = 0; r < 3; ++r) {
+            double *b = rhs3[r];
             for (int i = 0; i < nv; ++i) {
                 const double *om = g->omega + 3 * i, *xi = s->mesh.x + 3 * i;
-                rhs[4 * i] = r == 0   ? g->mass[i] * (om[0] * xi[0] + om[1] * xi[1] + om[2] * xi[2]) / dt
-                             : r == 1 ? g->mass[i] * g->H[i]
-                                      : -g->mass[i];
+                b[4 * i] = r == 0   ? g->mass[i] * (om[0] * xi[0] + om[1] * xi[1] + om[2] * xi[2]) / dt
+                           : r == 1 ? g->mass[i] * g->H[i]
+                                    : -g->mass[i];
+                b[4 * i + 1] = b[4 * i + 2] = b[4 * i + 3] = 0;
             }
             /* a non-finite initial guess (e.g. from a damaged checkpoint)
              * could never converge: start that one from zero */
@@ -380,13 +409,19 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
                     memset(sols[r], 0, 4 * (size_t)nv * sizeof(double));
                     break;
                 }
-            int its = 0;
-            rc = ms_gmres(&s->L, &s->lu, &s->L, rhs, sols[r], 1e-10, 60, &its, &s->gmres, &e);
-            if (rc < 0)
-                return solver_error(s, dt, rc, "GMRES", &e, err);
-            if (its > worst)
-                worst = its;
-            if (rc == MS_WARN_NOT_CONVERGED)
+            its3[r] = 0;
+            rc3[r] = ms_gmres(&s->L, &s->lu, &s->L, b, sols[r], 1e-10, 60, &its3[r], ws3[r],
+                              &e3[r]);
+        }
+        s->gmres.n_solves += s->gmres_more[0].n_solves + s->gmres_more[1].n_solves - more0;
+        s->gmres_more[0].n_solves = s->gmres_more[1].n_solves = 0;
+        int worst = 0, failed = 0;
+        for (int r = 0; r < 3; ++r) {
+            if (rc3[r] < 0)
+                return solver_error(s, dt, rc3[r], "GMRES", &e3[r], err);
+            if (its3[r] > worst)
+                worst = its3[r];
+            if (rc3[r] == MS_WARN_NOT_CONVERGED)
                 failed = 1;
         }
         s->timers.solve += now() - ts;

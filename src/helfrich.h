@@ -57,8 +57,10 @@ typedef struct ms_helfrich {
     double lu_cost;        /* cost since the last factorisation, in solves */
     int gmres_iters;       /* largest GMRES iteration count of the last step */
     long n_factor;         /* factorisations so far */
-    ms_gmres_ws gmres;
+    ms_gmres_ws gmres;     /* GMRES of the first right-hand side; n_solves counts all three */
+    ms_gmres_ws gmres_more[2]; /* the other two, solved concurrently */
     double *work;          /* scratch: 4 solution vectors + rhs + positions */
+    double *rhs_more;      /* [2][4 nv] right-hand sides of the other two solves */
     ms_helfrich_timers timers;
 } ms_helfrich;
 

@@ -395,22 +395,51 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
 }
 
 /* (s0, s1) -= sg * (block q of vertex row k) x_q for the blocks q0 <= q < q1
- * other than skip; r0, r1 are the starts of the rows 2k and 2k + 1.  sg is
- * 1 or -1 (then it adds, exactly as s += ... would). */
+ * other than skip (-1: none); r0, r1 are the starts of the rows 2k and
+ * 2k + 1.  sg is 1 or -1 (then it adds, exactly as s += ... would).  The
+ * row is read through restrict pointers (the compiler may keep them in
+ * registers across the stores to x of the sweeps), the skipped diagonal
+ * splits the range instead of a test per block, and the block products
+ * alternate between two partial sums per row, so four independent chains
+ * of adds overlap. */
+static inline void row_range_add(const int *restrict col, const double *restrict v0,
+                                 const double *restrict v1, int q0, int q1,
+                                 const double *restrict x, double *s0, double *s1)
+{
+    double a0 = 0, a1 = 0, b0 = 0, b1 = 0;
+    int q = q0;
+    for (; q + 1 < q1; q += 2) {
+        int c = col[2 * q], d = col[2 * q + 2];
+        double x0 = x[c], x1 = x[c + 1], y0 = x[d], y1 = x[d + 1];
+        a0 += v0[2 * q] * x0 + v0[2 * q + 1] * x1;
+        a1 += v1[2 * q] * x0 + v1[2 * q + 1] * x1;
+        b0 += v0[2 * q + 2] * y0 + v0[2 * q + 3] * y1;
+        b1 += v1[2 * q + 2] * y0 + v1[2 * q + 3] * y1;
+    }
+    if (q < q1) {
+        int c = col[2 * q];
+        double x0 = x[c], x1 = x[c + 1];
+        a0 += v0[2 * q] * x0 + v0[2 * q + 1] * x1;
+        a1 += v1[2 * q] * x0 + v1[2 * q + 1] * x1;
+    }
+    *s0 += a0 + b0;
+    *s1 += a1 + b1;
+}
+
 static inline void row_blocks_sub(const ms_csr *A, int r0, int r1, int q0, int q1, int skip,
                                   double sg, const double *x, double *s0, double *s1)
 {
-    double a0 = *s0, a1 = *s1;
-    for (int q = q0; q < q1; ++q) {
-        if (q == skip)
-            continue;
-        int c = A->col[r0 + 2 * q];
-        double x0 = x[c], x1 = x[c + 1];
-        a0 -= sg * (A->val[r0 + 2 * q] * x0 + A->val[r0 + 2 * q + 1] * x1);
-        a1 -= sg * (A->val[r1 + 2 * q] * x0 + A->val[r1 + 2 * q + 1] * x1);
+    const int *col = A->col + r0;
+    const double *v0 = A->val + r0, *v1 = A->val + r1;
+    double t0 = 0, t1 = 0;
+    if (skip >= q0 && skip < q1) {
+        row_range_add(col, v0, v1, q0, skip, x, &t0, &t1);
+        row_range_add(col, v0, v1, skip + 1, q1, x, &t0, &t1);
+    } else {
+        row_range_add(col, v0, v1, q0, q1, x, &t0, &t1);
     }
-    *s0 = a0;
-    *s1 = a1;
+    *s0 -= sg * t0;
+    *s1 -= sg * t1;
 }
 
 /* one point-block Gauss-Seidel sweep, forward (dir > 0) or backward */

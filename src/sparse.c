@@ -219,9 +219,13 @@ int ms_lu_solve(ms_lu *lu, const ms_csr *A, double *x, const double *b, ms_err *
     if (!lu->numeric)
         return ms_err_set(err, MS_ERR_INTERNAL, "solve called before factorisation");
     /* CSR of A = CSC of A^T: solve (A^T)^T x = b */
+    /* a local Info: solves with one factorisation may run concurrently
+     * (the surface step's three right-hand sides, helfrich.c); UMFPACK's
+     * solve only reads Numeric and Control */
+    double info[UMFPACK_INFO];
     int nt = blas_serial_begin();
     int st = umfpack_di_solve(UMFPACK_At, A->ptr, A->col, A->val, x, b, lu->numeric,
-                              lu->control, lu->info);
+                              lu->control, info);
     blas_serial_end(nt);
     if (st != UMFPACK_OK)
         return ms_err_set(err, MS_ERR_SOLVE, "sparse solve failed: %s (%d)", umf_reason(st), st);
@@ -257,12 +261,28 @@ void ms_gmres_ws_free(ms_gmres_ws *w)
     w->mem = NULL;
 }
 
+/* x . y with four partial sums (i mod 4), added in a fixed order: the
+ * result does not depend on the thread count, and the four independent
+ * chains keep the floating-point adder busy (a single sum waits for each
+ * add's latency, which made the Gram-Schmidt dots a third of GMRES) */
+static double vdot(const double *x, const double *y, int n)
+{
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        s0 += x[i] * y[i];
+        s1 += x[i + 1] * y[i + 1];
+        s2 += x[i + 2] * y[i + 2];
+        s3 += x[i + 3] * y[i + 3];
+    }
+    for (; i < n; ++i)
+        s0 += x[i] * y[i];
+    return (s0 + s1) + (s2 + s3);
+}
+
 static double vnorm(const double *x, int n)
 {
-    double s = 0;
-    for (int i = 0; i < n; ++i)
-        s += x[i] * x[i];
-    return sqrt(s);
+    return sqrt(vdot(x, x, n));
 }
 
 typedef struct lu_prec {
@@ -331,9 +351,7 @@ int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double 
             double *h = Hm + (size_t)k * (m + 1);
             for (int j = 0; j <= k; ++j) {
                 const double *vj = V + (size_t)j * n;
-                double d = 0;
-                for (int i = 0; i < n; ++i)
-                    d += vn[i] * vj[i];
+                double d = vdot(vn, vj, n);
                 h[j] = d;
                 for (int i = 0; i < n; ++i)
                     vn[i] -= d * vj[i];
