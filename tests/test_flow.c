@@ -12,6 +12,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include "harness.h"
 #include "helfrich.h"
 #include "oracle_axisym.h"
@@ -307,6 +311,62 @@ static void test_crossover(void)
     CHECK_NEAR(vx, vo, 0.01);
 }
 
+/* The surface step solves its three right-hand sides concurrently
+ * (helfrich.c); the result must not depend on the number of threads.  Level
+ * 4 (2562 vertices) is above the size from which the solves run in
+ * parallel; 12 steps of a perturbed sphere with a non-uniform kappa, dt
+ * halved after six, include steps with a fresh factorisation and steps with
+ * an older one (GMRES iterating). */
+static void test_threads_bitwise(void)
+{
+#ifdef _OPENMP
+    const int old = omp_get_max_threads();
+    double *x[3] = {NULL, NULL, NULL};
+    long factors[3] = {0, 0, 0}, solves[3] = {0, 0, 0};
+    int nx = 0;
+    for (int r = 0; r < 3; ++r) {
+        omp_set_num_threads(r + 1);
+        ms_helfrich h;
+        ms_err e;
+        CHECK_INT_EQ(make_flow(&h, 4, 0, 0.3, -1, 0), MS_OK);
+        for (int i = 0; i < h.mesh.nv; ++i)
+            h.kappa[i] = 1 + 0.5 * h.mesh.x[3 * i];
+        int k = 0;
+        for (; k < 12; ++k) /* the change of dt forces a second factorisation */
+            if (ms_helfrich_step(&h, k < 6 ? 1e-2 : 5e-3, &e) < 0) {
+                ms_test_note("%d threads, step %d failed: %s", r + 1, k, e.msg);
+                break;
+            }
+        CHECK_INT_EQ(k, 12);
+        nx = 3 * h.mesh.nv;
+        x[r] = malloc((size_t)nx * sizeof(double));
+        memcpy(x[r], h.mesh.x, (size_t)nx * sizeof(double));
+        factors[r] = h.n_factor;
+        solves[r] = h.gmres.n_solves;
+        ms_helfrich_free(&h);
+    }
+    omp_set_num_threads(old);
+    int diff[3] = {0, 0, 0};
+    for (int r = 1; r < 3; ++r)
+        for (int k = 0; k < nx; ++k)
+            diff[r] += x[0][k] != x[r][k];
+    ms_test_note("12 surface steps, level 4: %ld factorisations, %ld preconditioned solves; "
+                 "coordinates differing from 1 thread: %d (2 threads), %d (3 threads) of %d",
+                 factors[0], solves[0], diff[1], diff[2], nx);
+    CHECK(factors[0] >= 2);
+    CHECK(solves[0] > 3 * factors[0]);
+    for (int r = 1; r < 3; ++r) {
+        CHECK_INT_EQ(diff[r], 0);
+        CHECK(factors[r] == factors[0]);
+        CHECK(solves[r] == solves[0]);
+    }
+    for (int r = 0; r < 3; ++r)
+        free(x[r]);
+#else
+    ms_test_note("built without OpenMP: nothing to compare");
+#endif
+}
+
 int main(void)
 {
     RUN(test_sphere_fixed_point);
@@ -316,5 +376,6 @@ int main(void)
     RUN(test_oracle_prolate);
     RUN(test_oracle_oblate);
     RUN(test_crossover);
+    RUN(test_threads_bitwise);
     return ms_test_summary();
 }
