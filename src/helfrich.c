@@ -90,7 +90,6 @@ void ms_helfrich_free(ms_helfrich *s)
     ms_gmres_ws_free(&s->gmres);
     ms_gmres_ws_free(&s->gmres_more[0]);
     ms_gmres_ws_free(&s->gmres_more[1]);
-    free(s->rhs_more);
     free(s->work);
     memset(s, 0, sizeof *s);
 }
@@ -173,7 +172,7 @@ int ms_helfrich_init(ms_helfrich *s, const ms_mesh *m, const ms_helfrich_opts *o
     s->kappa = malloc((size_t)nv * sizeof(double));
     s->H = malloc((size_t)nv * sizeof(double));
     s->vn = calloc((size_t)nv, sizeof(double));
-    s->work = calloc((size_t)nv * 37, sizeof(double)); /* 4 x 4nv + 7 x 3nv */
+    s->work = calloc((size_t)nv * 45, sizeof(double)); /* 6 x 4nv + 7 x 3nv */
     if (!s->kappa || !s->H || !s->vn || !s->work) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the surface flow");
         goto fail;
@@ -194,10 +193,6 @@ int ms_helfrich_init(ms_helfrich *s, const ms_mesh *m, const ms_helfrich_opts *o
         (rc = ms_gmres_ws_init(&s->gmres_more[0], 4 * nv, 30, err)) < 0 ||
         (rc = ms_gmres_ws_init(&s->gmres_more[1], 4 * nv, 30, err)) < 0)
         goto fail;
-    if (!(s->rhs_more = malloc(8 * (size_t)nv * sizeof(double)))) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the surface flow");
-        goto fail;
-    }
     s->max_lu_age = 200;
     s->opts = *o;
     if (!(s->opts.area_target > 0))
@@ -326,7 +321,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
     const ms_geom *g = &s->geom;
     double *rhs = s->work, *sol0 = rhs + 4 * nv, *solA = sol0 + 4 * nv, *solV = solA + 4 * nv;
     double *X0 = solV + 4 * nv, *XA = X0 + n3, *XV = XA + n3, *Xn = XV + n3;
-    double *gA = Xn + n3, *gV = gA + n3;
+    double *gA = Xn + n3, *gV = gA + n3, *rhs_more = gV + n3; /* [2][4 nv] */
     double t0 = now();
 
     /* --- assemble the (H, X) system on Gamma^n --- */
@@ -383,11 +378,10 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
          * computation on any number of threads, and errors are reported in
          * the order of the right-hand sides, so results and messages do not
          * depend on the thread count. */
-        double *rhs3[3] = {rhs, s->rhs_more, s->rhs_more + 4 * (size_t)nv};
+        double *rhs3[3] = {rhs, rhs_more, rhs_more + 4 * (size_t)nv};
         ms_gmres_ws *ws3[3] = {&s->gmres, &s->gmres_more[0], &s->gmres_more[1]};
         int rc3[3], its3[3];
         ms_err e3[3];
-        long more0 = s->gmres_more[0].n_solves + s->gmres_more[1].n_solves;
         int nthr = 1;
 #ifdef _OPENMP
         nthr = omp_get_max_threads() < 3 ? omp_get_max_threads() : 3;
@@ -413,8 +407,8 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
             rc3[r] = ms_gmres(&s->L, &s->lu, &s->L, b, sols[r], 1e-10, 60, &its3[r], ws3[r],
                               &e3[r]);
         }
-        s->gmres.n_solves += s->gmres_more[0].n_solves + s->gmres_more[1].n_solves - more0;
-        s->gmres_more[0].n_solves = s->gmres_more[1].n_solves = 0;
+        s->gmres.n_solves += s->gmres_more[0].n_solves + s->gmres_more[1].n_solves;
+        s->gmres_more[0].n_solves = s->gmres_more[1].n_solves = 0; /* counted in s->gmres */
         int worst = 0, failed = 0;
         for (int r = 0; r < 3; ++r) {
             if (rc3[r] < 0)

@@ -59,8 +59,7 @@ typedef struct ms_helfrich {
     long n_factor;         /* factorisations so far */
     ms_gmres_ws gmres;     /* GMRES of the first right-hand side; n_solves counts all three */
     ms_gmres_ws gmres_more[2]; /* the other two, solved concurrently */
-    double *work;          /* scratch: 4 solution vectors + rhs + positions */
-    double *rhs_more;      /* [2][4 nv] right-hand sides of the other two solves */
+    double *work;          /* scratch: rhs, 3 solutions, positions, 2 more rhs */
     ms_helfrich_timers timers;
 } ms_helfrich;
 
