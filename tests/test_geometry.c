@@ -1,12 +1,16 @@
 /*
  * Geometry of icospheres: area and volume converge to 4 pi r^2 and
  * 4/3 pi r^3 at second order, Gauss-Bonnet holds exactly, H -> -2/r,
- * and the mesh validator accepts closed meshes and names the problem of
- * broken ones.
+ * the vertex sums are those of a serial loop over the faces bitwise on any
+ * number of threads, and the mesh validator accepts closed meshes and names
+ * the problem of broken ones.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include "geometry.h"
 #include "harness.h"
@@ -132,10 +136,91 @@ static void test_validator(void)
     ms_mesh_free(&b);
 }
 
+/* The vertex sums of ms_geom_refresh (a gather per vertex, in parallel on
+ * large meshes) against the plain scatter over the faces in face order,
+ * written out here: bitwise equal, on one and on two threads, on a
+ * perturbed level-6 sphere (40962 vertices, above the parallel threshold). */
+static void test_vertex_sums_serial_order(void)
+{
+    ms_mesh m;
+    ms_err e;
+    CHECK_INT_EQ(ms_mesh_icosphere(&m, 6, 1.0, &e), MS_OK);
+    for (int i = 0; i < m.nv; ++i) { /* a bumpy shape: every sum different */
+        double *x = m.x + 3 * i, r = 1 + 0.1 * sin(3 * x[0] + 1) * cos(2 * x[1]) + 0.05 * x[2];
+        for (int d = 0; d < 3; ++d)
+            x[d] *= r;
+    }
+    const int nv = m.nv, nf = m.nf;
+    double *mass = calloc((size_t)nv, sizeof(double)), *om = calloc(3 * (size_t)nv, sizeof(double));
+    double *K = malloc((size_t)nv * sizeof(double)), *cv = calloc(3 * (size_t)nv, sizeof(double));
+    CHECK(mass && om && K && cv);
+    ms_geom g;
+    CHECK_INT_EQ(ms_geom_init(&g, &m, &e), MS_OK);
+    for (int i = 0; i < nv; ++i)
+        K[i] = 2.0 * M_PI;
+    for (int t = 0; t < nf; ++t) {
+        const int *q = m.f + 3 * t;
+        double a = g.face_area[t];
+        for (int k = 0; k < 3; ++k) {
+            const double *x0 = m.x + 3 * q[k], *x1 = m.x + 3 * q[(k + 1) % 3],
+                         *x2 = m.x + 3 * q[(k + 2) % 3];
+            double u[3] = {x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2]};
+            double w[3] = {x2[0] - x0[0], x2[1] - x0[1], x2[2] - x0[2]};
+            double c[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
+                           u[0] * w[1] - u[1] * w[0]};
+            K[q[k]] -= atan2(sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]),
+                             u[0] * w[0] + u[1] * w[1] + u[2] * w[2]);
+            mass[q[k]] += a / 3.0;
+            for (int d = 0; d < 3; ++d)
+                om[3 * q[k] + d] += a * g.face_normal[3 * t + d];
+        }
+        for (int k = 0; k < 3; ++k) {
+            int j = q[(k + 1) % 3], l = q[(k + 2) % 3];
+            double wk = 0.5 * g.cot[3 * t + k];
+            for (int d = 0; d < 3; ++d) {
+                double dx = m.x[3 * j + d] - m.x[3 * l + d];
+                cv[3 * j + d] -= wk * dx;
+                cv[3 * l + d] += wk * dx;
+            }
+        }
+    }
+    int threads[2] = {1, 2}, diff[2] = {0, 0};
+    for (int r = 0; r < 2; ++r) {
+#ifdef _OPENMP
+        int old = omp_get_max_threads();
+        omp_set_num_threads(threads[r]);
+#endif
+        CHECK_INT_EQ(ms_geom_refresh(&g, &m, &e), MS_OK);
+#ifdef _OPENMP
+        omp_set_num_threads(old);
+#endif
+        for (int i = 0; i < nv; ++i) {
+            double s = 3 * mass[i], o[3] = {om[3 * i] / s, om[3 * i + 1] / s, om[3 * i + 2] / s};
+            diff[r] += g.mass[i] != mass[i];
+            diff[r] += memcmp(g.omega + 3 * i, o, sizeof o) != 0;
+            diff[r] += g.K[i] != K[i] / mass[i];
+            for (int d = 0; d < 3; ++d)
+                diff[r] += g.curv[3 * i + d] != cv[3 * i + d] / mass[i];
+        }
+    }
+    ms_test_note("%d vertices: values that differ from the serial scatter over the faces: %d on "
+                 "one thread, %d on two",
+                 nv, diff[0], diff[1]);
+    CHECK_INT_EQ(diff[0], 0);
+    CHECK_INT_EQ(diff[1], 0);
+    ms_geom_free(&g);
+    ms_mesh_free(&m);
+    free(mass);
+    free(om);
+    free(K);
+    free(cv);
+}
+
 int main(void)
 {
     RUN(test_icosphere_counts);
     RUN(test_convergence);
+    RUN(test_vertex_sums_serial_order);
     RUN(test_validator);
     return ms_test_summary();
 }
