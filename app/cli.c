@@ -148,9 +148,11 @@ int cli_write_summary(const char *dir, const char *command, const ms_helfrich *h
     ms_json_int(&j, "vertices", h->mesh.nv);
     ms_json_int(&j, "faces", h->mesh.nf);
     ms_json_int(&j, "factorisations", h->n_factor);
+    ms_json_int(&j, "factorisations_ahead", h->n_prefactor);
     ms_json_begin(&j, "timers_seconds", 0);
     ms_json_num(&j, "assemble", h->timers.assemble);
     ms_json_num(&j, "factor", h->timers.factor);
+    ms_json_num(&j, "factor_ahead", h->timers.prefactor);
     ms_json_num(&j, "solve", h->timers.solve);
     ms_json_num(&j, "constraints", h->timers.constraints);
     ms_json_num(&j, "geometry", h->timers.geometry);

@@ -262,7 +262,8 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
         nf0 += m.cells.cell[i].n_factor;
         ns0 += m.cells.cell[i].n_solves;
     }
-    const long sup0 = total_support(&m), split0 = m.n_split, hf0 = m.surf.n_factor;
+    const long sup0 = total_support(&m), split0 = m.n_split, hf0 = m.surf.n_factor,
+               hp0 = m.surf.n_prefactor;
     m.coupling_seconds = m.kappa_seconds = m.surface_seconds = 0;
     m.cells.timers = (ms_cells_timers){0};
     m.surf.timers = (ms_helfrich_timers){0};
@@ -339,12 +340,13 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
     r->peak_kb = peak_rss_kb();
     const double st = r->step;
     printf("  %d warm-up steps %.1f s, %d timed steps, %.3f s/step; surface split %ld times, "
-           "surface factorisations %ld\n",
-           o->warmup, twarm, o->steps, st, m.n_split - split0, m.surf.n_factor - hf0);
+           "surface factorisations %ld (%ld of them ahead, during the cells)\n",
+           o->warmup, twarm, o->steps, st, m.n_split - split0, m.surf.n_factor - hf0,
+           m.surf.n_prefactor - hp0);
     printf("  per step [s]: kappa %.4f  surface %.4f (assemble %.4f factor %.4f gmres %.4f "
-           "constraints %.4f geometry %.4f)  fine mesh %.4f\n",
+           "constraints %.4f geometry %.4f; ahead during the cells %.4f)  fine mesh %.4f\n",
            r->kappa, r->surface, H->assemble / S, H->factor / S, H->solve / S,
-           H->constraints / S, H->geometry / S, r->finemesh);
+           H->constraints / S, H->geometry / S, H->prefactor / S, r->finemesh);
     printf("                cells: solve %.3f (thread-s assemble %.3f factor %.3f gmres %.3f) "
            "interaction %.4f support %.4f neighbours %.4f  other %.4f\n",
            r->solve, T->assemble / S, T->factor / S, T->gmres / S, r->interaction, r->support,

@@ -102,6 +102,10 @@
  */
 #include "cells.h"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -155,6 +159,43 @@ static void cell_free(ms_cell *cl)
     memset(cl, 0, sizeof *cl);
 }
 
+static void scratch_free(ms_support_scratch *s)
+{
+    free(s->mark);
+    free(s->loc);
+    free(s->queue);
+    free(s->tmark);
+    free(s->scatter_phi);
+    free(s->scatter_mu);
+    memset(s, 0, sizeof *s);
+}
+
+/* allocate a scratch (if not yet); 0 when out of memory */
+static int scratch_init(ms_support_scratch *s, int nv, int nf)
+{
+    if (s->mark && s->scatter_phi)
+        return 1;
+    if (!s->mark) {
+        s->mark = calloc((size_t)nv, sizeof(int));
+        s->loc = malloc((size_t)nv * sizeof(int));
+        s->queue = malloc((size_t)nv * sizeof(int));
+        s->tmark = calloc((size_t)nf, sizeof(int));
+        s->stamp = 0;
+    }
+    if (!s->scatter_phi) {
+        s->scatter_phi = malloc((size_t)nv * sizeof(double));
+        s->scatter_mu = calloc((size_t)nv, sizeof(double));
+        if (s->scatter_phi)
+            for (int v = 0; v < nv; ++v)
+                s->scatter_phi[v] = -1.0;
+    }
+    if (!s->mark || !s->loc || !s->queue || !s->tmark || !s->scatter_phi || !s->scatter_mu) {
+        scratch_free(s);
+        return 0;
+    }
+    return 1;
+}
+
 void ms_cells_free(ms_cells *c)
 {
     if (!c)
@@ -168,12 +209,9 @@ void ms_cells_free(ms_cells *c)
     free(c->nb);
     free(c->vf_ptr);
     free(c->vf);
-    free(c->mark);
-    free(c->scatter_phi);
-    free(c->scatter_mu);
-    free(c->loc);
-    free(c->queue);
-    free(c->tmark);
+    for (int t = 0; t < MS_CELLS_REBUILD_THREADS; ++t)
+        scratch_free(&c->scr[t]);
+    free(c->tri_geo);
     free(c->owner);
     memset(c, 0, sizeof *c);
 }
@@ -203,22 +241,18 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     c->S2 = calloc((size_t)nv, sizeof(double));
     c->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
     c->vf = malloc((size_t)nf * 3 * sizeof(int));
-    c->mark = calloc((size_t)nv, sizeof(int));
-    c->loc = malloc((size_t)nv * sizeof(int));
-    c->queue = malloc((size_t)nv * sizeof(int));
-    c->tmark = calloc((size_t)nf, sizeof(int));
-    if (!c->S1 || !c->S2 || !c->vf_ptr || !c->vf || !c->mark || !c->loc || !c->queue ||
-        !c->tmark) {
+    if (!c->S1 || !c->S2 || !c->vf_ptr || !c->vf || !scratch_init(&c->scr[0], nv, nf)) {
         ms_cells_free(c);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cells");
     }
+    int *fill = c->scr[0].mark;
     for (int i = 0; i < 3 * nf; ++i)
         c->vf_ptr[fm->mesh.f[i] + 1]++;
     for (int v = 0; v < nv; ++v)
         c->vf_ptr[v + 1] += c->vf_ptr[v];
     for (int i = 0; i < 3 * nf; ++i)
-        c->vf[c->vf_ptr[fm->mesh.f[i]] + c->mark[fm->mesh.f[i]]++] = i / 3;
-    memset(c->mark, 0, (size_t)nv * sizeof(int));
+        c->vf[c->vf_ptr[fm->mesh.f[i]] + fill[fm->mesh.f[i]]++] = i / 3;
+    memset(fill, 0, (size_t)nv * sizeof(int));
     return MS_OK;
 }
 
@@ -278,8 +312,9 @@ static double core_level(const ms_cell *cl, int margin)
  * they carried).  Builds local triangles, lumped mass, the matrix pattern
  * and slots.
  */
-static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const double *mu_all,
-                         double level, const int *cand, int ncand, ms_err *err)
+static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
+                         const double *phi_all, const double *mu_all, double level,
+                         const int *cand, int ncand, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     const ms_topo *tp = &fm->topo;
@@ -289,9 +324,9 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     int *ptr = NULL, *col = NULL;
     double *phi = NULL, *mu = NULL, *mloc = NULL;
     int *pptr = NULL, *pcol = NULL;
-    int stamp = ++c->stamp;
+    int stamp = ++sc->stamp;
     int nq = 0;
-    /* BFS from the core; c->loc holds the hop distance while marked */
+    /* BFS from the core; sc->loc holds the hop distance while marked */
     int nsrc = 0;
     /* the core's vertices, from the candidates if given (the set, the hop
      * distances and, after the sort, the support do not depend on the
@@ -299,29 +334,29 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     const int nscan = cand ? ncand : fm->mesh.nv;
     for (int s = 0; s < nscan; ++s) {
         int v = cand ? cand[s] : s;
-        if (phi_all[v] > -1 + level && c->mark[v] != stamp) {
-            c->mark[v] = stamp;
-            c->loc[v] = 0;
-            c->queue[nq++] = v;
+        if (phi_all[v] > -1 + level && sc->mark[v] != stamp) {
+            sc->mark[v] = stamp;
+            sc->loc[v] = 0;
+            sc->queue[nq++] = v;
             nsrc++;
         }
     }
     if (nsrc == 0)
         return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + %g", level);
     for (int q = 0; q < nq; ++q) {
-        int v = c->queue[q], d = c->loc[v];
+        int v = sc->queue[q], d = sc->loc[v];
         if (d >= margin)
             continue;
         for (int p = tp->adj_ptr[v]; p < tp->adj_ptr[v + 1]; ++p) {
             int u = tp->adj[p];
-            if (c->mark[u] != stamp) {
-                c->mark[u] = stamp;
-                c->loc[u] = d + 1;
-                c->queue[nq++] = u;
+            if (sc->mark[u] != stamp) {
+                sc->mark[u] = stamp;
+                sc->loc[u] = d + 1;
+                sc->queue[nq++] = u;
             }
         }
     }
-    ms_sort_ints(c->queue, nq);
+    ms_sort_ints(sc->queue, nq);
     int n = nq;
     vid = malloc((size_t)n * sizeof(int));
     hop = malloc((size_t)n * sizeof(int));
@@ -331,12 +366,12 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     if (!vid || !hop || !phi || !mu || !mloc)
         goto nomem;
     for (int k = 0; k < n; ++k) {
-        int v = c->queue[k];
+        int v = sc->queue[k];
         vid[k] = v;
-        hop[k] = c->loc[v];
+        hop[k] = sc->loc[v];
         phi[k] = phi_all[v] > -1 ? phi_all[v] : -1.0;
         mu[k] = mu_all ? mu_all[v] : 0.0;
-        c->loc[v] = k; /* from here on: local index */
+        sc->loc[v] = k; /* from here on: local index */
     }
     /* triangles with all corners in the support (one pass; the sum of the
      * vertex degrees bounds their number) */
@@ -346,15 +381,15 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     tri = malloc(bound * sizeof(int));
     if (!tri)
         goto nomem;
-    int nt = 0, tstamp = ++c->stamp;
+    int nt = 0, tstamp = ++sc->stamp;
     for (int k = 0; k < n; ++k) {
         int v = vid[k];
         for (int p = c->vf_ptr[v]; p < c->vf_ptr[v + 1]; ++p) {
             int t = c->vf[p];
             const int *q = fm->mesh.f + 3 * t;
-            if (c->tmark[t] != tstamp && c->mark[q[0]] == stamp && c->mark[q[1]] == stamp &&
-                c->mark[q[2]] == stamp) {
-                c->tmark[t] = tstamp;
+            if (sc->tmark[t] != tstamp && sc->mark[q[0]] == stamp && sc->mark[q[1]] == stamp &&
+                sc->mark[q[2]] == stamp) {
+                sc->tmark[t] = tstamp;
                 tri[nt++] = t;
             }
         }
@@ -368,7 +403,7 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
     for (int j = 0; j < nt; ++j) {
         const int *q = fm->mesh.f + 3 * tri[j];
         for (int a = 0; a < 3; ++a)
-            ltri[3 * j + a] = c->loc[q[a]];
+            ltri[3 * j + a] = sc->loc[q[a]];
         for (int a = 0; a < 3; ++a)
             mloc[ltri[3 * j + a]] += fm->geom.face_area[tri[j]] / 3.0;
     }
@@ -387,11 +422,11 @@ static int build_support(ms_cells *c, ms_cell *cl, const double *phi_all, const 
         pptr[k] = start;
         for (int p = c->vf_ptr[v]; p < c->vf_ptr[v + 1]; ++p) {
             int t = c->vf[p];
-            if (c->tmark[t] != tstamp)
+            if (sc->tmark[t] != tstamp)
                 continue;
             const int *q = fm->mesh.f + 3 * t;
             for (int a = 0; a < 3; ++a) {
-                int l = c->loc[q[a]], m = nu++;
+                int l = sc->loc[q[a]], m = nu++;
                 while (m > start && pcol[m - 1] > l) { /* insertion sort of a short row */
                     pcol[m] = pcol[m - 1];
                     m--;
@@ -621,7 +656,7 @@ int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int n
     }
     ms_cell *cl = &c->cell[c->n];
     memset(cl, 0, sizeof *cl);
-    MS_TRY(build_support(c, cl, phi_all, NULL, 1e-3, cand, ncand, err));
+    MS_TRY(build_support(c, &c->scr[0], cl, phi_all, NULL, 1e-3, cand, ncand, err));
     ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)c->n);
     double nrm[3];
     cell_centre(c, cl, nrm);
@@ -691,50 +726,70 @@ static void accumulate(ms_cells *c)
     }
 }
 
-/* assemble, factor and solve one cell; returns status */
-/* Transport weights of triangle tt: wg[a] = -|T|/3 (V . grad psi_a) with V
- * the tangential part of the relative material velocity -u plus (in the
- * conservative form) the self-propulsion v0 e; the transport of u = phi + 1
- * contributes sum_b wg[a] u_b to row a.  In the advective form the
+/*
+ * Transport weights.  On triangle T with velocity V (the tangential part of
+ * the relative material velocity -u, u the mean of its corners' mesh
+ * velocities, plus in the conservative form the self-propulsion v0 e) the
+ * transport of u = phi + 1 contributes sum_b wg[a] u_b to row a, with
+ * wg[a] = -|T|/3 (V . grad psi_a).  In the advective form the
  * self-propulsion instead contributes (v0 e . grad u, psi_a) = sum_b wc[b]
- * u_b to every row a of the triangle, wc[b] = |T|/3 (v0 e . grad psi_b)
- * (e tangential, projected onto the triangle).  Returns 0 (and zeros) when
- * nothing moves. */
-static int tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double gr[3][3],
-                         double wg[3], double wc[3])
+ * u_b to every row a of the triangle, wc[b] = |T|/3 (v0 e . grad psi_b).
+ * With gr[a] = n x (edge opposite a) = 2|T| grad psi_a (tri_basis),
+ * |T|/3 V . grad psi_a = V . gr[a] / 6, and gr[a] is normal to n, so the
+ * normal parts of u and e drop out without a projection.
+ *
+ * What does not depend on the cell is computed once per step for every
+ * fine triangle (a triangle lies in about two supports, and gathering its
+ * corners' positions and velocities was most of the assembly on a moving
+ * surface): tri_geo[8 t ..] holds gr[a][d] at 3 a + d and u . gr[a] at
+ * 6 + a for a = 0, 1 (u = 0 on a fixed surface).  Corner 2 follows from
+ * sum_a gr[a] = 0 (the edges of a triangle sum to zero).
+ */
+#define TRI_GEO 8
+static int transport_geometry(ms_cells *c, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
-    wg[0] = wg[1] = wg[2] = 0;
-    wc[0] = wc[1] = wc[2] = 0;
-    if (!c->mesh_velocity && c->p.v0 == 0)
-        return 0;
-    const int advective = c->p.propulsion == MS_PROPULSION_ADVECTIVE;
-    const double *nT = fm->geom.face_normal + 3 * tt;
-    double V[3] = {0, 0, 0}, E[3] = {0, 0, 0};
-    if (c->mesh_velocity) {
-        const int *q = fm->mesh.f + 3 * tt;
-        for (int a = 0; a < 3; ++a)
+    const int nf = fm->mesh.nf;
+    if (!c->tri_geo) {
+        c->tri_geo = malloc((size_t)nf * TRI_GEO * sizeof(double));
+        if (!c->tri_geo)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the transport weights");
+    }
+    const double *vel = c->mesh_velocity;
+#pragma omp parallel for schedule(static) if (nf > 20000)
+    for (int t = 0; t < nf; ++t) {
+        double gr[3][3], *q = c->tri_geo + TRI_GEO * (size_t)t;
+        tri_basis(fm, t, gr);
+        double ub[3] = {0, 0, 0};
+        if (vel) {
+            const int *f = fm->mesh.f + 3 * t;
+            const double *u0 = vel + 3 * f[0], *u1 = vel + 3 * f[1], *u2 = vel + 3 * f[2];
             for (int d = 0; d < 3; ++d)
-                V[d] -= c->mesh_velocity[3 * q[a] + d] / 3;
+                ub[d] = (u0[d] + u1[d] + u2[d]) / 3;
+        }
+        for (int a = 0; a < 2; ++a) {
+            for (int d = 0; d < 3; ++d)
+                q[3 * a + d] = gr[a][d];
+            q[6 + a] = ub[0] * gr[a][0] + ub[1] * gr[a][1] + ub[2] * gr[a][2];
+        }
     }
-    for (int d = 0; d < 3; ++d) {
-        if (advective)
-            E[d] = c->p.v0 * cl->e[d];
-        else
-            V[d] += c->p.v0 * cl->e[d];
-    }
-    double vn = V[0] * nT[0] + V[1] * nT[1] + V[2] * nT[2];
-    for (int d = 0; d < 3; ++d)
-        V[d] -= vn * nT[d]; /* (E's normal part drops out against the in-plane gradients) */
-    double area = fm->geom.face_area[tt];
-    double A2 = 2 * area;
+    return MS_OK;
+}
+
+/* wg, wc of triangle tt for cell cl (see transport_geometry) */
+static void tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3],
+                          double wc[3])
+{
+    const double *q = c->tri_geo + TRI_GEO * (size_t)tt, *e = cl->e, v0 = c->p.v0;
+    const int advective = c->p.propulsion == MS_PROPULSION_ADVECTIVE;
+    double eg[3], ug[3] = {q[6], q[7], -(q[6] + q[7])};
+    eg[0] = v0 * (e[0] * q[0] + e[1] * q[1] + e[2] * q[2]);
+    eg[1] = v0 * (e[0] * q[3] + e[1] * q[4] + e[2] * q[5]);
+    eg[2] = -(eg[0] + eg[1]);
     for (int a = 0; a < 3; ++a) {
-        double ga[3] = {gr[a][0] / A2, gr[a][1] / A2, gr[a][2] / A2};
-        wg[a] = -(area / 3) * (V[0] * ga[0] + V[1] * ga[1] + V[2] * ga[2]);
-        if (advective)
-            wc[a] = (area / 3) * (E[0] * ga[0] + E[1] * ga[1] + E[2] * ga[2]);
+        wg[a] = (ug[a] - (advective ? 0.0 : eg[a])) / 6;
+        wc[a] = advective ? eg[a] / 6 : 0.0;
     }
-    return 1;
 }
 
 /* multigrid: coarsen supports down to about this many vertices; GMRES
@@ -817,43 +872,55 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     memset(wadv, 0, (size_t)n * sizeof(double));
     for (int k = 0; k < n; ++k)
         degennes(lin[k], p->delta, &bn[k], &dbn[k]);
+    /* what the form needs: |grad phi|^2 only in the full form, the mean b
+     * of a triangle only where the mu row is not multiplied through by g,
+     * the transport only when the surface or the cell moves */
+    const int need_grad = p->mu_form == MS_MU_FULL;
+    const int moving = c->mesh_velocity || p->v0 != 0;
+    const double ec = p->eps / p->Ca;
     for (int t = 0; t < cl->nt; ++t) {
         int tt = cl->tri[t];
         const int *lq = cl->ltri + 3 * t;
         const int *sl = cl->slot + 18 * t;
-        double area = fm->geom.face_area[tt];
-        double u3[3] = {lin[lq[0]], lin[lq[1]], lin[lq[2]]}, gr[3], basis[3][3];
-        tri_basis(fm, tt, basis);
-        grad_from_basis(basis, 2 * area, u3, gr);
-        double g2 = gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2];
-        double bT = (bn[lq[0]] + bn[lq[1]] + bn[lq[2]]) / 3;
-        /* stiffness entries from cotangents */
-        double S[3][3] = {{0}};
-        for (int k = 0; k < 3; ++k) {
-            int a = (k + 1) % 3, b = (k + 2) % 3;
-            double w = 0.5 * fm->geom.cot[3 * tt + k];
-            S[a][b] -= w;
-            S[b][a] -= w;
-            S[a][a] += w;
-            S[b][b] += w;
+        if (need_grad) {
+            double basis[3][3], area = fm->geom.face_area[tt], gr[3];
+            tri_basis(fm, tt, basis);
+            double u3[3] = {lin[lq[0]], lin[lq[1]], lin[lq[2]]};
+            grad_from_basis(basis, 2 * area, u3, gr);
+            double g2 = gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2];
+            for (int a = 0; a < 3; ++a)
+                g[lq[a]] += area / 3 * g2;
         }
+        double cm = mult ? ec : ec * (bn[lq[0]] + bn[lq[1]] + bn[lq[2]]) / 3; /* eps/Ca (b_T) */
+        /* stiffness entries from cotangents: S_ab = -cot_k / 2 (k the third
+         * corner), S_aa the negated sum of its row */
+        const double *cot = fm->geom.cot + 3 * tt;
+        double w0 = 0.5 * cot[0], w1 = 0.5 * cot[1], w2 = 0.5 * cot[2];
+        double S[3][3] = {{w1 + w2, -w2, -w1}, {-w2, w0 + w2, -w0}, {-w1, -w0, w0 + w1}};
         /* transport of u = phi + 1 in conservative form, -(u V, grad psi_a)
          * = -sum_b |T|/3 (V . grad psi_a) u_b, with the velocity V on this
          * triangle the relative material velocity w = -(tangential part of
          * the mesh velocity) plus the self-propulsion v0 e (tangential part);
          * in the advective form the self-propulsion comes as wc[b] instead */
-        double wg[3], wc[3];
-        if (tri_transport(c, cl, tt, basis, wg, wc))
-            for (int a = 0; a < 3; ++a)
+        if (moving) {
+            double wg[3], wc[3];
+            tri_transport(c, cl, tt, wg, wc);
+            for (int a = 0; a < 3; ++a) {
                 wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
-        for (int a = 0; a < 3; ++a) {
-            g[lq[a]] += area / 3 * g2;
-            for (int b = 0; b < 3; ++b) {
-                int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
-                A->val[pp] += wg[a] + wc[b];                    /* (phi row, phi col) */
-                A->val[pp + 1] += S[a][b];                      /* (phi row, mu col) */
-                A->val[mp] -= p->eps / p->Ca * (mult ? 1.0 : bT) * S[a][b]; /* (mu row, phi col) */
+                for (int b = 0; b < 3; ++b) {
+                    int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
+                    A->val[pp] += wg[a] + wc[b]; /* (phi row, phi col) */
+                    A->val[pp + 1] += S[a][b];   /* (phi row, mu col) */
+                    A->val[mp] -= cm * S[a][b];  /* (mu row, phi col) */
+                }
             }
+        } else {
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) {
+                    int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
+                    A->val[pp + 1] += S[a][b];
+                    A->val[mp] -= cm * S[a][b];
+                }
         }
     }
     for (int k = 0; k < n; ++k) {
@@ -1023,10 +1090,10 @@ static double support_mass(const ms_cell *cl)
  * less.  Restore it exactly by shifting phi by one constant on the
  * interface band |phi| < 0.9, so the cell's area is conserved to round-off.
  */
-static int rebuild(ms_cells *c, ms_cell *cl, ms_err *err)
+static int rebuild(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, ms_err *err)
 {
     double before = support_mass(cl), level = core_level(cl, c->p.margin);
-    double *phi_all = c->scatter_phi, *mu_all = c->scatter_mu;
+    double *phi_all = sc->scatter_phi, *mu_all = sc->scatter_mu;
     const int n_old = cl->n;
     int *old = malloc((size_t)(n_old ? n_old : 1) * sizeof(int));
     if (!old)
@@ -1039,7 +1106,7 @@ static int rebuild(ms_cells *c, ms_cell *cl, ms_err *err)
         phi_all[old[k]] = cl->phi[k];
         mu_all[old[k]] = cl->mu[k];
     }
-    int rc = build_support(c, cl, phi_all, mu_all, level, old, n_old, err);
+    int rc = build_support(c, sc, cl, phi_all, mu_all, level, old, n_old, err);
     for (int k = 0; k < n_old; ++k) {
         phi_all[old[k]] = -1.0;
         mu_all[old[k]] = 0.0;
@@ -1200,6 +1267,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         return ms_err_set(err, MS_ERR_ARG, "time step %g must be positive", dt);
     double t0 = now();
     accumulate(c);
+    if (c->mesh_velocity || c->p.v0 != 0)
+        MS_TRY(transport_geometry(c, err));
     double t1 = now();
     c->timers.interaction += t1 - t0;
     int maxn = 0;
@@ -1218,6 +1287,11 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         ms_gmres_ws ws;
         ms_err e0;
         int wok = ms_gmres_ws_init(&ws, 2 * maxn, 20, &e0) == MS_OK;
+#pragma omp single nowait
+        {
+            if (c->side_job) /* one thread; the others take cells meanwhile */
+                c->side_job(c->side_ctx);
+        }
 #pragma omp for schedule(dynamic, 1)
         for (int i = 0; i < c->n; ++i) {
             if (c->owner[i] != me) /* another rank solves it (par.h) */
@@ -1272,32 +1346,60 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         return ms_err_set(err, rc, "cell %d, step %ld (t = %.6g): %s", bad, c->step + 1,
                           c->t + dt, msg);
     }
-    /* supports follow the cells (on every rank: the same data, the same result) */
-    for (int i = 0; i < c->n && rc >= 0; ++i) {
-        ms_cell *cl = &c->cell[i];
-        if (!needs_rebuild(c, cl))
-            continue;
-        if (!c->scatter_phi) { /* first rebuild: -1 and 0 everywhere, kept so */
-            const int nv = c->fm->mesh.nv;
-            c->scatter_phi = malloc((size_t)nv * sizeof(double));
-            c->scatter_mu = calloc((size_t)nv, sizeof(double));
-            if (!c->scatter_phi || !c->scatter_mu) {
-                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding a support");
-                break;
-            }
-            for (int v = 0; v < nv; ++v)
-                c->scatter_phi[v] = -1.0;
+    /* supports follow the cells (on every rank: the same data, the same
+     * result).  Each rebuild touches only its own cell and a scratch of its
+     * thread, so they run in parallel; the result does not depend on the
+     * thread, and the failure reported is that of the lowest cell index */
+    int *todo = malloc((size_t)(c->n ? c->n : 1) * sizeof(int)), ntodo = 0;
+    if (!todo)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding supports");
+    for (int i = 0; i < c->n; ++i)
+        if (needs_rebuild(c, &c->cell[i]))
+            todo[ntodo++] = i;
+    int nthr = 1;
+#ifdef _OPENMP
+    nthr = omp_get_max_threads();
+#endif
+    if (nthr > MS_CELLS_REBUILD_THREADS)
+        nthr = MS_CELLS_REBUILD_THREADS;
+    if (nthr > ntodo)
+        nthr = ntodo > 0 ? ntodo : 1;
+    const int nvf = c->fm->mesh.nv, nff = c->fm->mesh.nf;
+    for (int t = 0; t < nthr; ++t)
+        if (!scratch_init(&c->scr[t], nvf, nff)) {
+            free(todo);
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding supports");
         }
-        if ((rc = rebuild(c, cl, err)) < 0) {
-            /* during a run a support that cannot be rebuilt is a numerical failure
-             * (a cell that vanished), not bad input */
-            rc = ms_err_prefix(err, rc == MS_ERR_NOMEM ? rc : MS_ERR_NUMERIC,
-                               "cell %d, step %ld (t = %.6g): support update", i, c->step + 1,
-                               c->t + dt);
+    bad = -1;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nthr) if (nthr > 1)
+    for (int q = 0; q < ntodo; ++q) {
+        int tid = 0;
+#ifdef _OPENMP
+        tid = omp_get_thread_num();
+#endif
+        int i = todo[q];
+        ms_err e;
+        int r = rebuild(c, &c->scr[tid], &c->cell[i], &e);
+        if (r < 0) {
+#pragma omp critical
+            {
+                if (bad < 0 || i < bad) {
+                    bad = i;
+                    rc = r;
+                    memcpy(msg, e.msg, sizeof msg);
+                }
+            }
         }
     }
-    if (rc < 0)
-        return rc;
+    free(todo);
+    if (bad >= 0) {
+        /* during a run a support that cannot be rebuilt is a numerical
+         * failure (a cell that vanished), not bad input */
+        ms_err_set(err, rc, "%s", msg);
+        return ms_err_prefix(err, rc == MS_ERR_NOMEM ? rc : MS_ERR_NUMERIC,
+                             "cell %d, step %ld (t = %.6g): support update", bad, c->step + 1,
+                             c->t + dt);
+    }
     c->timers.support += now() - t2;
     /* centres and directions */
     for (int i = 0; i < c->n; ++i) {

@@ -96,7 +96,8 @@ typedef struct ms_cell {
 #define MS_CELL_PHI_LIMIT 1.5
 
 /* Wall seconds of the phases of ms_cells_step (solve: the parallel loop
- * over the cells, everything in it) and, inside it, the thread-seconds
+ * over the cells, everything in it; interaction: the sums S1, S2 and the
+ * per-triangle transport geometry before it) and, inside it, the thread-seconds
  * summed over the cells of assembly, factorisations and GMRES (their sum
  * exceeds solve on several threads). */
 typedef struct ms_cells_timers {
@@ -104,6 +105,19 @@ typedef struct ms_cells_timers {
     double factor, gmres;
     double exchange; /* distributed runs: agreeing on failures and the allgatherv of phi, mu */
 } ms_cells_timers;
+
+/* Scratch of a support build: marks and the BFS over the fine mesh, and
+ * the rebuilt cell's old field scattered to the fine vertices (-1 and 0
+ * between uses). */
+typedef struct ms_support_scratch {
+    int *mark, *loc, *queue, *tmark; /* [nv], [nv], [nv], [nf] */
+    double *scatter_phi, *scatter_mu; /* [nv] */
+    int stamp;
+} ms_support_scratch;
+
+/* supports are rebuilt on at most this many threads (each holds a
+ * scratch of about 36 bytes per fine vertex) */
+#define MS_CELLS_REBUILD_THREADS 4
 
 typedef struct ms_cells {
     ms_cell_params p;
@@ -115,11 +129,18 @@ typedef struct ms_cells {
     int *nb_ptr, *nb; /* neighbour lists (CSR over cells), from ms_cells_neighbours */
     const double *mesh_velocity; /* [nv_fine][3] (X^{n+1} - X^n)/tau of the fine vertices
                                     for the coming step, NULL on a fixed surface (borrowed) */
-    /* scratch for the serial parts (support building, neighbours) */
     int *vf_ptr, *vf; /* fine vertex -> incident triangles */
-    int *mark, *loc, *queue, *tmark;
-    double *scatter_phi, *scatter_mu; /* [nv] support rebuilds: -1 and 0 between uses */
-    int stamp;
+    /* scratch of the support builds, one per thread that rebuilds supports
+     * (scr[0] also for the serial set-up); allocated on first use */
+    ms_support_scratch scr[MS_CELLS_REBUILD_THREADS];
+    double *tri_geo; /* [nf_fine][8] per-step transport geometry (cells.c) */
+    /* a job for one thread of the next ms_cells_step, run in its parallel
+     * region while the other threads start on the cells (NULL: none; the
+     * model puts the surface's next factorisation here).  It must not touch
+     * the cells, and it runs on any number of threads, so results stay
+     * independent of the thread count. */
+    void (*side_job)(void *ctx);
+    void *side_ctx;
     double t;
     long step;
     ms_cells_timers timers;

@@ -178,6 +178,7 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
     w_al(w, g, "newton_iters", h->newton_iters);
     w_al(w, g, "gmres_iters", h->gmres_iters);
     w_al(w, g, "n_factor", h->n_factor);
+    w_al(w, g, "n_prefactor", h->n_prefactor);
     w_close_group(g);
 }
 
@@ -846,6 +847,10 @@ static int load_surface(const rctx *r, hid_t f, ms_helfrich *h)
         (rc = r_ai(r, g, "/surface", "newton_iters", &h->newton_iters)) < 0 ||
         (rc = r_ai(r, g, "/surface", "gmres_iters", &h->gmres_iters)) < 0 ||
         (rc = r_al(r, g, "/surface", "n_factor", &h->n_factor)) < 0)
+        goto done;
+    h->n_prefactor = 0; /* optional: older checkpoints of format 1 do not have it */
+    if (H5Aexists(g, "n_prefactor") > 0 &&
+        (rc = r_al(r, g, "/surface", "n_prefactor", &h->n_prefactor)) < 0)
         goto done;
     h->opts.exact_constraints = (int)ec;
     memcpy(h->mesh.x, x, (size_t)nv * 3 * sizeof(double));

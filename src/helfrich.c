@@ -296,6 +296,57 @@ static int solver_error(ms_helfrich *s, double dt, int rc, const char *what, con
                       s->t + dt, what, e->msg);
 }
 
+/* the (H, X) system of a step of size dt on the current surface with the
+ * current kappa, into s->L */
+static void assemble_system(ms_helfrich *s, double dt)
+{
+    const int nv = s->mesh.nv;
+    const ms_topo *tp = &s->topo;
+    const ms_geom *g = &s->geom;
+    ms_fem_assemble(&s->S, &s->mesh, g, s->S_slots, 1.0, NULL, 0.0);
+    ms_csr_zero(&s->L);
+    for (int i = 0; i < nv; ++i) {
+        double Mi = g->mass[i];
+        double c = 0.5 * g->H[i] * g->H[i] - 2.0 * g->K[i];
+        for (int p = tp->adj_ptr[i]; p < tp->adj_ptr[i + 1]; ++p) {
+            int j = tp->adj[p];
+            double Sij = s->S.val[p];
+            s->L.val[s->hh[p]] = -Sij * s->kappa[j] + (j == i ? Mi * s->kappa[i] * c : 0.0);
+            for (int d = 0; d < 3; ++d)
+                s->L.val[s->xx[3 * p + d]] = Sij;
+        }
+        for (int d = 0; d < 3; ++d) {
+            s->L.val[s->hx[3 * i + d]] = Mi * g->omega[3 * i + d] / dt;
+            s->L.val[s->xh[3 * i + d]] = Mi * g->omega[3 * i + d];
+        }
+    }
+}
+
+/* would a step of size dt factorise afresh? */
+static int refactor_due(const ms_helfrich *s, double dt)
+{
+    return !s->lu.numeric || s->lu_dt != dt || s->lu_age >= s->max_lu_age;
+}
+
+int ms_helfrich_prefactor(ms_helfrich *s, double dt)
+{
+    if (!(dt > 0) || !isfinite(dt) || !refactor_due(s, dt))
+        return 0;
+    double t0 = now();
+    assemble_system(s, dt);
+    ms_err e;
+    int rc = ms_lu_factor(&s->lu, &s->L, &e);
+    s->timers.prefactor += now() - t0;
+    if (rc < 0) /* nothing kept: the step factorises and reports */
+        return 0;
+    s->lu_dt = dt;
+    s->lu_age = 0;
+    s->lu_cost = s->lu.factor_over_solve;
+    s->n_factor++;
+    s->n_prefactor++;
+    return 1;
+}
+
 int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
@@ -317,7 +368,6 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
                               "finite (input of the surface step)",
                               s->step + 1, s->t + dt, i, xi[0], xi[1], xi[2]);
     }
-    const ms_topo *tp = &s->topo;
     const ms_geom *g = &s->geom;
     double *rhs = s->work, *sol0 = rhs + 4 * nv, *solA = sol0 + 4 * nv, *solV = solA + 4 * nv;
     double *X0 = solV + 4 * nv, *XA = X0 + n3, *XV = XA + n3, *Xn = XV + n3;
@@ -325,23 +375,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
     double t0 = now();
 
     /* --- assemble the (H, X) system on Gamma^n --- */
-    ms_fem_assemble(&s->S, &s->mesh, g, s->S_slots, 1.0, NULL, 0.0);
-    ms_csr_zero(&s->L);
-    for (int i = 0; i < nv; ++i) {
-        double Mi = g->mass[i];
-        double c = 0.5 * g->H[i] * g->H[i] - 2.0 * g->K[i];
-        for (int p = tp->adj_ptr[i]; p < tp->adj_ptr[i + 1]; ++p) {
-            int j = tp->adj[p];
-            double Sij = s->S.val[p];
-            s->L.val[s->hh[p]] = -Sij * s->kappa[j] + (j == i ? Mi * s->kappa[i] * c : 0.0);
-            for (int d = 0; d < 3; ++d)
-                s->L.val[s->xx[3 * p + d]] = Sij;
-        }
-        for (int d = 0; d < 3; ++d) {
-            s->L.val[s->hx[3 * i + d]] = Mi * g->omega[3 * i + d] / dt;
-            s->L.val[s->xh[3 * i + d]] = Mi * g->omega[3 * i + d];
-        }
-    }
+    assemble_system(s, dt);
     double t1 = now();
     s->timers.assemble += t1 - t0;
 
@@ -354,7 +388,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
      * so runs are reproducible.  Also refactor when dt changed or after
      * max_lu_age steps.  Previous solutions are the initial guesses. */
     double *sols[3] = {sol0, solA, solV};
-    int need = !s->lu.numeric || s->lu_dt != dt || s->lu_age >= s->max_lu_age;
+    int need = refactor_due(s, dt);
     int rc = MS_OK;
     double step_solves = 0;
     for (int attempt = 0; attempt < 2; ++attempt) {

@@ -29,6 +29,7 @@ typedef struct ms_helfrich_opts {
 /* Wall-clock seconds spent per phase (accumulated over steps). */
 typedef struct ms_helfrich_timers {
     double assemble, factor, solve, constraints, geometry;
+    double prefactor; /* ms_helfrich_prefactor (assembly and factorisation, outside the steps) */
 } ms_helfrich_timers;
 
 typedef struct ms_helfrich {
@@ -56,7 +57,8 @@ typedef struct ms_helfrich {
     int max_lu_age;        /* refactor at least every so many steps (default 200) */
     double lu_cost;        /* cost since the last factorisation, in solves */
     int gmres_iters;       /* largest GMRES iteration count of the last step */
-    long n_factor;         /* factorisations so far */
+    long n_factor;         /* factorisations so far (also those of ms_helfrich_prefactor) */
+    long n_prefactor;      /* of them, done ahead by ms_helfrich_prefactor */
     ms_gmres_ws gmres;     /* GMRES of the first right-hand side; n_solves counts all three */
     ms_gmres_ws gmres_more[2]; /* the other two, solved concurrently */
     double *work;          /* scratch: rhs, 3 solutions, positions, 2 more rhs */
@@ -77,6 +79,18 @@ void ms_helfrich_reset_solver(ms_helfrich *s);
  * degenerate triangle, constraint lost) the state is left unchanged (the
  * last good surface) and an error with a diagnosis is returned. */
 int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err);
+
+/* If the next step, of size dt, would factorise afresh (no factorisation
+ * yet, another dt, or the renewal rule asked for one), factorise now the
+ * system of the current surface and kappa, and return 1 (else 0).  The
+ * next step then uses it as its GMRES preconditioner like one it made
+ * itself.  Meant to run while the cells step, on another thread (the model
+ * passes it to ms_cells_step as a side job): the factorisation is the
+ * serial part of the surface step.  The matrix lags the step's own by the
+ * rigidity update in between (kappa changes where neighbour counts
+ * change), which only a preconditioner sees.  A failed factorisation is
+ * dropped (0): the step then factorises and reports. */
+int ms_helfrich_prefactor(ms_helfrich *s, double dt);
 
 /* max_i |v_n,i| of the last step */
 double ms_helfrich_vmax(const ms_helfrich *s);

@@ -302,6 +302,12 @@ static int update_kappa(ms_model *m, ms_err *err)
     return MS_OK;
 }
 
+static void surface_prefactor(void *ctx)
+{
+    ms_model *m = ctx;
+    ms_helfrich_prefactor(&m->surf, m->prefactor_dt);
+}
+
 /*
  * One step of size dt without fallback.  *surface_failed is set when the
  * surface step failed: it then left the surface, the fine mesh and the cells
@@ -342,7 +348,17 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
         ms_cells_geometry_changed(&m->cells);
         m->coupling_seconds += wall() - t2;
     }
-    MS_TRY(ms_cells_step(&m->cells, dt, err));
+    /* the surface's next factorisation, if the next step needs one, on one
+     * thread while the others solve cells (ms_helfrich_prefactor) */
+    if (m->cfg.surface.evolve && !hold) {
+        m->prefactor_dt = dt;
+        m->cells.side_job = surface_prefactor;
+        m->cells.side_ctx = m;
+    }
+    int rc_cells = ms_cells_step(&m->cells, dt, err);
+    m->cells.side_job = NULL;
+    m->cells.side_ctx = NULL;
+    MS_TRY(rc_cells);
     /* what the steps do not check themselves (watchdog.h): finite fields,
      * conserved cell areas, supports that have not run away, the surface */
     MS_TRY(ms_watchdog_model(m, NULL, err));

@@ -60,6 +60,8 @@ typedef struct ms_model {
                               coupling_seconds is the fine mesh following the surface */
     double surface_seconds; /* wall seconds of the surface steps (ms_helfrich_step, failed
                               attempts included), counted where coupling_seconds is */
+    double prefactor_dt;   /* time step of the surface factorisation done ahead in the
+                              cells' step (model.c, ms_helfrich_prefactor) */
     double io_seconds;     /* wall seconds of ms_model_run's outputs (rows, frames,
                               checkpoints, the in-memory image of the last good state) */
     /* optional (borrowed): called by ms_model_run after every completed step

@@ -375,13 +375,20 @@ static int thomson_start(int n, const ms_cell_params *p, ms_cells *c, ms_finemes
     return rc;
 }
 
-static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_finemesh *fm)
+/* n cells from a Thomson start, steps of 0.005 on `threads` threads; margin
+ * and v0 as given when positive (else the defaults) */
+static int packing_with(int n, int steps, double delta, int threads, int margin, double v0,
+                        ms_cells *c, ms_finemesh *fm)
 {
     ms_err e;
     ms_cell_params p;
     ms_cell_params_default(&p);
     p.eps = 0.02;
     p.delta = delta;
+    if (margin > 0)
+        p.margin = margin;
+    if (v0 > 0)
+        p.v0 = v0;
     int rc = thomson_start(n, &p, c, fm);
     if (rc < 0)
         return rc;
@@ -400,6 +407,11 @@ static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_
         ms_test_note("step: %s", e.msg);
     ms_cells_neighbours(c, &e);
     return rc;
+}
+
+static int packing(int n, int steps, double delta, int threads, ms_cells *c, ms_finemesh *fm)
+{
+    return packing_with(n, steps, delta, threads, 0, 0.0, c, fm);
 }
 
 /* The p in 2..8 of a cell's largest surface Minkowski measure mu_p (mu
@@ -573,11 +585,17 @@ static void test_threads_and_rerun(void)
 {
     ms_cells a, b, r;
     ms_finemesh fa, fb, fr;
-    CHECK_INT_EQ(packing(12, 10, 1e-2, 1, &a, &fa), MS_OK);
-    CHECK_INT_EQ(packing(12, 10, 1e-2, 2, &b, &fb), MS_OK);
-    CHECK_INT_EQ(packing(12, 10, 1e-2, 2, &r, &fr), MS_OK);
+    /* a narrow margin and active cells, so that supports are rebuilt, in
+     * several cells of one step (they run in parallel) */
+    CHECK_INT_EQ(packing_with(12, 10, 1e-2, 1, 2, 0.3, &a, &fa), MS_OK);
+    CHECK_INT_EQ(packing_with(12, 10, 1e-2, 2, 2, 0.3, &b, &fb), MS_OK);
+    CHECK_INT_EQ(packing_with(12, 10, 1e-2, 2, 2, 0.3, &r, &fr), MS_OK);
     int same_threads = 1, same_rerun = 1;
+    long rebuilt = 0; /* support rebuilds, which run in parallel too */
     for (int i = 0; i < a.n; ++i) {
+        rebuilt += b.cell[i].support_updates;
+        if (a.cell[i].support_updates != b.cell[i].support_updates)
+            same_threads = 0;
         if (a.cell[i].n != b.cell[i].n ||
             memcmp(a.cell[i].phi, b.cell[i].phi, (size_t)a.cell[i].n * sizeof(double)) ||
             memcmp(a.cell[i].e, b.cell[i].e, sizeof a.cell[i].e))
@@ -586,8 +604,10 @@ static void test_threads_and_rerun(void)
             memcmp(r.cell[i].phi, b.cell[i].phi, (size_t)r.cell[i].n * sizeof(double)))
             same_rerun = 0;
     }
-    ms_test_note("10 steps of N = 12: 1 vs 2 threads bitwise equal: %s; rerun: %s",
-                 same_threads ? "yes" : "no", same_rerun ? "yes" : "no");
+    ms_test_note("10 steps of N = 12 with %ld support rebuilds: 1 vs 2 threads bitwise equal: "
+                 "%s; rerun: %s",
+                 rebuilt, same_threads ? "yes" : "no", same_rerun ? "yes" : "no");
+    CHECK(rebuilt >= 2);
     CHECK(same_threads);
     CHECK(same_rerun);
     ms_cells_free(&a);
