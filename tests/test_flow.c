@@ -367,6 +367,64 @@ static void test_threads_bitwise(void)
 #endif
 }
 
+/* ms_helfrich_prefactor: a factorisation done ahead of a step is the one
+ * the step would have made (the same matrix, bitwise the same positions);
+ * if kappa changes after it (as the model's rigidity update does), it is
+ * only a preconditioner, and the step lands where a fresh factorisation
+ * lands, to the solver tolerance. */
+static void test_prefactor(void)
+{
+    double *x[4] = {NULL, NULL, NULL, NULL};
+    long factors[4] = {0, 0, 0, 0}, ahead[4] = {0, 0, 0, 0};
+    int nx = 0, done[4] = {0, 0, 0, 0};
+    for (int r = 0; r < 4; ++r) { /* r & 1: prefactor; r & 2: kappa changes every step */
+        ms_helfrich h;
+        ms_err e;
+        CHECK_INT_EQ(make_flow(&h, 3, 0, 0.3, -1, 0), MS_OK);
+        for (int i = 0; i < h.mesh.nv; ++i)
+            h.kappa[i] = 1 + 0.5 * h.mesh.x[3 * i];
+        int k = 0;
+        for (; k < 12; ++k) {
+            double dt = k < 6 ? 1e-2 : 5e-3; /* the change of dt forces a factorisation */
+            if (r & 2)
+                for (int i = 0; i < h.mesh.nv; ++i)
+                    h.kappa[i] *= 1 + 0.01 * sin(3.0 * i + k);
+            if (ms_helfrich_step(&h, dt, &e) < 0) {
+                ms_test_note("run %d, step %d failed: %s", r, k, e.msg);
+                break;
+            }
+            if (r & 1)
+                ms_helfrich_prefactor(&h, k + 1 < 6 ? 1e-2 : 5e-3);
+        }
+        done[r] = k;
+        nx = 3 * h.mesh.nv;
+        x[r] = malloc((size_t)nx * sizeof(double));
+        memcpy(x[r], h.mesh.x, (size_t)nx * sizeof(double));
+        factors[r] = h.n_factor;
+        ahead[r] = h.n_prefactor;
+        ms_helfrich_free(&h);
+    }
+    int diff = 0;
+    double dmax = 0;
+    for (int k = 0; k < nx; ++k) {
+        diff += x[0][k] != x[1][k];
+        dmax = fmax(dmax, fabs(x[2][k] - x[3][k]));
+    }
+    ms_test_note("12 steps, level 3: %ld factorisations (%ld ahead); fixed kappa: %d of %d "
+                 "coordinates differ; kappa changed after the factorisation ahead: %ld "
+                 "factorisations (%ld ahead), max |dX| %.1e against the step's own",
+                 factors[1], ahead[1], diff, nx, factors[3], ahead[3], dmax);
+    for (int r = 0; r < 4; ++r)
+        CHECK_INT_EQ(done[r], 12);
+    CHECK_INT_EQ(diff, 0);
+    CHECK(factors[1] == factors[0]);
+    CHECK(ahead[1] >= 1 && ahead[1] == factors[1] - 1); /* all but the first */
+    CHECK(ahead[3] >= 1);
+    CHECK_LE(dmax, 1e-8);
+    for (int r = 0; r < 4; ++r)
+        free(x[r]);
+}
+
 int main(void)
 {
     RUN(test_sphere_fixed_point);
@@ -377,5 +435,6 @@ int main(void)
     RUN(test_oracle_oblate);
     RUN(test_crossover);
     RUN(test_threads_bitwise);
+    RUN(test_prefactor);
     return ms_test_summary();
 }
