@@ -31,8 +31,6 @@ void ms_geom_free(ms_geom *g)
     free(g->H);
     free(g->scratch);
     free(g->vstatus);
-    free(g->vc_ptr);
-    free(g->vc);
     memset(g, 0, sizeof *g);
 }
 
@@ -66,26 +64,13 @@ static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
         g->curv = malloc(3 * nv * sizeof(double));
         g->H = malloc(nv * sizeof(double));
     }
-    g->scratch = malloc(5 * (nf ? nf : 1) * sizeof(double));
+    g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
     g->vstatus = malloc((nv ? nv : 1) * sizeof(int));
-    g->vc_ptr = calloc(nv + 1, sizeof(int));
-    g->vc = malloc(3 * (nf ? nf : 1) * sizeof(int));
     if (!g->face_area || !g->face_normal || !g->cot || !g->mass || !g->omega || !g->normal ||
-        (!lite && (!g->K || !g->curv || !g->H)) || !g->scratch || !g->vstatus || !g->vc_ptr ||
-        !g->vc) {
+        (!lite && (!g->K || !g->curv || !g->H)) || !g->scratch || !g->vstatus) {
         ms_geom_free(g);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     }
-    /* the corners at each vertex, by a counting sort over the corners in
-     * face order (so ascending t); vertex indices were checked by the mesh */
-    for (size_t c = 0; c < 3 * nf; ++c)
-        g->vc_ptr[m->f[c] + 1]++;
-    for (size_t i = 0; i < nv; ++i)
-        g->vc_ptr[i + 1] += g->vc_ptr[i];
-    int *fill = g->vstatus; /* scratch here */
-    memset(fill, 0, nv * sizeof(int));
-    for (size_t c = 0; c < 3 * nf; ++c)
-        g->vc[g->vc_ptr[m->f[c]] + fill[m->f[c]]++] = (int)c;
     int rc = ms_geom_refresh(g, m, err);
     if (rc < 0)
         ms_geom_free(g);
@@ -112,7 +97,7 @@ static void cross3(double *r, const double *a, const double *b)
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
 {
     const int nv = m->nv, nf = m->nf, lite = g->lite;
-    double *ang = g->scratch, *fvol = g->scratch + 3 * (size_t)nf, *fasp = fvol + nf;
+    double *ang = g->scratch, *fvol = g->scratch + 3 * (size_t)nf;
     /* 1. per face, in parallel: area, normal, cotangents and angles */
 #pragma omp parallel for schedule(static) if (nf > 20000)
     for (int t = 0; t < nf; ++t) {
@@ -127,15 +112,6 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
         for (int k = 0; k < 3; ++k)
             g->face_normal[3 * t + k] = n[k] / twice;
         fvol[t] = dot3(x[0], n) / 6.0; /* x0 . (e01 x e02) = x0 . (x1 x x2) */
-        double lmax = 0; /* longest side^2 / (2 |T|) */
-        for (int k = 0; k < 3; ++k) {
-            double u[3];
-            sub3(u, x[(k + 1) % 3], x[k]);
-            double l2 = dot3(u, u);
-            if (l2 > lmax)
-                lmax = l2;
-        }
-        fasp[t] = lmax / twice;
         for (int k = 0; k < 3; ++k) {
             double u[3], w[3], c[3];
             sub3(u, x[(k + 1) % 3], x[k]);
@@ -146,9 +122,17 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
                 ang[3 * t + k] = atan2(sqrt(dot3(c, c)), dot3(u, w));
         }
     }
-    /* 2. totals over the faces, serial in face order, and the first bad face */
+    /* 2. sums over faces, serial in face order */
+    memset(g->mass, 0, (size_t)nv * sizeof(double));
+    memset(g->omega, 0, 3 * (size_t)nv * sizeof(double));
+    if (!lite) {
+        memset(g->curv, 0, 3 * (size_t)nv * sizeof(double));
+        for (int i = 0; i < nv; ++i)
+            g->K[i] = 2.0 * M_PI;
+    }
     double area = 0, vol = 0, amin = INFINITY, aspect = 0;
     for (int t = 0; t < nf; ++t) {
+        const int *q = m->f + 3 * t;
         double a = g->face_area[t], twice = 2 * a;
         if (!(twice > 0) || !isfinite(twice))
             return ms_err_set(err, MS_ERR_NUMERIC, "face %d is degenerate or not finite", t);
@@ -156,52 +140,31 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
         vol += fvol[t];
         if (a < amin)
             amin = a;
-        if (fasp[t] > aspect)
-            aspect = fasp[t];
-    }
-    /* 2b. per vertex, in parallel: the faces' contributions gathered in
-     * ascending face order, the order of the serial loop over the faces
-     * (so the sums are the same bitwise).  Within face t the cotangent
-     * Laplacian visits the sides k = 0, 1, 2; the side opposite corner kk
-     * joins j = q[kk + 1] and l = q[kk + 2], adding -w (x_j - x_l) at j and
-     * +w (x_j - x_l) at l, w = cot_kk / 2.  Corner k is j of side k + 2 and
-     * l of side k + 1, in that order of kk. */
-#pragma omp parallel for schedule(static) if (nv > 20000)
-    for (int i = 0; i < nv; ++i) {
-        double mass = 0, om[3] = {0, 0, 0}, Ki = 2.0 * M_PI, cv[3] = {0, 0, 0};
-        for (int p = g->vc_ptr[i]; p < g->vc_ptr[i + 1]; ++p) {
-            int c = g->vc[p], t = c / 3, k = c % 3;
-            const int *q = m->f + 3 * t;
-            double a = g->face_area[t];
-            mass += a / 3.0;
+        double lmax = 0;
+        for (int k = 0; k < 3; ++k) {
+            if (!lite)
+                g->K[q[k]] -= ang[3 * t + k];
+            g->mass[q[k]] += a / 3.0;
             for (int d = 0; d < 3; ++d)
-                om[d] += a * g->face_normal[3 * t + d];
-            if (lite)
-                continue;
-            Ki -= ang[c];
-            int kj = (k + 2) % 3, kl = (k + 1) % 3;
-            for (int pass = 0; pass < 2; ++pass) {
-                /* the side with the smaller index comes first */
-                int as_j = (pass == 0) == (kj < kl);
-                int kk = as_j ? kj : kl;
-                int j = q[(kk + 1) % 3], l = q[(kk + 2) % 3];
-                double w = 0.5 * g->cot[3 * t + kk], dx[3];
-                sub3(dx, m->x + 3 * j, m->x + 3 * l);
-                for (int e = 0; e < 3; ++e) {
-                    if (as_j)
-                        cv[e] -= w * dx[e];
-                    else
-                        cv[e] += w * dx[e];
-                }
-            }
+                g->omega[3 * q[k] + d] += a * g->face_normal[3 * t + d];
+            double u[3];
+            sub3(u, m->x + 3 * q[(k + 1) % 3], m->x + 3 * q[k]);
+            double l2 = dot3(u, u);
+            if (l2 > lmax)
+                lmax = l2;
         }
-        g->mass[i] = mass;
-        for (int d = 0; d < 3; ++d)
-            g->omega[3 * i + d] = om[d];
-        if (!lite) {
-            g->K[i] = Ki;
-            for (int d = 0; d < 3; ++d)
-                g->curv[3 * i + d] = cv[d];
+        if (lmax / twice > aspect)
+            aspect = lmax / twice;
+        /* (A X)_i: the side opposite corner k joins j = k+1 and l = k+2 with
+         * weight cot_k / 2: (A X)_j += w (x_j - x_l), (A X)_l += w (x_l - x_j) */
+        for (int k = 0; k < 3 && !lite; ++k) {
+            int j = q[(k + 1) % 3], l = q[(k + 2) % 3];
+            double w = 0.5 * g->cot[3 * t + k], d[3];
+            sub3(d, m->x + 3 * j, m->x + 3 * l);
+            for (int c = 0; c < 3; ++c) {
+                g->curv[3 * j + c] -= w * d[c];
+                g->curv[3 * l + c] += w * d[c];
+            }
         }
     }
     /* 3. per vertex, in parallel; the first failing vertex is reported */

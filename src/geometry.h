@@ -40,8 +40,7 @@ typedef struct ms_geom {
     double area, volume;
     double min_face_area; /* smallest |T| (mesh-quality watchdog) */
     double max_aspect;    /* largest longest-edge^2 / (2 |T|) over faces */
-    double *scratch;      /* [nf][5] corner angles, face volumes, aspects (ms_geom_refresh) */
-    int *vc_ptr, *vc;     /* [nv + 1], [3 nf]: corners 3 t + k at each vertex, t ascending */
+    double *scratch;      /* [nf][4] corner angles and face volumes (ms_geom_refresh) */
     int *vstatus;         /* [nv] per-vertex check of ms_geom_refresh */
     int lite;             /* 1: K, curv and H are not computed (NULL) */
 } ms_geom;
@@ -54,11 +53,9 @@ int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err);
 int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err);
 /* Recompute all fields after the vertices of m moved (same connectivity).
  * Returns MS_ERR_NUMERIC if a face is degenerate or a value is not finite.
- * The per-face and per-vertex work runs in OpenMP threads on large meshes.
- * Each vertex gathers its faces' contributions in ascending face order
- * (the order of a serial loop over the faces), and the totals over faces
- * are summed serially in face order, so the result does not depend on the
- * number of threads (bitwise). */
+ * The per-face and per-vertex work runs in OpenMP threads on large meshes;
+ * the sums over faces stay serial in face order, so the result does not
+ * depend on the number of threads (bitwise). */
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err);
 void ms_geom_free(ms_geom *g);
 

@@ -136,10 +136,12 @@ static void test_validator(void)
     ms_mesh_free(&b);
 }
 
-/* The vertex sums of ms_geom_refresh (a gather per vertex, in parallel on
- * large meshes) against the plain scatter over the faces in face order,
- * written out here: bitwise equal, on one and on two threads, on a
- * perturbed level-6 sphere (40962 vertices, above the parallel threshold). */
+/* The vertex sums of ms_geom_refresh against the plain scatter over the
+ * faces in face order, written out here: bitwise equal, on one and on two
+ * threads, on a perturbed level-6 sphere (40962 vertices, above the
+ * threshold of its parallel loops).  A per-vertex gather in parallel,
+ * tried in session 9, passed this but was slower on one thread and no
+ * faster on two (docs/performance.md). */
 static void test_vertex_sums_serial_order(void)
 {
     ms_mesh m;
