@@ -33,6 +33,9 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include "checkpoint.h"
 #include "cli.h"
@@ -46,8 +49,8 @@
 static void usage(FILE *fp)
 {
     fprintf(fp, "usage: morphosurf run CONFIG.ini [--set section.key=value]... [--out DIR] "
-                "[--force] [--quiet | --verbose]\n"
-                "       morphosurf run --restart DIR [--set time.t_end=T]... "
+                "[--force] [--threads N] [--quiet | --verbose]\n"
+                "       morphosurf run --restart DIR [--set time.t_end=T]... [--threads N] "
                 "[--quiet | --verbose]\n"
                 "  CONFIG.ini may be '-' for the built-in defaults.\n"
                 "  Every key is documented in docs/config.md (morphosurf config --markdown).\n"
@@ -56,6 +59,8 @@ static void usage(FILE *fp)
                 "                 DIR/checkpoint.h5\n"
                 "                 (its configuration; only time.t_end, time.max_steps and\n"
                 "                 output.checkpoint_interval may be changed with --set)\n"
+                "  --threads N    OpenMP threads (default: OMP_NUM_THREADS, else all\n"
+                "                 cores); the results do not depend on N (bitwise)\n"
                 "  --quiet        no progress lines\n"
                 "  --verbose      one line per step on stderr instead of the\n"
                 "                 progress line: step, t, dt, F/8pi, V_r, lambda_A, lambda_V,\n"
@@ -185,6 +190,15 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_int(&j, "cell_multigrid_fallbacks", nfall);
     ms_json_int(&j, "dt_splits", m->n_split);
     ms_json_int(&j, "mpi_ranks", ms_par_size());
+#ifdef _OPENMP
+    ms_json_int(&j, "omp_threads", omp_get_max_threads());
+#else
+    ms_json_int(&j, "omp_threads", 1);
+#endif
+    if (m->cfg.surface.evolve) {
+        ms_json_int(&j, "surface_factorisations", m->surf.n_factor);
+        ms_json_int(&j, "surface_factorisations_ahead", m->surf.n_prefactor);
+    }
     if (ms_par_size() > 1) /* summed over the ranks, the whole run (docs/performance.md) */
         ms_json_int(&j, "mpi_bytes_sent", mpi_bytes_sent);
     /* wall seconds per phase; *_thread: thread-seconds summed over the
@@ -204,6 +218,7 @@ static int model_summary(const ms_model *m, ms_err *err)
         const ms_helfrich_timers *ht = &m->surf.timers;
         ms_json_num(&j, "surface_assemble", ht->assemble);
         ms_json_num(&j, "surface_factor", ht->factor);
+        ms_json_num(&j, "surface_factor_ahead", ht->prefactor); /* inside cells_solve */
         ms_json_num(&j, "surface_solve", ht->solve);
         ms_json_num(&j, "surface_constraints", ht->constraints);
         ms_json_num(&j, "surface_geometry", ht->geometry);
@@ -605,6 +620,15 @@ int cmd_run(int argc, char **argv)
             verbose = 1;
         } else if (!strcmp(a, "--force")) {
             force = 1;
+        } else if (!strcmp(a, "--threads")) {
+            int nt = 0;
+            if (!(v = cli_value(argc, argv, &i)) || cli_int("--threads", v, 1, 4096, &nt) != 0) {
+                free(sets);
+                return EXIT_USAGE;
+            }
+#ifdef _OPENMP
+            omp_set_num_threads(nt);
+#endif
         } else if (!strcmp(a, "--set") || !strcmp(a, "--out") || !strcmp(a, "--restart")) {
             if (!(v = cli_value(argc, argv, &i))) {
                 free(sets);

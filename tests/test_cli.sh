@@ -105,6 +105,26 @@ done
 grep -q '"neighbour_histogram"' "$T/cells/summary.json" && grep -q '"neighbour_counts"' "$T/cells/summary.json" &&
   pass=$((pass + 1)) || { fail=$((fail + 1)); echo "FAIL cells summary keys"; }
 
+# --threads: checked, and the results do not depend on it (bitwise), also on a
+# moving surface with factorisations done ahead during the cells' step
+expect 2 "--threads: 0 is out of range" -- "$M" run - --threads 0
+expect 2 "--threads: 'two' is not an integer" -- "$M" run - --threads two
+expect 2 "option --threads needs a value" -- "$M" run - --quiet --threads
+TQ=("$SRC/examples/coupled_n12.ini" --set cells.eps=0.04 --set cells.resolution=4 --set surface.hold_time=0
+  --set time.t_end=0.05 --set surface.ramp_time=0.05 --set output.frame_interval=1 --quiet)
+for nt in 1 2; do
+  expect 0 "" -- "$M" run "${TQ[@]}" --threads $nt --out "$T/thr$nt"
+done
+if cmp -s "$T/thr1/series.csv" "$T/thr2/series.csv" && cmp -s "$T/thr1/cells.csv" "$T/thr2/cells.csv" &&
+  grep -q '"omp_threads": 2' "$T/thr2/summary.json" &&
+  grep -qE '"surface_factorisations_ahead": [1-9]' "$T/thr2/summary.json"; then
+  pass=$((pass + 1))
+  echo "ok   --threads 1 and 2: series.csv and cells.csv identical; omp_threads and factorisations ahead in summary.json"
+else
+  fail=$((fail + 1))
+  echo "FAIL --threads 1 and 2 give different results, or summary.json lacks omp_threads / surface_factorisations_ahead"
+fi
+
 # results are not overwritten without --force; --restart needs a checkpoint
 expect 0 "--restart DIR" -- "$M" run --help
 expect 0 "5 interrupted" -- "$M" --help

@@ -37,9 +37,10 @@ MPI=(timeout 300 mpirun --oversubscribe)
 . "$SRC/tests/support/compare_runs.sh" # ok, bad, same
 
 # the coupled quick case of test_restart.sh: level 3, eps 0.04, 4 points
-# across the interface, volume ramp over the whole run, 20 steps
+# across the interface, 20 steps: the surface held for 8, then moving with
+# the volume ramp (the example holds it until t = 1)
 COUPLED=("$SRC/examples/coupled_n12.ini" --set cells.eps=0.04 --set cells.resolution=4
-  --set time.t_end=0.1 --set surface.ramp_time=0.1 --set output.frame_interval=0.03
+  --set surface.hold_time=0.04 --set time.t_end=0.1 --set surface.ramp_time=0.1 --set output.frame_interval=0.03
   --set output.checkpoint_interval=0.05 --quiet)
 
 "$M" run "${COUPLED[@]}" --out "$T/serial" >/dev/null 2>&1 || bad "serial run failed"

@@ -48,7 +48,7 @@ FIXED=("$SRC/examples/cells_n12.ini" --set cells.eps=0.04 --set cells.resolution
   --set time.t_end=0.1 --set output.frame_interval=0.03 --set output.series_interval=0
   --set output.checkpoint_interval=0.05 --quiet)
 COUPLED=("$SRC/examples/coupled_n12.ini" --set cells.eps=0.04 --set cells.resolution=4
-  --set time.t_end=0.1 --set surface.ramp_time=0.1 --set output.frame_interval=0.03
+  --set surface.hold_time=0.04 --set time.t_end=0.1 --set surface.ramp_time=0.1 --set output.frame_interval=0.03
   --set output.checkpoint_interval=0.05 --quiet)
 
 # ---- 1. bitwise restarts --------------------------------------------------
