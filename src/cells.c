@@ -271,12 +271,6 @@ double ms_cell_phi_at(const ms_cell *cl, int v)
     return -1.0;
 }
 
-static int cmp_i64(const void *a, const void *b)
-{
-    long long x = *(const long long *)a, y = *(const long long *)b;
-    return (x > y) - (x < y);
-}
-
 /*
  * The level above which a vertex belongs to the core of a cell: phi + 1 >
  * max(1e-3, 4 (phi_floor + 1)), phi_floor the smallest phi on the inner
@@ -1401,7 +1395,9 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                              c->t + dt);
     }
     c->timers.support += now() - t2;
-    /* centres and directions */
+    /* centres and directions (each cell from its own data and random
+     * stream: the same on any number of threads) */
+#pragma omp parallel for schedule(dynamic, 4) if (c->n > 8)
     for (int i = 0; i < c->n; ++i) {
         ms_cell *cl = &c->cell[i];
         double nrm[3];
@@ -1418,12 +1414,21 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 int ms_cells_neighbours(ms_cells *c, ms_err *err)
 {
     double t0 = now();
-    const int nv = c->fm->mesh.nv;
+    const int nv = c->fm->mesh.nv, n = c->n;
+    /* the cells with phi > -0.5 at each fine vertex (counting sort, cells
+     * ascending), then each cell's neighbours from the vertices of its own
+     * {phi > -0.5}: two passes over the cells (count, fill), each cell on
+     * its own with a per-thread marker, the lists sorted ascending (as the
+     * relation is symmetric, j is in i's list iff i is in j's) */
     int *cnt = calloc((size_t)nv + 1, sizeof(int));
-    if (!cnt)
+    int *deg = calloc((size_t)n + 1, sizeof(int));
+    if (!cnt || !deg) {
+        free(cnt);
+        free(deg);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
+    }
     long long tot = 0;
-    for (int i = 0; i < c->n; ++i)
+    for (int i = 0; i < n; ++i)
         for (int k = 0; k < c->cell[i].n; ++k)
             if (c->cell[i].phi[k] > -0.5) {
                 cnt[c->cell[i].vid[k] + 1]++;
@@ -1433,68 +1438,85 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
         cnt[v + 1] += cnt[v];
     int *who = malloc((size_t)(tot ? tot : 1) * sizeof(int));
     int *fill = calloc((size_t)nv, sizeof(int));
-    long long npair = 0, cap = 1024;
-    long long *pairs = malloc((size_t)cap * sizeof(long long));
-    if (!who || !fill || !pairs) {
+    if (!who || !fill) {
         free(cnt);
+        free(deg);
         free(who);
         free(fill);
-        free(pairs);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
     }
-    for (int i = 0; i < c->n; ++i)
+    for (int i = 0; i < n; ++i)
         for (int k = 0; k < c->cell[i].n; ++k)
             if (c->cell[i].phi[k] > -0.5) {
                 int v = c->cell[i].vid[k];
                 who[cnt[v] + fill[v]++] = i;
             }
-    for (int v = 0; v < nv; ++v)
-        for (int a = cnt[v]; a < cnt[v + 1]; ++a)
-            for (int b = a + 1; b < cnt[v + 1]; ++b) {
-                if (npair + 2 > cap) {
-                    cap *= 2;
-                    long long *q = realloc(pairs, (size_t)cap * sizeof(long long));
-                    if (!q) {
-                        free(cnt);
-                        free(who);
-                        free(fill);
-                        free(pairs);
-                        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
-                    }
-                    pairs = q;
-                }
-                int i = who[a], j = who[b];
-                pairs[npair++] = (long long)i * c->n + j;
-                pairs[npair++] = (long long)j * c->n + i;
+    free(fill);
+    int *nb = NULL, nomem = 0;
+    for (int pass = 0; pass < 2 && !nomem; ++pass) {
+        if (pass == 1) {
+            for (int i = 0; i < n; ++i)
+                deg[i + 1] += deg[i];
+            nb = malloc((size_t)(deg[n] ? deg[n] : 1) * sizeof(int));
+            if (!nb) {
+                nomem = 1;
+                break;
             }
-    qsort(pairs, (size_t)npair, sizeof(long long), cmp_i64);
-    long long nu = 0;
-    for (long long q = 0; q < npair; ++q)
-        if (q == 0 || pairs[q] != pairs[q - 1])
-            pairs[nu++] = pairs[q];
-    free(c->nb_ptr);
-    free(c->nb);
-    c->nb_ptr = calloc((size_t)c->n + 1, sizeof(int));
-    c->nb = malloc((size_t)(nu ? nu : 1) * sizeof(int));
-    if (!c->nb_ptr || !c->nb) {
-        free(cnt);
-        free(who);
-        free(fill);
-        free(pairs);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
-    }
-    for (long long q = 0; q < nu; ++q) {
-        c->nb_ptr[pairs[q] / c->n + 1]++;
-        c->nb[q] = (int)(pairs[q] % c->n);
-    }
-    for (int i = 0; i < c->n; ++i) {
-        c->nb_ptr[i + 1] += c->nb_ptr[i];
-        c->cell[i].n_neigh = c->nb_ptr[i + 1] - c->nb_ptr[i];
+        }
+#pragma omp parallel if (n > 8)
+        {
+            int *mark = malloc((size_t)(n ? n : 1) * sizeof(int));
+            if (!mark) {
+#pragma omp atomic write
+                nomem = 1;
+            } else {
+                for (int j = 0; j < n; ++j)
+                    mark[j] = -1;
+#pragma omp for schedule(dynamic, 4)
+                for (int i = 0; i < n; ++i) {
+                    const ms_cell *cl = &c->cell[i];
+                    int m = 0, *out = pass == 1 ? nb + deg[i] : NULL;
+                    mark[i] = i;
+                    for (int k = 0; k < cl->n; ++k) {
+                        if (!(cl->phi[k] > -0.5))
+                            continue;
+                        int v = cl->vid[k];
+                        for (int q = cnt[v]; q < cnt[v + 1]; ++q) {
+                            int j = who[q];
+                            if (mark[j] == i)
+                                continue;
+                            mark[j] = i;
+                            if (out) { /* insertion into the sorted list */
+                                int r = m;
+                                while (r > 0 && out[r - 1] > j) {
+                                    out[r] = out[r - 1];
+                                    --r;
+                                }
+                                out[r] = j;
+                            }
+                            m++;
+                        }
+                    }
+                    if (pass == 0)
+                        deg[i + 1] = m;
+                }
+                free(mark);
+            }
+        }
     }
     free(cnt);
     free(who);
-    free(fill);
-    free(pairs);
+    if (nomem) {
+        free(deg);
+        free(nb);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
+    }
+    free(c->nb_ptr);
+    free(c->nb);
+    c->nb_ptr = deg;
+    c->nb = nb;
+    for (int i = 0; i < n; ++i)
+        c->cell[i].n_neigh = deg[i + 1] - deg[i];
     c->timers.neighbours += now() - t0;
     return MS_OK;
 }

@@ -112,14 +112,15 @@ int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
         for (int k = 0; k < 3; ++k)
             g->face_normal[3 * t + k] = n[k] / twice;
         fvol[t] = dot3(x[0], n) / 6.0; /* x0 . (e01 x e02) = x0 . (x1 x x2) */
+        /* the two edges leaving corner k span the same triangle, so
+         * |u x w| = 2 |T| at every corner: one square root per face */
         for (int k = 0; k < 3; ++k) {
-            double u[3], w[3], c[3];
+            double u[3], w[3];
             sub3(u, x[(k + 1) % 3], x[k]);
             sub3(w, x[(k + 2) % 3], x[k]);
-            cross3(c, u, w);
-            g->cot[3 * t + k] = dot3(u, w) / sqrt(dot3(c, c));
+            g->cot[3 * t + k] = dot3(u, w) / twice;
             if (!lite)
-                ang[3 * t + k] = atan2(sqrt(dot3(c, c)), dot3(u, w));
+                ang[3 * t + k] = atan2(twice, dot3(u, w));
         }
     }
     /* 2. sums over faces, serial in face order */

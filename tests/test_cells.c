@@ -463,11 +463,39 @@ static void test_packing_n12(void)
     ms_finemesh_free(&fm);
 }
 
+/* ms_cells_neighbours against the definition, pair by pair: i ~ j iff some
+ * fine vertex has phi_i > -0.5 and phi_j > -0.5; lists ascending.  Returns
+ * the number of disagreements. */
+static int neighbours_by_definition(const ms_cells *c)
+{
+    int bad = 0;
+    for (int i = 0; i < c->n; ++i) {
+        int m = 0;
+        for (int j = 0; j < c->n; ++j) {
+            if (j == i)
+                continue;
+            const ms_cell *a = &c->cell[i];
+            int touch = 0;
+            for (int k = 0; k < a->n && !touch; ++k)
+                touch = a->phi[k] > -0.5 && ms_cell_phi_at(&c->cell[j], a->vid[k]) > -0.5;
+            if (!touch)
+                continue;
+            int p = c->nb_ptr[i] + m++;
+            bad += p >= c->nb_ptr[i + 1] || c->nb[p] != j;
+        }
+        bad += m != c->nb_ptr[i + 1] - c->nb_ptr[i] || m != c->cell[i].n_neigh;
+    }
+    return bad;
+}
+
 static void test_packing_n32(void)
 {
     ms_cells c;
     ms_finemesh fm;
     CHECK_INT_EQ(packing(32, 200, 1e-2, 2, &c, &fm), MS_OK);
+    int disagree = neighbours_by_definition(&c);
+    ms_test_note("neighbour lists against the pairwise definition: %d disagreements", disagree);
+    CHECK_INT_EQ(disagree, 0);
     int hist[16] = {0};
     for (int i = 0; i < c.n; ++i)
         hist[c.cell[i].n_neigh < 15 ? c.cell[i].n_neigh : 15]++;

@@ -168,10 +168,8 @@ static void test_vertex_sums_serial_order(void)
                          *x2 = m.x + 3 * q[(k + 2) % 3];
             double u[3] = {x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2]};
             double w[3] = {x2[0] - x0[0], x2[1] - x0[1], x2[2] - x0[2]};
-            double c[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
-                           u[0] * w[1] - u[1] * w[0]};
-            K[q[k]] -= atan2(sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]),
-                             u[0] * w[0] + u[1] * w[1] + u[2] * w[2]);
+            /* the corner angle as geometry.c takes it: |u x w| = 2 |T| */
+            K[q[k]] -= atan2(2 * a, u[0] * w[0] + u[1] * w[1] + u[2] * w[2]);
             mass[q[k]] += a / 3.0;
             for (int d = 0; d < 3; ++d)
                 om[3 * q[k] + d] += a * g.face_normal[3 * t + d];
