@@ -1255,6 +1255,21 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
     return MS_OK;
 }
 
+/* In a parallel loop over the cells: keep the failure of the lowest cell
+ * index, the one a serial loop would meet first, so that the message does
+ * not depend on the thread count. */
+static void note_failure(int i, int r, const ms_err *e, int *bad, int *rc, char *msg, size_t len)
+{
+#pragma omp critical(ms_cells_failure)
+    {
+        if (*bad < 0 || i < *bad) {
+            *bad = i;
+            *rc = r;
+            memcpy(msg, e->msg, len);
+        }
+    }
+}
+
 int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
@@ -1305,16 +1320,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                                    c->cell[i].bad_value, c->cell[i].bad_vertex,
                                    MS_CELL_PHI_LIMIT, MS_CELL_PHI_LIMIT);
             }
-            if (r < 0) {
-#pragma omp critical
-                {
-                    if (bad < 0 || i < bad) {
-                        bad = i;
-                        rc = r;
-                        memcpy(msg, e.msg, sizeof msg);
-                    }
-                }
-            }
+            if (r < 0)
+                note_failure(i, r, &e, &bad, &rc, msg, sizeof msg);
         }
         free(work);
         if (wok)
@@ -1374,16 +1381,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         int i = todo[q];
         ms_err e;
         int r = rebuild(c, &c->scr[tid], &c->cell[i], &e);
-        if (r < 0) {
-#pragma omp critical
-            {
-                if (bad < 0 || i < bad) {
-                    bad = i;
-                    rc = r;
-                    memcpy(msg, e.msg, sizeof msg);
-                }
-            }
-        }
+        if (r < 0)
+            note_failure(i, r, &e, &bad, &rc, msg, sizeof msg);
     }
     free(todo);
     if (bad >= 0) {
