@@ -98,7 +98,9 @@
  * normal by sqrt(2 D_r tau) xi, xi ~ N(0, 1) from the cell's own stream
  * (seed, cell id).  Cells are independent within a step, so the step is
  * parallel over cells (OpenMP) and its result does not depend on the number
- * of threads.
+ * of threads: the solves (one thread may first run the model's side job,
+ * the surface's next factorisation), the support rebuilds (one scratch per
+ * thread), the centres and the neighbour lists.
  */
 #include "cells.h"
 
