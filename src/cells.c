@@ -839,7 +839,7 @@ static void initial_guess(const ms_cell *cl, double *x)
 }
 
 static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
-                      ms_gmres_ws *ws, ms_err *err)
+                      ms_gmres_ws *ws, ms_mg_compact *cq, ms_err *err)
 {
     const ms_cell_params *p = &c->p;
     const ms_finemesh *fm = c->fm;
@@ -978,6 +978,11 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
         if (rc == MS_OK)
             rc = ms_mg_numeric(&cl->mg, A, &e2);
+        /* the sweeps of level 0 read a compact copy of A in this thread's
+         * buffer (multigrid.h): fewer bytes per sweep, no memory per cell */
+        int compact = rc == MS_OK && cq ? ms_mg_compact_build(cq, &cl->mg, A, &e2) : 1;
+        if (compact < 0)
+            rc = compact;
         cl->t_factor += now() - tf;
         if (rc == MS_ERR_NOMEM)
             return ms_err_set(err, rc, "%s", e2.msg);
@@ -988,7 +993,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             long s0 = ws->n_solves;
             int its = 0;
             double tg = now();
+            cl->mg.l0 = compact == MS_OK ? cq : NULL;
             rc = ms_gmres_prec(A, &M, rhs, x, p->solver_rtol, MG_MAX_ITERATIONS, &its, ws, &e2);
+            cl->mg.l0 = NULL;
             cl->t_gmres += now() - tg;
             cl->n_solves += ws->n_solves - s0;
             if (rc == MS_OK)
@@ -1298,6 +1305,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         ms_gmres_ws ws;
         ms_err e0;
         int wok = ms_gmres_ws_init(&ws, 2 * maxn, 20, &e0) == MS_OK;
+        ms_mg_compact cq = {0}; /* this thread's compact level-0 copies (multigrid.h) */
 #pragma omp single nowait
         {
             if (c->side_job) /* one thread; the others take cells meanwhile */
@@ -1309,11 +1317,11 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                 continue;
             ms_err e;
             ws.n = 2 * c->cell[i].n;
-            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &e)
+            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &cq, &e)
                                 : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");
             if (r == 1) { /* Newton linearisation left the range: convex splitting */
                 c->cell[i].n_convex++;
-                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &e);
+                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &cq, &e);
                 if (r == 1)
                     r = ms_err_set(&e, MS_ERR_NUMERIC,
                                    "phi = %g at fine vertex %d left [-%g, %g] also with the "
@@ -1326,6 +1334,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                 note_failure(i, r, &e, &bad, &rc, msg, sizeof msg);
         }
         free(work);
+        ms_mg_compact_free(&cq);
         if (wok)
             ms_gmres_ws_free(&ws);
     }

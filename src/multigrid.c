@@ -31,7 +31,12 @@
  * from zero needs only the blocks left of the diagonal and the blocks right
  * of it then give the residual (block_gs_zero_residual); the last backward
  * sweep yields A z as b plus the left blocks applied to its change
- * (block_gs_backward_mul, for GMRES through ms_mg_apply_mul).  cycle = 2 visits the coarse levels twice (W-cycle):
+ * (block_gs_backward_mul, for GMRES through ms_mg_apply_mul).  With
+ * mg->l0 set, these two fused sweeps of level 0 read a compact copy of the
+ * operator instead (ms_mg_compact: one column index and three numbers per
+ * off-diagonal block, since the (mu, mu) coupling of the cell matrices is
+ * diagonal), summing the same products in the same order, so the cycle is
+ * the same to the sign of a zero.  cycle = 2 visits the coarse levels twice (W-cycle):
  * on the res-7 proxy of docs/performance.md it cut the GMRES iterations
  * from 10.3 to 6.9 per cell and step but cost 23 % more time, as did two
  * sweeps each way (8.3 iterations, 22 % more); the defaults are one sweep
@@ -517,6 +522,143 @@ static void block_gs_backward_mul(const ms_mg_level *L, const ms_csr *A, double 
     }
 }
 
+/* --- level 0 from the compact copy (ms_mg_compact): the same sums in the
+ * same order as row_range_add over the blocks left and right of the
+ * diagonal, with the (mu, mu) products, zero, left out --- */
+
+void ms_mg_compact_free(ms_mg_compact *q)
+{
+    if (!q)
+        return;
+    free(q->ptr);
+    free(q->split);
+    free(q->col);
+    free(q->val);
+    memset(q, 0, sizeof *q);
+}
+
+int ms_mg_compact_build(ms_mg_compact *q, const ms_mg *mg, const ms_csr *A, ms_err *err)
+{
+    const ms_mg_level *L = &mg->lev[0];
+    const int n = L->n;
+    if (mg->nlev < 1 || A->n != 2 * n)
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid: compact copy before the setup");
+    const int nb = A->ptr[2 * n] / 4 - n; /* off-diagonal blocks */
+    if (n + 1 > q->cap_n) {
+        int *p = realloc(q->ptr, ((size_t)n + 1) * sizeof(int));
+        int *sp = p ? realloc(q->split, ((size_t)n + 1) * sizeof(int)) : NULL;
+        if (p)
+            q->ptr = p;
+        if (!p || !sp)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a compact cell matrix");
+        q->split = sp;
+        q->cap_n = n + 1;
+    }
+    if (nb > q->cap_b) {
+        int *c = realloc(q->col, ((size_t)nb + 1) * sizeof(int));
+        double *v = c ? realloc(q->val, ((size_t)nb + 1) * 3 * sizeof(double)) : NULL;
+        if (c)
+            q->col = c;
+        if (!c || !v)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a compact cell matrix");
+        q->val = v;
+        q->cap_b = nb;
+    }
+    q->n = n;
+    int m = 0;
+    for (int k = 0; k < n; ++k) {
+        int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nbk = (r1 - r0) / 2, dk = L->dpos[k];
+        q->ptr[k] = m;
+        for (int b = 0; b < nbk; ++b) {
+            if (b == dk) {
+                q->split[k] = m;
+                continue;
+            }
+            if (A->val[r1 + 2 * b + 1] != 0)
+                return 1; /* a (mu, mu) coupling off the diagonal */
+            q->col[m] = A->col[r0 + 2 * b];
+            q->val[3 * m] = A->val[r0 + 2 * b];
+            q->val[3 * m + 1] = A->val[r0 + 2 * b + 1];
+            q->val[3 * m + 2] = A->val[r1 + 2 * b];
+            m++;
+        }
+    }
+    q->ptr[n] = m;
+    return MS_OK;
+}
+
+/* t0, t1 += the blocks q0 <= q < q1 of the copy applied to x (interleaved),
+ * pairwise like row_range_add; col holds 2 j (the phi index of vertex j) */
+static inline void compact_range_add(const int *restrict col, const double *restrict v, int q0,
+                                     int q1, const double *restrict x, double *t0, double *t1)
+{
+    double a0 = 0, a1 = 0, b0 = 0, b1 = 0;
+    int q = q0;
+    for (; q + 1 < q1; q += 2) {
+        int c = col[q], d = col[q + 1];
+        double x0 = x[c], x1 = x[c + 1], y0 = x[d], y1 = x[d + 1];
+        a0 += v[3 * q] * x0 + v[3 * q + 1] * x1;
+        a1 += v[3 * q + 2] * x0;
+        b0 += v[3 * q + 3] * y0 + v[3 * q + 4] * y1;
+        b1 += v[3 * q + 5] * y0;
+    }
+    if (q < q1) {
+        int c = col[q];
+        double x0 = x[c], x1 = x[c + 1];
+        a0 += v[3 * q] * x0 + v[3 * q + 1] * x1;
+        a1 += v[3 * q + 2] * x0;
+    }
+    *t0 += a0 + b0;
+    *t1 += a1 + b1;
+}
+
+/* block_gs_zero_residual from the copy */
+static void compact_gs_zero_residual(const ms_mg_level *L, const ms_mg_compact *Q, double *x,
+                                     const double *b, double *r)
+{
+    int n = L->n;
+    for (int k = 0; k < n; ++k) {
+        double t0 = 0, t1 = 0;
+        compact_range_add(Q->col, Q->val, Q->ptr[k], Q->split[k], x, &t0, &t1);
+        double s0 = b[2 * k] - t0, s1 = b[2 * k + 1] - t1;
+        const double *d = L->dinv + 4 * k;
+        x[2 * k] = d[0] * s0 + d[1] * s1;
+        x[2 * k + 1] = d[2] * s0 + d[3] * s1;
+    }
+    for (int k = 0; k < n; ++k) {
+        double t0 = 0, t1 = 0;
+        compact_range_add(Q->col, Q->val, Q->split[k], Q->ptr[k + 1], x, &t0, &t1);
+        r[2 * k] = 0 - t0;
+        r[2 * k + 1] = 0 - t1;
+    }
+}
+
+/* block_gs_backward_mul from the copy */
+static void compact_gs_backward_mul(const ms_mg_level *L, const ms_mg_compact *Q, double *x,
+                                    const double *b, double *Ax)
+{
+    int n = L->n;
+    double *d = L->r;
+    for (int k = n - 1; k >= 0; --k) {
+        double t0 = 0, t1 = 0;
+        compact_range_add(Q->col, Q->val, Q->ptr[k], Q->split[k], x, &t0, &t1);
+        compact_range_add(Q->col, Q->val, Q->split[k], Q->ptr[k + 1], x, &t0, &t1);
+        double s0 = b[2 * k] - t0, s1 = b[2 * k + 1] - t1;
+        const double *di = L->dinv + 4 * k;
+        double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
+        d[2 * k] = n0 - x[2 * k];
+        d[2 * k + 1] = n1 - x[2 * k + 1];
+        x[2 * k] = n0;
+        x[2 * k + 1] = n1;
+    }
+    for (int k = 0; k < n; ++k) {
+        double t0 = 0, t1 = 0;
+        compact_range_add(Q->col, Q->val, Q->ptr[k], Q->split[k], d, &t0, &t1);
+        Ax[2 * k] = b[2 * k] + t0;
+        Ax[2 * k + 1] = b[2 * k + 1] + t1;
+    }
+}
+
 /* x = the cycle applied to b on level l; if Ax is not NULL also A x */
 static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, const double *b,
                   ms_err *err)
@@ -531,7 +673,10 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, cons
     }
     ms_mg_level *C = &mg->lev[l + 1];
     int fused = mg->pre == 1; /* one sweep from zero: sweep and residual fused */
-    if (fused) {
+    const ms_mg_compact *Q = l == 0 ? mg->l0 : NULL;
+    if (fused && Q) {
+        compact_gs_zero_residual(L, Q, x, b, L->r);
+    } else if (fused) {
         block_gs_zero_residual(L, A, x, b, L->r); /* writes every x_k before reading it */
     } else {
         memset(x, 0, (size_t)n2 * sizeof(double));
@@ -569,7 +714,10 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, cons
     if (Ax && mg->post >= 1) {
         for (int s = 0; s < mg->post - 1; ++s)
             block_gs(L, A, x, b, -1);
-        block_gs_backward_mul(L, A, x, b, Ax);
+        if (Q)
+            compact_gs_backward_mul(L, Q, x, b, Ax);
+        else
+            block_gs_backward_mul(L, A, x, b, Ax);
     } else {
         for (int s = 0; s < mg->post; ++s)
             block_gs(L, A, x, b, -1);

@@ -33,7 +33,25 @@ typedef struct ms_mg_level {
     double *x, *b, *r; /* [2 n] work */
 } ms_mg_level;
 
+/* A compact copy of the level-0 operator for the sweeps: per vertex row the
+ * off-diagonal blocks, one column index each and three numbers (phi, phi),
+ * (phi, mu), (mu, phi), the (mu, mu) entry being zero off the diagonal (it
+ * is in the cells' matrices: mu enters its own row through the lumped mass
+ * only); split[k] is the first block right of the diagonal.  About 200
+ * instead of 336 bytes per vertex for a sweep to read.  Built from the CSR
+ * before a solve (ms_mg_compact_build) into a buffer that one thread
+ * reuses for all its cells, so it costs no memory per cell. */
+typedef struct ms_mg_compact {
+    int n, cap_n, cap_b;
+    int *ptr;    /* [n + 1] */
+    int *split;  /* [n] */
+    int *col;    /* [blocks] */
+    double *val; /* [blocks][3] */
+} ms_mg_compact;
+
 typedef struct ms_mg {
+    const ms_mg_compact *l0; /* if not NULL, the sweeps of level 0 read this copy of the
+                                operator (set by the caller around its solves) */
     int nlev;        /* levels in use, 0 before setup */
     ms_mg_level lev[MS_MG_MAX_LEVELS];
     ms_lu lu;        /* factorisation of the coarsest operator */
@@ -60,5 +78,13 @@ int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *
 int ms_mg_apply_mul(ms_mg *mg, const ms_csr *A, double *z, double *Az, const double *v,
                     ms_err *err);
 void ms_mg_free(ms_mg *mg);
+
+/* Build q from A, the level-0 operator of mg (after ms_mg_setup), reusing q's
+ * arrays.  Returns MS_OK, 1 if A has a nonzero (mu, mu) entry off the
+ * diagonal (no copy possible: leave mg->l0 NULL), or MS_ERR_NOMEM.  The
+ * cycle gives the same result with the copy as with A (to the sign of a
+ * zero: test_multigrid). */
+int ms_mg_compact_build(ms_mg_compact *q, const ms_mg *mg, const ms_csr *A, ms_err *err);
+void ms_mg_compact_free(ms_mg_compact *q);
 
 #endif

@@ -323,6 +323,47 @@ static void test_vcycle_on_cell_system(void)
         ms_test_note("GMRES with it: %d iterations, max |x - x_LU| %.1e", its2, d2);
         CHECK(abs(its2 - its) <= 1);
         CHECK_LE(d2, 1e-7 * xm);
+        /* the sweeps of level 0 from the compact copy (three numbers and one
+         * column per off-diagonal block): the same cycle, z and A z equal
+         * (== : to the sign of a zero), the same GMRES iterates */
+        ms_mg_compact cq = {0};
+        CHECK_INT_EQ(ms_mg_compact_build(&cq, &mg, A, &e), MS_OK);
+        int nz_pp = 0;
+        for (int blk = 0; blk < cq.ptr[cq.n]; ++blk)
+            nz_pp += cq.val[3 * blk] != 0; /* transport of the moving cell */
+        double *z3 = malloc((size_t)N * sizeof(double)), *az3 = malloc((size_t)N * sizeof(double));
+        CHECK_INT_EQ(ms_mg_apply_mul(&mg, A, z2, az, b, &e), MS_OK);
+        mg.l0 = &cq;
+        CHECK_INT_EQ(ms_mg_apply_mul(&mg, A, z3, az3, b, &e), MS_OK);
+        int diff = 0;
+        for (int i = 0; i < N; ++i)
+            diff += z3[i] != z2[i] || az3[i] != az[i];
+        int its3 = 0;
+        memset(z3, 0, (size_t)N * sizeof(double));
+        CHECK_INT_EQ(ms_gmres_prec(A, &M2, b, z3, 1e-11, 60, &its3, &ws, &e), MS_OK);
+        mg.l0 = NULL;
+        memset(z2, 0, (size_t)N * sizeof(double));
+        CHECK_INT_EQ(ms_gmres_prec(A, &M2, b, z2, 1e-11, 60, &its2, &ws, &e), MS_OK);
+        int gdiff = its3 != its2;
+        for (int i = 0; i < N; ++i)
+            gdiff += z3[i] != z2[i];
+        ms_test_note("compact level 0 (%d of %d off-diagonal blocks with transport): %d of %d "
+                     "values of z and A z differ; GMRES %d iterations, %d values differ",
+                     nz_pp, cq.ptr[cq.n], diff, 2 * N, its3, gdiff);
+        CHECK(nz_pp > 0);
+        CHECK_INT_EQ(diff, 0);
+        CHECK_INT_EQ(gdiff, 0);
+        /* a (mu, mu) coupling off the diagonal cannot be held: refused */
+        ms_csr B;
+        CHECK_INT_EQ(ms_csr_init(&B, A->n, A->ptr, A->col, &e), MS_OK);
+        memcpy(B.val, A->val, (size_t)A->nnz * sizeof(double));
+        int k0 = cl->n / 2, r1 = B.ptr[2 * k0 + 1], b0 = mg.lev[0].dpos[k0] == 0 ? 1 : 0;
+        B.val[r1 + 2 * b0 + 1] = 1e-3;
+        CHECK_INT_EQ(ms_mg_compact_build(&cq, &mg, &B, &e), 1);
+        ms_csr_free(&B);
+        ms_mg_compact_free(&cq);
+        free(z3);
+        free(az3);
         free(z2);
         free(az);
     }
