@@ -491,6 +491,16 @@ static void block_gs_zero_residual(const ms_mg_level *L, const ms_csr *A, double
     }
 }
 
+/* vertex k of a backward sweep: x_k = D_k^-1 s, and its change in d */
+static inline void backward_update(const double *di, double s0, double s1, double *xk, double *dk)
+{
+    double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
+    dk[0] = n0 - xk[0];
+    dk[1] = n1 - xk[1];
+    xk[0] = n0;
+    xk[1] = n1;
+}
+
 /* The last backward sweep and the product A x after it, for the cost of
  * one and a half matrix-vector products instead of two.  Row k of the
  * backward sweep uses the new x_j for j > k and the old ones for j < k:
@@ -506,12 +516,7 @@ static void block_gs_backward_mul(const ms_mg_level *L, const ms_csr *A, double 
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], nb = (r1 - r0) / 2, dk = L->dpos[k];
         double s0 = b[2 * k], s1 = b[2 * k + 1];
         row_blocks_sub(A, r0, r1, 0, nb, dk, 1.0, x, &s0, &s1);
-        const double *di = L->dinv + 4 * k;
-        double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
-        d[2 * k] = n0 - x[2 * k];
-        d[2 * k + 1] = n1 - x[2 * k + 1];
-        x[2 * k] = n0;
-        x[2 * k + 1] = n1;
+        backward_update(L->dinv + 4 * k, s0, s1, x + 2 * k, d + 2 * k);
     }
     for (int k = 0; k < n; ++k) {
         int r0 = A->ptr[2 * k], r1 = A->ptr[2 * k + 1], dk = L->dpos[k];
@@ -644,12 +649,7 @@ static void compact_gs_backward_mul(const ms_mg_level *L, const ms_mg_compact *Q
         compact_range_add(Q->col, Q->val, Q->ptr[k], Q->split[k], x, &t0, &t1);
         compact_range_add(Q->col, Q->val, Q->split[k], Q->ptr[k + 1], x, &t0, &t1);
         double s0 = b[2 * k] - t0, s1 = b[2 * k + 1] - t1;
-        const double *di = L->dinv + 4 * k;
-        double n0 = di[0] * s0 + di[1] * s1, n1 = di[2] * s0 + di[3] * s1;
-        d[2 * k] = n0 - x[2 * k];
-        d[2 * k + 1] = n1 - x[2 * k + 1];
-        x[2 * k] = n0;
-        x[2 * k + 1] = n1;
+        backward_update(L->dinv + 4 * k, s0, s1, x + 2 * k, d + 2 * k);
     }
     for (int k = 0; k < n; ++k) {
         double t0 = 0, t1 = 0;
