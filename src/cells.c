@@ -565,6 +565,7 @@ static void refresh_mass(const ms_cells *c, ms_cell *cl)
 
 void ms_cells_geometry_changed(ms_cells *c)
 {
+    c->tri_geo_fixed = 0; /* the transport geometry is computed again */
 #pragma omp parallel for schedule(dynamic)
     for (int i = 0; i < c->n; ++i)
         refresh_mass(c, &c->cell[i]);
@@ -734,8 +735,8 @@ static void accumulate(ms_cells *c)
  * |T|/3 V . grad psi_a = V . gr[a] / 6, and gr[a] is normal to n, so the
  * normal parts of u and e drop out without a projection.
  *
- * What does not depend on the cell is computed once per step for every
- * fine triangle (a triangle lies in about two supports, and gathering its
+ * What does not depend on the cell is computed for every fine triangle,
+ * once per step on a moving surface and once on a fixed one (a triangle lies in about two supports, and gathering its
  * corners' positions and velocities was most of the assembly on a moving
  * surface): tri_geo[8 t ..] holds gr[a][d] at 3 a + d and u . gr[a] at
  * 6 + a for a = 0, 1 (u = 0 on a fixed surface).  Corner 2 follows from
@@ -746,6 +747,8 @@ static int transport_geometry(ms_cells *c, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     const int nf = fm->mesh.nf;
+    if (!c->mesh_velocity && c->tri_geo_fixed)
+        return MS_OK; /* a fixed surface: still what the last step computed */
     if (!c->tri_geo) {
         c->tri_geo = malloc((size_t)nf * TRI_GEO * sizeof(double));
         if (!c->tri_geo)
@@ -769,6 +772,7 @@ static int transport_geometry(ms_cells *c, ms_err *err)
             q[6 + a] = ub[0] * gr[a][0] + ub[1] * gr[a][1] + ub[2] * gr[a][2];
         }
     }
+    c->tri_geo_fixed = !vel;
     return MS_OK;
 }
 
@@ -898,26 +902,20 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * triangle the relative material velocity w = -(tangential part of
          * the mesh velocity) plus the self-propulsion v0 e (tangential part);
          * in the advective form the self-propulsion comes as wc[b] instead */
+        double wg[3] = {0, 0, 0}, wc[3] = {0, 0, 0};
         if (moving) {
-            double wg[3], wc[3];
             tri_transport(c, cl, tt, wg, wc);
-            for (int a = 0; a < 3; ++a) {
-                wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
-                for (int b = 0; b < 3; ++b) {
-                    int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
-                    A->val[pp] += wg[a] + wc[b]; /* (phi row, phi col) */
-                    A->val[pp + 1] += S[a][b];   /* (phi row, mu col) */
-                    A->val[mp] -= cm * S[a][b];  /* (mu row, phi col) */
-                }
-            }
-        } else {
             for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b) {
-                    int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
-                    A->val[pp + 1] += S[a][b];
-                    A->val[mp] -= cm * S[a][b];
-                }
+                wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         }
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) {
+                int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
+                if (moving)
+                    A->val[pp] += wg[a] + wc[b]; /* (phi row, phi col) */
+                A->val[pp + 1] += S[a][b];       /* (phi row, mu col) */
+                A->val[mp] -= cm * S[a][b];      /* (mu row, phi col) */
+            }
     }
     for (int k = 0; k < n; ++k) {
         double m = cl->mloc[k];

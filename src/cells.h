@@ -134,6 +134,8 @@ typedef struct ms_cells {
      * (scr[0] also for the serial set-up); allocated on first use */
     ms_support_scratch scr[MS_CELLS_REBUILD_THREADS];
     double *tri_geo; /* [nf_fine][8] per-step transport geometry (cells.c) */
+    int tri_geo_fixed; /* tri_geo is that of the current fine mesh without mesh velocity
+                          (kept until ms_cells_geometry_changed) */
     /* a job for one thread of the next ms_cells_step, run in its parallel
      * region while the other threads start on the cells (NULL: none; the
      * model puts the surface's next factorisation here).  It must not touch

@@ -328,6 +328,17 @@ static int refactor_due(const ms_helfrich *s, double dt)
     return !s->lu.numeric || s->lu_dt != dt || s->lu_age >= s->max_lu_age;
 }
 
+/* factorise s->L, assembled for dt, and start the renewal rule's count */
+static int factorise(ms_helfrich *s, double dt, ms_err *e)
+{
+    MS_TRY(ms_lu_factor(&s->lu, &s->L, e));
+    s->lu_dt = dt;
+    s->lu_age = 0;
+    s->lu_cost = s->lu.factor_over_solve;
+    s->n_factor++;
+    return MS_OK;
+}
+
 int ms_helfrich_prefactor(ms_helfrich *s, double dt)
 {
     if (!(dt > 0) || !isfinite(dt) || !refactor_due(s, dt))
@@ -335,14 +346,10 @@ int ms_helfrich_prefactor(ms_helfrich *s, double dt)
     double t0 = now();
     assemble_system(s, dt);
     ms_err e;
-    int rc = ms_lu_factor(&s->lu, &s->L, &e);
+    int rc = factorise(s, dt, &e);
     s->timers.prefactor += now() - t0;
     if (rc < 0) /* nothing kept: the step factorises and reports */
         return 0;
-    s->lu_dt = dt;
-    s->lu_age = 0;
-    s->lu_cost = s->lu.factor_over_solve;
-    s->n_factor++;
     s->n_prefactor++;
     return 1;
 }
@@ -395,14 +402,10 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         ms_err e;
         if (need) {
             double tf = now();
-            rc = ms_lu_factor(&s->lu, &s->L, &e);
+            rc = factorise(s, dt, &e);
             s->timers.factor += now() - tf;
             if (rc < 0)
                 return solver_error(s, dt, rc, "factorisation", &e, err);
-            s->lu_dt = dt;
-            s->lu_age = 0;
-            s->lu_cost = s->lu.factor_over_solve;
-            s->n_factor++;
         }
         long solves0 = s->gmres.n_solves;
         double ts = now();

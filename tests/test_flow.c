@@ -317,6 +317,21 @@ static void test_crossover(void)
  * parallel; 12 steps of a perturbed sphere with a non-uniform kappa, dt
  * halved after six, include steps with a fresh factorisation and steps with
  * an older one (GMRES iterating). */
+/* The surface of the solver tests below: a prolate start at level `level`
+ * with a rigidity that varies over the surface (1 + x/2), and the time
+ * steps they take: 1e-2, then 5e-3 from step 6 on (the change of dt forces
+ * a factorisation) */
+static int varied_flow(ms_helfrich *h, int level)
+{
+    int rc = make_flow(h, level, 0, 0.3, -1, 0);
+    if (rc == MS_OK)
+        for (int i = 0; i < h->mesh.nv; ++i)
+            h->kappa[i] = 1 + 0.5 * h->mesh.x[3 * i];
+    return rc;
+}
+
+static double varied_dt(int k) { return k < 6 ? 1e-2 : 5e-3; }
+
 static void test_threads_bitwise(void)
 {
 #ifdef _OPENMP
@@ -328,12 +343,10 @@ static void test_threads_bitwise(void)
         omp_set_num_threads(r + 1);
         ms_helfrich h;
         ms_err e;
-        CHECK_INT_EQ(make_flow(&h, 4, 0, 0.3, -1, 0), MS_OK);
-        for (int i = 0; i < h.mesh.nv; ++i)
-            h.kappa[i] = 1 + 0.5 * h.mesh.x[3 * i];
+        CHECK_INT_EQ(varied_flow(&h, 4), MS_OK);
         int k = 0;
         for (; k < 12; ++k) /* the change of dt forces a second factorisation */
-            if (ms_helfrich_step(&h, k < 6 ? 1e-2 : 5e-3, &e) < 0) {
+            if (ms_helfrich_step(&h, varied_dt(k), &e) < 0) {
                 ms_test_note("%d threads, step %d failed: %s", r + 1, k, e.msg);
                 break;
             }
@@ -380,12 +393,10 @@ static void test_prefactor(void)
     for (int r = 0; r < 4; ++r) { /* r & 1: prefactor; r & 2: kappa changes every step */
         ms_helfrich h;
         ms_err e;
-        CHECK_INT_EQ(make_flow(&h, 3, 0, 0.3, -1, 0), MS_OK);
-        for (int i = 0; i < h.mesh.nv; ++i)
-            h.kappa[i] = 1 + 0.5 * h.mesh.x[3 * i];
+        CHECK_INT_EQ(varied_flow(&h, 3), MS_OK);
         int k = 0;
         for (; k < 12; ++k) {
-            double dt = k < 6 ? 1e-2 : 5e-3; /* the change of dt forces a factorisation */
+            double dt = varied_dt(k);
             if (r & 2)
                 for (int i = 0; i < h.mesh.nv; ++i)
                     h.kappa[i] *= 1 + 0.01 * sin(3.0 * i + k);
@@ -394,7 +405,7 @@ static void test_prefactor(void)
                 break;
             }
             if (r & 1)
-                ms_helfrich_prefactor(&h, k + 1 < 6 ? 1e-2 : 5e-3);
+                ms_helfrich_prefactor(&h, varied_dt(k + 1));
         }
         done[r] = k;
         nx = 3 * h.mesh.nv;
