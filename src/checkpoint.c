@@ -876,7 +876,7 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     if (rc >= 0)
         rc = r_d2(r, g, "/fine", "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
     ms_err e;
-    if (rc >= 0 && ms_geom_refresh(&m->fm.geom, &m->fm.mesh, &e) < 0)
+    if (rc >= 0 && ms_finemesh_geometry(&m->fm, &e) < 0)
         rc = r_fail(r, "/fine", "x", e.msg);
     H5Gclose(g);
     return rc;

@@ -24,6 +24,12 @@ void ms_finemesh_free(ms_finemesh *fm)
     free(fm->par);
     free(fm->w);
     free(fm->edge_par);
+    free(fm->macro_f);
+    free(fm->sub_shift);
+    free(fm->vf_ptr);
+    free(fm->vf_face);
+    free(fm->vf_count);
+    free(fm->macro_geo);
     memset(fm, 0, sizeof *fm);
 }
 
@@ -69,6 +75,164 @@ static int merge(const int *pa, const double *wa, const int *pb, const double *w
         w[k] = k < n ? val[k] : 0.0;
     }
     return 1;
+}
+
+/* the tables of ms_finemesh_geometry (finemesh.h): the macro triangles,
+ * the corner rotation of every fine face position within its macro
+ * triangle, and the incident macro triangles of every fine vertex */
+static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+{
+    const int nv = fm->mesh.nv, nf = fm->mesh.nf, L = fm->levels, nfm = macro->nf;
+    const size_t nsub = (size_t)1 << (2 * L);
+    fm->nf_macro = nfm;
+    fm->macro_f = malloc((size_t)nfm * 3 * sizeof(int));
+    fm->sub_shift = malloc(nsub);
+    fm->macro_geo = malloc((size_t)nfm * 8 * sizeof(double));
+    fm->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
+    int *last = malloc((size_t)nv * sizeof(int));
+    if (!fm->macro_f || !fm->sub_shift || !fm->macro_geo || !fm->vf_ptr || !last) {
+        free(last);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
+    }
+    memcpy(fm->macro_f, macro->f, (size_t)nfm * 3 * sizeof(int));
+    static const unsigned char child_shift[4] = {0, 1, 2, 2};
+    for (size_t j = 0; j < nsub; ++j) {
+        int sh = 0;
+        for (int l = 0; l < L; ++l)
+            sh += child_shift[(j >> (2 * l)) & 3];
+        fm->sub_shift[j] = (unsigned char)(sh % 3);
+    }
+    /* fine faces of one macro triangle are contiguous, so a vertex meets
+     * its macro triangles in ascending order: count, then fill */
+    for (int pass = 0; pass < 2; ++pass) {
+        for (int v = 0; v < nv; ++v)
+            last[v] = -1;
+        for (int t = 0; t < nf; ++t) {
+            int T = t >> (2 * L);
+            for (int k = 0; k < 3; ++k) {
+                int v = fm->mesh.f[3 * t + k];
+                if (last[v] != T) {
+                    last[v] = T;
+                    if (pass == 0)
+                        fm->vf_ptr[v + 1]++;
+                    else {
+                        int q = fm->vf_ptr[v]++;
+                        fm->vf_face[q] = T;
+                        fm->vf_count[q] = 1;
+                    }
+                } else if (pass == 1)
+                    fm->vf_count[fm->vf_ptr[v] - 1]++;
+            }
+        }
+        if (pass == 0) {
+            for (int v = 0; v < nv; ++v)
+                fm->vf_ptr[v + 1] += fm->vf_ptr[v];
+            size_t m = (size_t)fm->vf_ptr[nv];
+            fm->vf_face = malloc((m ? m : 1) * sizeof(int));
+            fm->vf_count = malloc(m ? m : 1);
+            if (!fm->vf_face || !fm->vf_count) {
+                free(last);
+                return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
+            }
+        } else { /* vf_ptr[v] now holds the end of v's range: shift back */
+            for (int v = nv; v > 0; --v)
+                fm->vf_ptr[v] = fm->vf_ptr[v - 1];
+            fm->vf_ptr[0] = 0;
+        }
+    }
+    free(last);
+    return MS_OK;
+}
+
+int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
+{
+    ms_geom *g = &fm->geom;
+    const ms_mesh *m = &fm->mesh;
+    const int L = fm->levels, nfm = fm->nf_macro, nv = m->nv, nf = m->nf;
+    const double scale = ldexp(1.0, -2 * L); /* 4^-L, exact */
+    double *mg = fm->macro_geo;
+    /* 1. per macro triangle, from the fine positions of the macro vertices
+     * (fine vertex ids below nv_level[0] are the macro ids, at exactly the
+     * macro positions): the formulas of ms_geom_refresh */
+    double area = 0, vol = 0, amin = INFINITY, aspect = 0;
+    for (int T = 0; T < nfm; ++T) {
+        const int *q = fm->macro_f + 3 * T;
+        const double *x[3] = {m->x + 3 * q[0], m->x + 3 * q[1], m->x + 3 * q[2]};
+        double u[3][3], n[3];
+        for (int k = 0; k < 3; ++k)
+            for (int d = 0; d < 3; ++d)
+                u[k][d] = x[(k + 1) % 3][d] - x[k][d]; /* the side leaving corner k */
+        n[0] = u[0][1] * (-u[2][2]) - u[0][2] * (-u[2][1]);
+        n[1] = u[0][2] * (-u[2][0]) - u[0][0] * (-u[2][2]);
+        n[2] = u[0][0] * (-u[2][1]) - u[0][1] * (-u[2][0]);
+        double twice = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        if (!(twice > 0) || !isfinite(twice))
+            return ms_err_set(err, MS_ERR_NUMERIC,
+                              "face %d (in surface triangle %d) is degenerate or not finite",
+                              T << (2 * L), T);
+        double *o = mg + 8 * T, lmax = 0;
+        o[0] = 0.5 * twice * scale;
+        for (int d = 0; d < 3; ++d)
+            o[1 + d] = n[d] / twice;
+        for (int k = 0; k < 3; ++k) { /* u = x_{k+1} - x_k, w = x_{k+2} - x_k = -u_{k+2} */
+            const double *a = u[k], *b = u[(k + 2) % 3];
+            o[4 + k] = -(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / twice;
+            double l2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
+            if (l2 > lmax)
+                lmax = l2;
+        }
+        o[7] = lmax / twice;
+        area += 0.5 * twice;
+        vol += (x[0][0] * n[0] + x[0][1] * n[1] + x[0][2] * n[2]) / 6.0;
+        if (o[0] < amin)
+            amin = o[0];
+        if (o[7] > aspect)
+            aspect = o[7];
+    }
+    /* 2. per fine face: its macro triangle's values, corners rotated */
+    const int sub = (1 << (2 * L)) - 1;
+#pragma omp parallel for schedule(static) if (nf > 20000)
+    for (int t = 0; t < nf; ++t) {
+        const double *o = mg + 8 * (t >> (2 * L));
+        int s = fm->sub_shift[t & sub];
+        g->face_area[t] = o[0];
+        for (int d = 0; d < 3; ++d) {
+            g->face_normal[3 * t + d] = o[1 + d];
+            g->cot[3 * t + d] = o[4 + (d + s) % 3];
+        }
+    }
+    /* 3. per fine vertex: mass and normal from the incident macro triangles */
+#pragma omp parallel for schedule(static) if (nv > 20000)
+    for (int v = 0; v < nv; ++v) {
+        double a = 0, om[3] = {0, 0, 0};
+        for (int p = fm->vf_ptr[v]; p < fm->vf_ptr[v + 1]; ++p) {
+            const double *o = mg + 8 * fm->vf_face[p];
+            double ca = fm->vf_count[p] * o[0];
+            a += ca;
+            for (int d = 0; d < 3; ++d)
+                om[d] += ca * o[1 + d];
+        }
+        g->mass[v] = a / 3.0;
+        g->vstatus[v] = 0;
+        for (int d = 0; d < 3; ++d)
+            g->omega[3 * v + d] = om[d] / a;
+        const double *w = g->omega + 3 * v;
+        double len = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+        if (!(len > 0)) {
+            g->vstatus[v] = 2;
+            continue;
+        }
+        for (int d = 0; d < 3; ++d)
+            g->normal[3 * v + d] = w[d] / len;
+    }
+    for (int v = 0; v < nv; ++v)
+        if (g->vstatus[v])
+            return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", v);
+    g->area = area;
+    g->volume = vol;
+    g->min_face_area = amin;
+    g->max_aspect = aspect;
+    return MS_OK;
 }
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err)
@@ -144,9 +308,12 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
     fm->levels = levels;
     if ((rc = ms_topo_build(&fm->topo, &fm->mesh, err)) < 0)
         goto fail;
+    if ((rc = build_macro_tables(fm, macro, err)) < 0)
+        goto fail;
     if ((rc = ms_finemesh_update(fm, macro, err)) < 0)
         goto fail;
-    if ((rc = ms_geom_init_lite(&fm->geom, &fm->mesh, err)) < 0)
+    if ((rc = ms_geom_init_lite(&fm->geom, &fm->mesh, err)) < 0 ||
+        (rc = ms_finemesh_geometry(fm, err)) < 0)
         goto fail;
     fm->h = ms_mesh_mean_edge(&fm->mesh, &fm->topo);
     return MS_OK;
@@ -166,6 +333,6 @@ int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
                                     w[2] * macro->x[3 * p[2] + d];
     }
     if (fm->geom.nv)
-        return ms_geom_refresh(&fm->geom, &fm->mesh, err);
+        return ms_finemesh_geometry(fm, err);
     return MS_OK;
 }

@@ -12,6 +12,21 @@
  * macro mesh moved, ms_finemesh_update recomputes all fine positions and
  * the fine geometry.  Mesh size: h_fine = h_macro / 2^levels.
  *
+ * Fine geometry from the macro triangles (ms_finemesh_geometry): the 4^L
+ * fine triangles of macro triangle T (L = levels) are congruent copies of
+ * T scaled by 2^-L, each translated, and the middle one of every split also
+ * turned by 180 degrees in the plane of T.  So every one of them has
+ *     area |T| 4^-L,   unit normal n_T,   cot at corner k = cot_T(k + s),
+ * with s in {0, 1, 2} the rotation of its corners against T's: children
+ * 0..3 of a split (faces 4f .. 4f + 3, mesh.h) have s = 0, 1, 2, 2, and s
+ * adds up mod 3 over the levels.  A fine vertex's lumped mass and normal
+ * are sums over its incident fine triangles, grouped by macro triangle:
+ *     m_v = sum_T c_vT |T| 4^-L / 3,   omega_v = sum_T c_vT |T| 4^-L n_T,
+ * with c_vT the number of fine triangles of T at v (6 inside T).  This is
+ * exactly the geometry of the fine positions (up to rounding), computed in
+ * O(macro) plus one write per fine face and vertex instead of cross
+ * products of short, cancelling fine edges.
+ *
  * The refinement hierarchy is kept for multigrid (multigrid.h): vertex
  * numbers nest, the vertices of level l are 0 .. nv_level[l] - 1 (level 0
  * the macro mesh, level `levels` the fine mesh), and a vertex created at
@@ -34,11 +49,25 @@ typedef struct ms_finemesh {
     double h;        /* mean fine edge length at build time */
     int *edge_par;   /* [nv][2] the coarser-level edge a vertex is the midpoint of, -1 -1 */
     int nv_level[9]; /* vertices of levels 0 .. levels */
+    /* the macro triangles and what the fine geometry is made of */
+    int nf_macro;
+    int *macro_f;              /* [nf_macro][3] macro triangles (fine vertex ids = macro ids) */
+    unsigned char *sub_shift;  /* [4^levels] corner rotation s of a fine face within T */
+    int *vf_ptr;               /* [nv + 1] incident macro triangles of a fine vertex */
+    int *vf_face;              /* [vf_ptr[nv]] ... ascending */
+    unsigned char *vf_count;   /* [vf_ptr[nv]] c_vT */
+    double *macro_geo;         /* [nf_macro][8] |T| 4^-L, n_T, cot_T, aspect (scratch) */
 } ms_finemesh;
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+/* The fine geometry (fm->geom: face areas, face normals, cotangents,
+ * lumped masses, vertex normals, total area and volume, smallest face and
+ * largest aspect) from the current fine positions of the macro vertices,
+ * as described above.  Fails (MS_ERR_NUMERIC) on a degenerate or
+ * non-finite macro triangle or a vertex without area or normal. */
+int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err);
 void ms_finemesh_free(ms_finemesh *fm);
 
 /* Mean edge length of a mesh. */

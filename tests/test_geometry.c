@@ -2,8 +2,9 @@
  * Geometry of icospheres: area and volume converge to 4 pi r^2 and
  * 4/3 pi r^3 at second order, Gauss-Bonnet holds exactly, H -> -2/r,
  * the vertex sums are those of a serial loop over the faces bitwise on any
- * number of threads, and the mesh validator accepts closed meshes and names
- * the problem of broken ones.
+ * number of threads, the fine mesh's geometry taken from its macro
+ * triangles is the geometry of its own positions, and the mesh validator
+ * accepts closed meshes and names the problem of broken ones.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -12,6 +13,7 @@
 #include <omp.h>
 #endif
 
+#include "finemesh.h"
 #include "geometry.h"
 #include "harness.h"
 #include "mesh.h"
@@ -216,11 +218,85 @@ static void test_vertex_sums_serial_order(void)
     free(cv);
 }
 
+/* ms_finemesh_geometry (areas, normals, cotangents from the macro triangle,
+ * corners rotated; masses and vertex normals grouped by macro triangle)
+ * against the generic geometry of the fine positions, on a bumpy macro
+ * mesh, after building and after the macro mesh moved, for 0..3 levels */
+static void test_finemesh_geometry_from_macro(void)
+{
+    for (int levels = 0; levels <= 3; ++levels) {
+        ms_mesh m;
+        ms_err e;
+        CHECK_INT_EQ(ms_mesh_icosphere(&m, 2, 1.0, &e), MS_OK);
+        for (int i = 0; i < m.nv; ++i) { /* irregular triangles, no symmetry left */
+            double *x = m.x + 3 * i;
+            double r = 1 + 0.15 * sin(3 * x[0] + 1) * cos(2 * x[1]) + 0.05 * x[2];
+            x[0] = r * x[0] + 0.03 * sin(7.0 * i);
+            x[1] = r * x[1] + 0.03 * cos(5.0 * i);
+            x[2] *= r;
+        }
+        ms_finemesh fm;
+        CHECK_INT_EQ(ms_finemesh_build(&fm, &m, levels, &e), MS_OK);
+        for (int pass = 0; pass < 2; ++pass) {
+            if (pass == 1) { /* move the macro mesh and follow it */
+                for (int i = 0; i < 3 * m.nv; ++i)
+                    m.x[i] *= 1 + 0.02 * cos(1.3 * i);
+                CHECK_INT_EQ(ms_finemesh_update(&fm, &m, &e), MS_OK);
+            }
+            ms_geom ref;
+            CHECK_INT_EQ(ms_geom_init_lite(&ref, &fm.mesh, &e), MS_OK);
+            const ms_geom *g = &fm.geom;
+            double da = 0, dn = 0, dc = 0, dm = 0, dvn = 0, dom = 0, amean = ref.area / ref.nf;
+            for (int t = 0; t < ref.nf; ++t) {
+                da = fmax(da, fabs(g->face_area[t] - ref.face_area[t]) / amean);
+                for (int d = 0; d < 3; ++d) {
+                    dn = fmax(dn, fabs(g->face_normal[3 * t + d] - ref.face_normal[3 * t + d]));
+                    dc = fmax(dc, fabs(g->cot[3 * t + d] - ref.cot[3 * t + d]));
+                }
+            }
+            for (int v = 0; v < ref.nv; ++v) {
+                dm = fmax(dm, fabs(g->mass[v] - ref.mass[v]) / (3 * amean));
+                for (int d = 0; d < 3; ++d) {
+                    dvn = fmax(dvn, fabs(g->normal[3 * v + d] - ref.normal[3 * v + d]));
+                    dom = fmax(dom, fabs(g->omega[3 * v + d] - ref.omega[3 * v + d]));
+                }
+            }
+            ms_test_note("levels %d%s: largest differences from the geometry of the fine "
+                         "positions: area %.1e, normal %.1e, cot %.1e, mass %.1e, vertex normal "
+                         "%.1e (relative to the mean face), total area %.1e, volume %.1e",
+                         levels, pass ? " after a move" : "", da, dn, dc, dm, dvn,
+                         fabs(g->area - ref.area) / ref.area,
+                         fabs(g->volume - ref.volume) / fabs(ref.volume));
+            const double tol = 1e-11;
+            CHECK(da <= tol);
+            CHECK(dn <= tol);
+            CHECK(dc <= tol);
+            CHECK(dm <= tol);
+            CHECK(dvn <= tol);
+            CHECK(dom <= tol);
+            CHECK_NEAR(g->area, ref.area, tol * ref.area);
+            CHECK_NEAR(g->volume, ref.volume, tol * fabs(ref.volume));
+            CHECK_NEAR(g->min_face_area, ref.min_face_area, tol * amean);
+            CHECK_NEAR(g->max_aspect, ref.max_aspect, tol * ref.max_aspect);
+            ms_geom_free(&ref);
+        }
+        /* a collapsed macro triangle is reported, not turned into NaNs */
+        const int *q = m.f;
+        for (int d = 0; d < 3; ++d)
+            m.x[3 * q[1] + d] = m.x[3 * q[0] + d];
+        CHECK_INT_EQ(ms_finemesh_update(&fm, &m, &e), MS_ERR_NUMERIC);
+        CHECK(strstr(e.msg, "degenerate") != NULL);
+        ms_finemesh_free(&fm);
+        ms_mesh_free(&m);
+    }
+}
+
 int main(void)
 {
     RUN(test_icosphere_counts);
     RUN(test_convergence);
     RUN(test_vertex_sums_serial_order);
+    RUN(test_finemesh_geometry_from_macro);
     RUN(test_validator);
     return ms_test_summary();
 }
