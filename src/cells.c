@@ -731,60 +731,86 @@ static void accumulate(ms_cells *c)
  * wg[a] = -|T|/3 (V . grad psi_a).  In the advective form the
  * self-propulsion instead contributes (v0 e . grad u, psi_a) = sum_b wc[b]
  * u_b to every row a of the triangle, wc[b] = |T|/3 (v0 e . grad psi_b).
- * With gr[a] = n x (edge opposite a) = 2|T| grad psi_a (tri_basis),
+ * With gr[a] = n x (edge opposite a) = 2|T| grad psi_a,
  * |T|/3 V . grad psi_a = V . gr[a] / 6, and gr[a] is normal to n, so the
  * normal parts of u and e drop out without a projection.
  *
- * What does not depend on the cell is computed for every fine triangle,
- * once per step on a moving surface and once on a fixed one (a triangle lies in about two supports, and gathering its
- * corners' positions and velocities was most of the assembly on a moving
- * surface): tri_geo[8 t ..] holds gr[a][d] at 3 a + d and u . gr[a] at
- * 6 + a for a = 0, 1 (u = 0 on a fixed surface).  Corner 2 follows from
- * sum_a gr[a] = 0 (the edges of a triangle sum to zero).
+ * A fine triangle t is a scaled copy of its macro triangle M (finemesh.h):
+ * gr[a] = sigma 2^-L G_M[(a + s) % 3] with G_M the macro gradients, and the
+ * mesh velocity, linear on M, has at t's centroid the mean u = sum_b beta_b
+ * U_b of M's corner velocities U_b weighted by the centroid's barycentric
+ * coordinates.  So u . gr[a] = sigma 2^-L sum_b beta_b (U_b . G_M[c]), and
+ * the products U_b . G_M[c] are all that changes per step: nine numbers
+ * per macro triangle (tri_geo), computed once per step on a moving surface
+ * and zero on a fixed one.  Corner 2's weights are minus the sum of the
+ * other two (the edges of a triangle sum to zero), so every triangle's
+ * weights sum to zero exactly.
  */
-#define TRI_GEO 8
+#define TRI_GEO 9
 static int transport_geometry(ms_cells *c, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
-    const int nf = fm->mesh.nf;
+    const int nfm = fm->nf_macro;
     if (!c->mesh_velocity && c->tri_geo_fixed)
         return MS_OK; /* a fixed surface: still what the last step computed */
     if (!c->tri_geo) {
-        c->tri_geo = malloc((size_t)nf * TRI_GEO * sizeof(double));
+        c->tri_geo = malloc((size_t)(nfm ? nfm : 1) * TRI_GEO * sizeof(double));
         if (!c->tri_geo)
             return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the transport weights");
     }
-    const double *vel = c->mesh_velocity;
-#pragma omp parallel for schedule(static) if (nf > 20000)
-    for (int t = 0; t < nf; ++t) {
-        double gr[3][3], *q = c->tri_geo + TRI_GEO * (size_t)t;
-        tri_basis(fm, t, gr);
-        double ub[3] = {0, 0, 0};
-        if (vel) {
-            const int *f = fm->mesh.f + 3 * t;
-            const double *u0 = vel + 3 * f[0], *u1 = vel + 3 * f[1], *u2 = vel + 3 * f[2];
-            for (int d = 0; d < 3; ++d)
-                ub[d] = (u0[d] + u1[d] + u2[d]) / 3;
-        }
-        for (int a = 0; a < 2; ++a) {
-            for (int d = 0; d < 3; ++d)
-                q[3 * a + d] = gr[a][d];
-            q[6 + a] = ub[0] * gr[a][0] + ub[1] * gr[a][1] + ub[2] * gr[a][2];
+    const double *vel = c->mesh_velocity; /* macro vertex ids are fine vertex ids */
+    for (int T = 0; T < nfm; ++T) {
+        const double *G = fm->macro_geo + MS_FINE_GEO * T + MS_FG_GRAD;
+        double *q = c->tri_geo + TRI_GEO * (size_t)T;
+        for (int b = 0; b < 3; ++b) {
+            const double *U = vel ? vel + 3 * fm->macro_f[3 * T + b] : NULL;
+            for (int k = 0; k < 3; ++k)
+                q[3 * b + k] =
+                    U ? U[0] * G[3 * k] + U[1] * G[3 * k + 1] + U[2] * G[3 * k + 2] : 0.0;
         }
     }
     c->tri_geo_fixed = !vel;
     return MS_OK;
 }
 
-/* wg, wc of triangle tt for cell cl (see transport_geometry) */
-static void tri_transport(const ms_cells *c, const ms_cell *cl, int tt, double wg[3],
+/* what the fine triangles of one macro triangle M share in a cell's
+ * assembly (the support's triangles are sorted, so M changes rarely):
+ * half the cotangents of M's corners, v0 e . G_M[k], and tri_geo of M */
+typedef struct macro_frame {
+    int M;
+    double hcot[3], eG[3];
+    const double *q;
+} macro_frame;
+
+static const int ROT3[3][3] = {{0, 1, 2}, {1, 2, 0}, {2, 0, 1}}; /* (a + s) % 3 */
+
+static void macro_frame_set(const ms_cells *c, const ms_cell *cl, int M, macro_frame *f)
+{
+    const double *o = c->fm->macro_geo + MS_FINE_GEO * M, *G = o + MS_FG_GRAD, *e = cl->e;
+    f->M = M;
+    f->q = c->tri_geo ? c->tri_geo + TRI_GEO * (size_t)M : NULL; /* NULL: nothing moves */
+    for (int k = 0; k < 3; ++k) {
+        f->hcot[k] = 0.5 * o[MS_FG_COT + k];
+        f->eG[k] = c->p.v0 * (e[0] * G[3 * k] + e[1] * G[3 * k + 1] + e[2] * G[3 * k + 2]);
+    }
+}
+
+/* wg, wc of the fine triangle at position j of the frame's macro triangle
+ * (see transport_geometry) */
+static void tri_transport(const ms_cells *c, const macro_frame *f, int j, double wg[3],
                           double wc[3])
 {
-    const double *q = c->tri_geo + TRI_GEO * (size_t)tt, *e = cl->e, v0 = c->p.v0;
+    const ms_finemesh *fm = c->fm;
+    const int *r = ROT3[fm->sub_shift[j]];
+    const double *q = f->q, *beta = fm->sub_bary + 3 * j, sc = fm->sub_scale[j];
     const int advective = c->p.propulsion == MS_PROPULSION_ADVECTIVE;
-    double eg[3], ug[3] = {q[6], q[7], -(q[6] + q[7])};
-    eg[0] = v0 * (e[0] * q[0] + e[1] * q[1] + e[2] * q[2]);
-    eg[1] = v0 * (e[0] * q[3] + e[1] * q[4] + e[2] * q[5]);
+    double eg[3], ug[3];
+    for (int a = 0; a < 2; ++a) {
+        int k = r[a];
+        ug[a] = sc * (beta[0] * q[k] + beta[1] * q[3 + k] + beta[2] * q[6 + k]);
+        eg[a] = sc * f->eG[k];
+    }
+    ug[2] = -(ug[0] + ug[1]);
     eg[2] = -(eg[0] + eg[1]);
     for (int a = 0; a < 3; ++a) {
         wg[a] = (ug[a] - (advective ? 0.0 : eg[a])) / 6;
@@ -878,6 +904,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     const int need_grad = p->mu_form == MS_MU_FULL;
     const int moving = c->mesh_velocity || p->v0 != 0;
     const double ec = p->eps / p->Ca;
+    macro_frame frame = {.M = -1};
     for (int t = 0; t < cl->nt; ++t) {
         int tt = cl->tri[t];
         const int *lq = cl->ltri + 3 * t;
@@ -894,8 +921,11 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         double cm = mult ? ec : ec * (bn[lq[0]] + bn[lq[1]] + bn[lq[2]]) / 3; /* eps/Ca (b_T) */
         /* stiffness entries from cotangents: S_ab = -cot_k / 2 (k the third
          * corner), S_aa the negated sum of its row */
-        const double *cot = fm->geom.cot + 3 * tt;
-        double w0 = 0.5 * cot[0], w1 = 0.5 * cot[1], w2 = 0.5 * cot[2];
+        const int M = ms_fine_face_of(fm, tt), j = ms_fine_sub(fm, tt);
+        if (M != frame.M)
+            macro_frame_set(c, cl, M, &frame);
+        const int *rot = ROT3[fm->sub_shift[j]];
+        double w0 = frame.hcot[rot[0]], w1 = frame.hcot[rot[1]], w2 = frame.hcot[rot[2]];
         double S[3][3] = {{w1 + w2, -w2, -w1}, {-w2, w0 + w2, -w0}, {-w1, -w0, w0 + w1}};
         /* transport of u = phi + 1 in conservative form, -(u V, grad psi_a)
          * = -sum_b |T|/3 (V . grad psi_a) u_b, with the velocity V on this
@@ -904,7 +934,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * in the advective form the self-propulsion comes as wc[b] instead */
         double wg[3] = {0, 0, 0}, wc[3] = {0, 0, 0};
         if (moving) {
-            tri_transport(c, cl, tt, wg, wc);
+            tri_transport(c, &frame, j, wg, wc);
             for (int a = 0; a < 3; ++a)
                 wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         }

@@ -128,12 +128,15 @@ typedef struct ms_cells {
     double *S2;     /* [nv_fine] sum_j (phi_j^2 - 1)^2 */
     int *nb_ptr, *nb; /* neighbour lists (CSR over cells), from ms_cells_neighbours */
     const double *mesh_velocity; /* [nv_fine][3] (X^{n+1} - X^n)/tau of the fine vertices
-                                    for the coming step, NULL on a fixed surface (borrowed) */
+                                    for the coming step, NULL on a fixed surface (borrowed).
+                                    It must be linear on every macro triangle, as the fine
+                                    mesh's own motion is (ms_finemesh_update): the transport
+                                    reads it at the macro vertices only (cells.c) */
     int *vf_ptr, *vf; /* fine vertex -> incident triangles */
     /* scratch of the support builds, one per thread that rebuilds supports
      * (scr[0] also for the serial set-up); allocated on first use */
     ms_support_scratch scr[MS_CELLS_REBUILD_THREADS];
-    double *tri_geo; /* [nf_fine][8] per-step transport geometry (cells.c) */
+    double *tri_geo; /* [nf_macro][9] per-step transport geometry (cells.c) */
     int tri_geo_fixed; /* tri_geo is that of the current fine mesh without mesh velocity
                           (kept until ms_cells_geometry_changed) */
     /* a job for one thread of the next ms_cells_step, run in its parallel

@@ -26,6 +26,8 @@ void ms_finemesh_free(ms_finemesh *fm)
     free(fm->edge_par);
     free(fm->macro_f);
     free(fm->sub_shift);
+    free(fm->sub_scale);
+    free(fm->sub_bary);
     free(fm->vf_ptr);
     free(fm->vf_face);
     free(fm->vf_count);
@@ -87,20 +89,51 @@ static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err
     fm->nf_macro = nfm;
     fm->macro_f = malloc((size_t)nfm * 3 * sizeof(int));
     fm->sub_shift = malloc(nsub);
-    fm->macro_geo = malloc((size_t)nfm * 8 * sizeof(double));
+    fm->sub_scale = malloc(nsub * sizeof(double));
+    fm->sub_bary = malloc(nsub * 3 * sizeof(double));
+    fm->macro_geo = malloc((size_t)nfm * MS_FINE_GEO * sizeof(double));
     fm->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
     int *last = malloc((size_t)nv * sizeof(int));
-    if (!fm->macro_f || !fm->sub_shift || !fm->macro_geo || !fm->vf_ptr || !last) {
+    if (!fm->macro_f || !fm->sub_shift || !fm->sub_scale || !fm->sub_bary || !fm->macro_geo ||
+        !fm->vf_ptr || !last) {
         free(last);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
     }
     memcpy(fm->macro_f, macro->f, (size_t)nfm * 3 * sizeof(int));
     static const unsigned char child_shift[4] = {0, 1, 2, 2};
     for (size_t j = 0; j < nsub; ++j) {
-        int sh = 0;
-        for (int l = 0; l < L; ++l)
-            sh += child_shift[(j >> (2 * l)) & 3];
+        /* the corners of sub-position j in T's barycentric coordinates,
+         * splitting from the top level down (mesh.c's children: (p0, m01,
+         * m20), (p1, m12, m01), (p2, m20, m12), (m01, m12, m20)); dyadic
+         * fractions, exact */
+        double P[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+        int sh = 0, turned = 0;
+        for (int l = L - 1; l >= 0; --l) {
+            int ch = (int)((j >> (2 * l)) & 3);
+            double m[3][3]; /* m[k] = midpoint of P[k], P[k+1] */
+            for (int k = 0; k < 3; ++k)
+                for (int d = 0; d < 3; ++d)
+                    m[k][d] = 0.5 * (P[k][d] + P[(k + 1) % 3][d]);
+            double Q[3][3];
+            for (int d = 0; d < 3; ++d) {
+                if (ch < 3) { /* (p_ch, m_{ch,ch+1}, m_{ch+2,ch}) */
+                    Q[0][d] = P[ch][d];
+                    Q[1][d] = m[ch][d];
+                    Q[2][d] = m[(ch + 2) % 3][d];
+                } else {
+                    Q[0][d] = m[0][d];
+                    Q[1][d] = m[1][d];
+                    Q[2][d] = m[2][d];
+                }
+            }
+            memcpy(P, Q, sizeof P);
+            sh += child_shift[ch];
+            turned ^= ch == 3;
+        }
         fm->sub_shift[j] = (unsigned char)(sh % 3);
+        fm->sub_scale[j] = (turned ? -1.0 : 1.0) * ldexp(1.0, -L);
+        for (int d = 0; d < 3; ++d)
+            fm->sub_bary[3 * j + d] = (P[0][d] + P[1][d] + P[2][d]) / 3.0;
     }
     /* fine faces of one macro triangle are contiguous, so a vertex meets
      * its macro triangles in ascending order: count, then fill */
@@ -170,35 +203,42 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
             return ms_err_set(err, MS_ERR_NUMERIC,
                               "face %d (in surface triangle %d) is degenerate or not finite",
                               T << (2 * L), T);
-        double *o = mg + 8 * T, lmax = 0;
-        o[0] = 0.5 * twice * scale;
+        double *o = mg + MS_FINE_GEO * T, lmax = 0;
+        o[MS_FG_AREA] = 0.5 * twice * scale;
         for (int d = 0; d < 3; ++d)
-            o[1 + d] = n[d] / twice;
+            o[MS_FG_NORMAL + d] = n[d] / twice;
+        const double *nu = o + MS_FG_NORMAL;
         for (int k = 0; k < 3; ++k) { /* u = x_{k+1} - x_k, w = x_{k+2} - x_k = -u_{k+2} */
             const double *a = u[k], *b = u[(k + 2) % 3];
-            o[4 + k] = -(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / twice;
+            o[MS_FG_COT + k] = -(a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / twice;
             double l2 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2];
             if (l2 > lmax)
                 lmax = l2;
+            /* n x (x_{k+2} - x_{k+1}) = n x u_{k+1} */
+            const double *e = u[(k + 1) % 3];
+            double *gr = o + MS_FG_GRAD + 3 * k;
+            gr[0] = nu[1] * e[2] - nu[2] * e[1];
+            gr[1] = nu[2] * e[0] - nu[0] * e[2];
+            gr[2] = nu[0] * e[1] - nu[1] * e[0];
         }
-        o[7] = lmax / twice;
+        o[MS_FG_ASPECT] = lmax / twice;
         area += 0.5 * twice;
         vol += (x[0][0] * n[0] + x[0][1] * n[1] + x[0][2] * n[2]) / 6.0;
-        if (o[0] < amin)
-            amin = o[0];
-        if (o[7] > aspect)
-            aspect = o[7];
+        if (o[MS_FG_AREA] < amin)
+            amin = o[MS_FG_AREA];
+        if (o[MS_FG_ASPECT] > aspect)
+            aspect = o[MS_FG_ASPECT];
     }
     /* 2. per fine face: its macro triangle's values, corners rotated */
     const int sub = (1 << (2 * L)) - 1;
 #pragma omp parallel for schedule(static) if (nf > 20000)
     for (int t = 0; t < nf; ++t) {
-        const double *o = mg + 8 * (t >> (2 * L));
+        const double *o = mg + MS_FINE_GEO * (t >> (2 * L));
         int s = fm->sub_shift[t & sub];
-        g->face_area[t] = o[0];
+        g->face_area[t] = o[MS_FG_AREA];
         for (int d = 0; d < 3; ++d) {
-            g->face_normal[3 * t + d] = o[1 + d];
-            g->cot[3 * t + d] = o[4 + (d + s) % 3];
+            g->face_normal[3 * t + d] = o[MS_FG_NORMAL + d];
+            g->cot[3 * t + d] = o[MS_FG_COT + (d + s) % 3];
         }
     }
     /* 3. per fine vertex: mass and normal from the incident macro triangles */
@@ -206,11 +246,11 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
     for (int v = 0; v < nv; ++v) {
         double a = 0, om[3] = {0, 0, 0};
         for (int p = fm->vf_ptr[v]; p < fm->vf_ptr[v + 1]; ++p) {
-            const double *o = mg + 8 * fm->vf_face[p];
-            double ca = fm->vf_count[p] * o[0];
+            const double *o = mg + MS_FINE_GEO * fm->vf_face[p];
+            double ca = fm->vf_count[p] * o[MS_FG_AREA];
             a += ca;
             for (int d = 0; d < 3; ++d)
-                om[d] += ca * o[1 + d];
+                om[d] += ca * o[MS_FG_NORMAL + d];
         }
         g->mass[v] = a / 3.0;
         g->vstatus[v] = 0;

@@ -25,7 +25,14 @@
  * with c_vT the number of fine triangles of T at v (6 inside T).  This is
  * exactly the geometry of the fine positions (up to rounding), computed in
  * O(macro) plus one write per fine face and vertex instead of cross
- * products of short, cancelling fine edges.
+ * products of short, cancelling fine edges.  The same holds for the hat
+ * function gradients, 2|t| grad psi_a = n x (x_{a+2} - x_{a+1}): on fine
+ * face t they are sigma 2^-L times T's at corner a + s, with sigma = -1
+ * where the fine face is turned (an odd number of middle children), and a
+ * field that is linear on T (the mesh velocity) has at t's centroid the
+ * macro corner values weighted by that centroid's barycentric coordinates
+ * in T.  ms_fine_face_of / ms_fine_sub give T and the position within T;
+ * the tables below give s, sigma 2^-L and the centroid.
  *
  * The refinement hierarchy is kept for multigrid (multigrid.h): vertex
  * numbers nest, the vertices of level l are 0 .. nv_level[l] - 1 (level 0
@@ -56,8 +63,26 @@ typedef struct ms_finemesh {
     int *vf_ptr;               /* [nv + 1] incident macro triangles of a fine vertex */
     int *vf_face;              /* [vf_ptr[nv]] ... ascending */
     unsigned char *vf_count;   /* [vf_ptr[nv]] c_vT */
-    double *macro_geo;         /* [nf_macro][8] |T| 4^-L, n_T, cot_T, aspect (scratch) */
+    double *sub_scale;         /* [4^levels] sigma 2^-L */
+    double *sub_bary;          /* [4^levels][3] centroid in T's barycentric coordinates */
+    double *macro_geo;         /* [nf_macro][MS_FINE_GEO], offsets MS_FG_* */
 } ms_finemesh;
+
+/* per macro triangle T (ms_finemesh_geometry): the area of each of its fine
+ * faces, the unit normal, the cotangents of T's corners, the aspect of T,
+ * and n_T x (X_{c+2} - X_{c+1}) for its corners c (2|T| grad psi_c) */
+enum { MS_FG_AREA = 0, MS_FG_NORMAL = 1, MS_FG_COT = 4, MS_FG_ASPECT = 7, MS_FG_GRAD = 8,
+       MS_FINE_GEO = 17 };
+
+/* the macro triangle of fine face t, and t's position within it */
+static inline int ms_fine_face_of(const ms_finemesh *fm, int t)
+{
+    return t >> (2 * fm->levels);
+}
+static inline int ms_fine_sub(const ms_finemesh *fm, int t)
+{
+    return t & ((1 << (2 * fm->levels)) - 1);
+}
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */

@@ -219,8 +219,9 @@ static void test_vertex_sums_serial_order(void)
 }
 
 /* ms_finemesh_geometry (areas, normals, cotangents from the macro triangle,
- * corners rotated; masses and vertex normals grouped by macro triangle)
- * against the generic geometry of the fine positions, on a bumpy macro
+ * corners rotated; masses and vertex normals grouped by macro triangle) and
+ * the tables of hat gradients and centroids against the generic geometry
+ * of the fine positions, on a bumpy macro
  * mesh, after building and after the macro mesh moved, for 0..3 levels */
 static void test_finemesh_geometry_from_macro(void)
 {
@@ -267,7 +268,36 @@ static void test_finemesh_geometry_from_macro(void)
                          levels, pass ? " after a move" : "", da, dn, dc, dm, dvn,
                          fabs(g->area - ref.area) / ref.area,
                          fabs(g->volume - ref.volume) / fabs(ref.volume));
+            /* hat gradients 2|t| grad psi_a and the centroid from T's */
+            double dg = 0, dx = 0, h = sqrt(amean);
+            for (int t = 0; t < ref.nf; ++t) {
+                const int *q = fm.mesh.f + 3 * t, T = ms_fine_face_of(&fm, t),
+                          j = ms_fine_sub(&fm, t), *qm = fm.macro_f + 3 * T;
+                const double *o = fm.macro_geo + MS_FINE_GEO * T, *n = ref.face_normal + 3 * t;
+                for (int a = 0; a < 3; ++a) {
+                    const double *x1 = fm.mesh.x + 3 * q[(a + 1) % 3],
+                                 *x2 = fm.mesh.x + 3 * q[(a + 2) % 3];
+                    double ed[3] = {x2[0] - x1[0], x2[1] - x1[1], x2[2] - x1[2]};
+                    double gd[3] = {n[1] * ed[2] - n[2] * ed[1], n[2] * ed[0] - n[0] * ed[2],
+                                    n[0] * ed[1] - n[1] * ed[0]};
+                    const double *G = o + MS_FG_GRAD + 3 * ((a + fm.sub_shift[j]) % 3);
+                    for (int d = 0; d < 3; ++d)
+                        dg = fmax(dg, fabs(fm.sub_scale[j] * G[d] - gd[d]) / h);
+                }
+                for (int d = 0; d < 3; ++d) {
+                    double c = (fm.mesh.x[3 * q[0] + d] + fm.mesh.x[3 * q[1] + d] +
+                                fm.mesh.x[3 * q[2] + d]) / 3, cb = 0;
+                    for (int b = 0; b < 3; ++b)
+                        cb += fm.sub_bary[3 * j + b] * fm.mesh.x[3 * qm[b] + d];
+                    dx = fmax(dx, fabs(cb - c) / h);
+                }
+            }
+            ms_test_note("levels %d%s: hat gradients %.1e, centroids %.1e (relative to the "
+                         "mean fine edge)",
+                         levels, pass ? " after a move" : "", dg, dx);
             const double tol = 1e-11;
+            CHECK(dg <= tol);
+            CHECK(dx <= tol);
             CHECK(da <= tol);
             CHECK(dn <= tol);
             CHECK(dc <= tol);
