@@ -1,7 +1,8 @@
 /*
  * The cell scale on a fixed sphere (cells.c, cellinit.c): mass
  * conservation, energy decay and relaxation of one cell, the interaction
- * potential of two cells against a 1D quadrature, a passive N = 12 packing,
+ * potential of two cells against a 1D quadrature, a cell that stays in place
+ * while the mesh turns under it, a passive N = 12 packing,
  * thread independence, the exact time rescaling of the parameters, the
  * de Gennes regularisation, the nearest-vertex grid, and bad input.
  *
@@ -267,6 +268,97 @@ static void test_moving_cell(void)
     double s_adv = moving_cell(MS_MU_MULTIPLIED, MS_PROPULSION_ADVECTIVE);
     CHECK(s_adv >= 0.9 && s_adv <= 1.05);
     CHECK_NEAR(s_adv, s_mult, 0.05);
+}
+
+/* Rigid rotation of the mesh under a passive cell: material points move
+ * only normally (MODEL.md), so the transport by the relative velocity -u
+ * (the tangential mesh velocity) must keep the cell where it is in space
+ * while the mesh turns under it.  One disk on the equator, the macro mesh
+ * turned about z at omega = 0.16 for t = 1 (the mesh moves 0.16 under the
+ * centre, 8 eps); the cell's centre is compared with the same cell on the
+ * mesh at rest.  Without the transport the cell rides along with the mesh
+ * (the control below), with its sign reversed it moves twice as far. */
+static double rotating_mesh(int with_transport, double *area_drift)
+{
+    ms_mesh m;
+    ms_err e;
+    CHECK_INT_EQ(ms_mesh_icosphere(&m, 3, 1.0, &e), MS_OK);
+    ms_finemesh fm;
+    CHECK_INT_EQ(ms_finemesh_build(&fm, &m, 3, &e), MS_OK);
+    const int nv = fm.mesh.nv, steps = 200;
+    const double dt = 0.005, omega = 0.16;
+    double *x0 = malloc((size_t)m.nv * 3 * sizeof(double));
+    double *prev = malloc((size_t)nv * 3 * sizeof(double)), *vel = malloc((size_t)nv * 3 * sizeof(double));
+    double *phi = malloc((size_t)nv * sizeof(double));
+    memcpy(x0, m.x, (size_t)m.nv * 3 * sizeof(double));
+    ms_cell_params p;
+    ms_cell_params_default(&p);
+    p.eps = 0.02;
+    p.v0 = 0;
+    p.D_r = 0;
+    ms_cells c, rest;
+    CHECK_INT_EQ(ms_cells_init(&c, &fm, &p, &e), MS_OK);
+    for (int v = 0; v < nv; ++v) { /* a disk of geodesic radius 0.3 about (1, 0, 0) */
+        const double *x = fm.mesh.x + 3 * v;
+        double r = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+        phi[v] = tanh((0.3 - acos(x[0] / r)) / (sqrt(2) * p.eps));
+    }
+    CHECK_INT_EQ(ms_cells_add(&c, phi, &e), MS_OK);
+    /* the reference: the same cell on a second fine mesh at rest */
+    ms_finemesh fm_rest;
+    CHECK_INT_EQ(ms_finemesh_build(&fm_rest, &m, 3, &e), MS_OK);
+    CHECK_INT_EQ(ms_cells_init(&rest, &fm_rest, &p, &e), MS_OK);
+    CHECK_INT_EQ(ms_cells_add(&rest, phi, &e), MS_OK);
+    const double m0 = c.cell[0].mass;
+    int k;
+    for (k = 0; k < steps; ++k) {
+        double a = omega * dt * (k + 1), ca = cos(a), sa = sin(a);
+        for (int i = 0; i < m.nv; ++i) {
+            const double *y = x0 + 3 * i;
+            m.x[3 * i] = ca * y[0] - sa * y[1];
+            m.x[3 * i + 1] = sa * y[0] + ca * y[1];
+        }
+        memcpy(prev, fm.mesh.x, (size_t)nv * 3 * sizeof(double));
+        CHECK_INT_EQ(ms_finemesh_update(&fm, &m, &e), MS_OK);
+        for (int i = 0; i < 3 * nv; ++i)
+            vel[i] = (fm.mesh.x[i] - prev[i]) / dt;
+        c.mesh_velocity = with_transport ? vel : NULL;
+        ms_cells_geometry_changed(&c);
+        if (ms_cells_step(&c, dt, &e) < 0 || ms_cells_step(&rest, dt, &e) < 0) {
+            ms_test_note("step %d: %s", k, e.msg);
+            break;
+        }
+    }
+    CHECK_INT_EQ(k, steps);
+    const double *q = c.cell[0].com, *r = rest.cell[0].com;
+    double d = sqrt((q[0] - r[0]) * (q[0] - r[0]) + (q[1] - r[1]) * (q[1] - r[1]) +
+                    (q[2] - r[2]) * (q[2] - r[2]));
+    *area_drift = fabs(c.cell[0].mass - m0) / m0;
+    ms_test_note("%s: the mesh moved %.3f under the centre; the centre is %.4f (%.1f %% of "
+                 "that) from the cell on the mesh at rest; %d support rebuilds, area drift %.1e",
+                 with_transport ? "with the transport" : "control, no transport",
+                 omega * dt * steps, d, 100 * d / (omega * dt * steps),
+                 c.cell[0].support_updates, *area_drift);
+    ms_cells_free(&c);
+    ms_cells_free(&rest);
+    ms_finemesh_free(&fm);
+    ms_finemesh_free(&fm_rest);
+    ms_mesh_free(&m);
+    free(x0);
+    free(prev);
+    free(vel);
+    free(phi);
+    return d / (omega * dt * steps);
+}
+
+static void test_rotating_mesh(void)
+{
+    double drift = 0;
+    double with = rotating_mesh(1, &drift);
+    CHECK_LE(drift, 1e-10);
+    CHECK_LE(with, 0.05);
+    double without = rotating_mesh(0, &drift);
+    CHECK(without >= 0.9 && without <= 1.1);
 }
 
 /* N = 92 at the default resolution (4.4 points): from the Voronoi start
@@ -721,6 +813,7 @@ int main(void)
     RUN(test_one_cell_equilibrium);
     RUN(test_one_cell_multiplied);
     RUN(test_moving_cell);
+    RUN(test_rotating_mesh);
     RUN(test_n92_start);
     RUN(test_packing_n12);
     RUN(test_packing_n32);
