@@ -19,10 +19,24 @@
  * unknowns per vertex are (H_i, X_i) — a 4 nv x 4 nv sparse system
  *   [ -S diag(kappa) + M diag(kappa c)   M Omega^T / tau ] [H]   [ M Omega^T X^n / tau - lambda_V M 1 + lambda_A M H^n ]
  *   [  M Omega                           S (x) I_3       ] [X] = [ 0 ]
- * (S cotangent stiffness, M lumped mass, Omega the vertex normals).  It is
- * factored once per step (UMFPACK, symbolic analysis reused); three solves
- * give the solution for lambda = 0 and the responses to lambda_A and
- * lambda_V, so X(lambda) = X_0 + lambda_A X_A + lambda_V X_V.
+ * (S cotangent stiffness, M lumped mass, Omega the vertex normals).  Three
+ * solves give the solution for lambda = 0 and the responses to lambda_A and
+ * lambda_V, so X(lambda) = X_0 + lambda_A X_A + lambda_V X_V.  They are
+ * GMRES iterations preconditioned with the factorisation (UMFPACK, symbolic
+ * analysis reused) of an earlier step's matrix, renewed by the rule in
+ * ms_helfrich_step.
+ *
+ * The rigidity changes at every step of the coupled model, and it enters
+ * only the H columns of the first block row: with K = diag(kappa) and
+ * B = -S + M diag(c),
+ *     L(kappa) = [ B K   M Omega^T / tau ]
+ *                [ M Omega      S (x) I_3 ].
+ * A factorisation made with K_0 is used as P = L(kappa_0) K_0^{-1} K, whose
+ * first block column is B K, exact, and whose only error is M Omega
+ * (K_0^{-1} K - I) in the (X, H) block, relative rigidity changes weighted
+ * by the lumped mass instead of by the stiffness.  Applying P^{-1} costs one
+ * scaling of the H entries of the solve by kappa_0 / kappa.  In the coupled
+ * N = 92 run it cut the GMRES iterations of a step from 10-23 to 10-14.
  *
  * Constraints (MODEL.md s.3, drift-correcting form):
  *   (v, 1)_h = (V*(t^{n+1}) - V^n)/tau,   -(v, H^n)_h = (A_0 - A^n)/tau,
@@ -77,6 +91,7 @@ void ms_helfrich_free(ms_helfrich *s)
     ms_topo_free(&s->topo);
     ms_geom_free(&s->geom);
     free(s->kappa);
+    free(s->lu_kappa);
     free(s->H);
     free(s->vn);
     ms_csr_free(&s->S);
@@ -170,10 +185,11 @@ int ms_helfrich_init(ms_helfrich *s, const ms_mesh *m, const ms_helfrich_opts *o
         goto fail;
     const int nv = m->nv;
     s->kappa = malloc((size_t)nv * sizeof(double));
+    s->lu_kappa = malloc((size_t)nv * 2 * sizeof(double));
     s->H = malloc((size_t)nv * sizeof(double));
     s->vn = calloc((size_t)nv, sizeof(double));
     s->work = calloc((size_t)nv * 45, sizeof(double)); /* 6 x 4nv + 7 x 3nv */
-    if (!s->kappa || !s->H || !s->vn || !s->work) {
+    if (!s->kappa || !s->lu_kappa || !s->H || !s->vn || !s->work) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the surface flow");
         goto fail;
     }
@@ -194,6 +210,8 @@ int ms_helfrich_init(ms_helfrich *s, const ms_mesh *m, const ms_helfrich_opts *o
         (rc = ms_gmres_ws_init(&s->gmres_more[1], 4 * nv, 30, err)) < 0)
         goto fail;
     s->max_lu_age = 200;
+    s->kappa_ratio = s->lu_kappa + nv;
+    s->kappa_rescale = 1;
     s->opts = *o;
     if (!(s->opts.area_target > 0))
         s->opts.area_target = s->geom.area;
@@ -322,6 +340,24 @@ static void assemble_system(ms_helfrich *s, double dt)
     }
 }
 
+/* the preconditioner P^{-1} = K^{-1} K_0 L(kappa_0)^{-1} (see the top) */
+typedef struct rescaled_lu {
+    ms_lu *lu;
+    const ms_csr *L;
+    const double *ratio; /* kappa_0 / kappa per vertex, NULL: none */
+    int nv;
+} rescaled_lu;
+
+static int rescaled_lu_apply(void *ctx, double *z, const double *v, ms_err *err)
+{
+    const rescaled_lu *q = ctx;
+    MS_TRY(ms_lu_solve(q->lu, q->L, z, v, err));
+    if (q->ratio)
+        for (int i = 0; i < q->nv; ++i)
+            z[4 * i] *= q->ratio[i];
+    return MS_OK;
+}
+
 /* would a step of size dt factorise afresh? */
 static int refactor_due(const ms_helfrich *s, double dt)
 {
@@ -332,6 +368,7 @@ static int refactor_due(const ms_helfrich *s, double dt)
 static int factorise(ms_helfrich *s, double dt, ms_err *e)
 {
     MS_TRY(ms_lu_factor(&s->lu, &s->L, e));
+    memcpy(s->lu_kappa, s->kappa, (size_t)s->mesh.nv * sizeof(double));
     s->lu_dt = dt;
     s->lu_age = 0;
     s->lu_cost = s->lu.factor_over_solve;
@@ -415,6 +452,15 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
          * computation on any number of threads, and errors are reported in
          * the order of the right-hand sides, so results and messages do not
          * depend on the thread count. */
+        int rescale = 0;
+        for (int i = 0; i < nv; ++i) {
+            double k0 = s->lu_kappa[i], k = s->kappa[i];
+            s->kappa_ratio[i] = k0 > 0 && k > 0 ? k0 / k : 1.0;
+            rescale |= s->kappa_ratio[i] != 1.0;
+        }
+        rescaled_lu prec = {&s->lu, &s->L, rescale && s->kappa_rescale ? s->kappa_ratio : NULL,
+                            nv};
+        const ms_precond M = {rescaled_lu_apply, &prec, NULL};
         double *rhs3[3] = {rhs, rhs_more, rhs_more + 4 * (size_t)nv};
         ms_gmres_ws *ws3[3] = {&s->gmres, &s->gmres_more[0], &s->gmres_more[1]};
         int rc3[3], its3[3];
@@ -441,8 +487,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
                     break;
                 }
             its3[r] = 0;
-            rc3[r] = ms_gmres(&s->L, &s->lu, &s->L, b, sols[r], 1e-10, 60, &its3[r], ws3[r],
-                              &e3[r]);
+            rc3[r] = ms_gmres_prec(&s->L, &M, b, sols[r], 1e-10, 60, &its3[r], ws3[r], &e3[r]);
         }
         s->gmres.n_solves += s->gmres_more[0].n_solves + s->gmres_more[1].n_solves;
         s->gmres_more[0].n_solves = s->gmres_more[1].n_solves = 0; /* counted in s->gmres */

@@ -53,6 +53,11 @@ typedef struct ms_helfrich {
     int *hx, *xh;          /* per vertex: slots (H_i, X_i,d)[3], (X_i,d, H_i)[3] */
     ms_lu lu;              /* factorisation of L at an earlier step */
     double lu_dt;          /* time step the factorised matrix was built with */
+    double *lu_kappa;      /* [nv] the rigidity the factorised matrix was built with */
+    double *kappa_ratio;   /* [nv] lu_kappa / kappa of the current step (scratch) */
+    int kappa_rescale;     /* 1 (default): the preconditioner rescales the H unknowns
+                              by lu_kappa / kappa (helfrich.c); 0: the factorisation
+                              as it is (for comparisons) */
     int lu_age;            /* steps since the last factorisation */
     int max_lu_age;        /* refactor at least every so many steps (default 200) */
     double lu_cost;        /* cost since the last factorisation, in solves */

@@ -1,7 +1,9 @@
 /*
  * The Helfrich flow (helfrich.c): fixed points, conservation, energy
  * decay, watchdogs, and the equilibrium energies against the independent
- * axisymmetric oracle (tests/support/oracle_axisym.c).
+ * axisymmetric oracle (tests/support/oracle_axisym.c), and the solver: the
+ * same result on any thread count, the factorisation ahead, and the
+ * rigidity-rescaled preconditioner.
  *
  * Levels: conservation and watchdog tests on level 3 (642 vertices), the
  * oracle comparison on level 4 (2562 vertices), where the discretisation
@@ -436,6 +438,55 @@ static void test_prefactor(void)
         free(x[r]);
 }
 
+/* The rigidity-rescaled preconditioner (helfrich.c): with kappa changing
+ * at every step (a front of +-20 % moving over the surface), a kept
+ * factorisation used as P = L(kappa_0) K_0^{-1} K needs fewer GMRES
+ * iterations than used as it is, and both land on the same surface to the
+ * solver tolerance. */
+static void test_kappa_rescaled_preconditioner(void)
+{
+    double *x[2] = {NULL, NULL};
+    long solves[2] = {0, 0}, factors[2] = {0, 0};
+    int nx = 0, done[2] = {0, 0};
+    for (int r = 0; r < 2; ++r) {
+        ms_helfrich h;
+        ms_err e;
+        CHECK_INT_EQ(varied_flow(&h, 3), MS_OK);
+        h.kappa_rescale = r == 0;
+        int k = 0;
+        for (; k < 12; ++k) {
+            for (int i = 0; i < h.mesh.nv; ++i) {
+                const double *y = h.mesh.x + 3 * i;
+                h.kappa[i] = 1 + 0.2 * tanh(8 * sin(3 * y[0] + 2 * y[1] - 0.25 * k));
+            }
+            if (ms_helfrich_step(&h, varied_dt(k), &e) < 0) {
+                ms_test_note("run %d, step %d failed: %s", r, k, e.msg);
+                break;
+            }
+        }
+        done[r] = k;
+        nx = 3 * h.mesh.nv;
+        x[r] = malloc((size_t)nx * sizeof(double));
+        memcpy(x[r], h.mesh.x, (size_t)nx * sizeof(double));
+        solves[r] = h.gmres.n_solves;
+        factors[r] = h.n_factor;
+        ms_helfrich_free(&h);
+    }
+    double dmax = 0;
+    for (int k = 0; k < nx; ++k)
+        dmax = fmax(dmax, fabs(x[0][k] - x[1][k]));
+    ms_test_note("12 steps, level 3, kappa changing every step: %ld solves and %ld "
+                 "factorisations rescaled, %ld and %ld without; max |dX| between the two %.1e",
+                 solves[0], factors[0], solves[1], factors[1], dmax);
+    CHECK_INT_EQ(done[0], 12);
+    CHECK_INT_EQ(done[1], 12);
+    CHECK(solves[0] < solves[1]);
+    CHECK(factors[0] <= factors[1]);
+    CHECK_LE(dmax, 1e-8);
+    free(x[0]);
+    free(x[1]);
+}
+
 int main(void)
 {
     RUN(test_sphere_fixed_point);
@@ -447,5 +498,6 @@ int main(void)
     RUN(test_crossover);
     RUN(test_threads_bitwise);
     RUN(test_prefactor);
+    RUN(test_kappa_rescaled_preconditioner);
     return ms_test_summary();
 }
