@@ -152,6 +152,7 @@ static void cell_free(ms_cell *cl)
     free(cl->mloc);
     free(cl->mold);
     free(cl->phi_old);
+    free(cl->mu_old);
     free(cl->hop);
     free(cl->slot);
     free(cl->dslot);
@@ -511,9 +512,11 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
                 cl->mu = mu;
                 cl->mloc = mloc;
                 free(cl->phi_old);
+                free(cl->mu_old);
                 cl->phi_old = malloc((size_t)n * sizeof(double));
+                cl->mu_old = malloc((size_t)n * sizeof(double));
                 cl->have_old = 0;
-                if (!cl->phi_old)
+                if (!cl->phi_old || !cl->mu_old)
                     rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell support");
                 free(cl->mold);
                 cl->mold = malloc((size_t)n * sizeof(double));
@@ -875,7 +878,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     const ms_finemesh *fm = c->fm;
     const int n = cl->n;
     double *rhs = work, *x = work + 2 * n, *g = work + 4 * n, *bn = work + 5 * n,
-           *dbn = work + 6 * n, *wadv = work + 7 * n, *lin = work + 8 * n;
+           *dbn = work + 6 * n, *wadv = work + 7 * n, *lin = work + 8 * n, *dir = work + 9 * n;
     /* linearisation point of the nonlinear coefficients: phi^n (default), or
      * the extrapolation 2 phi^n - phi^{n-1}.  With phi^n the lag of b and W''
      * behind a moving interface slows a free cell to 0.39 v0 at tau = 0.005
@@ -1022,7 +1025,20 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             int its = 0;
             double tg = now();
             cl->mg.l0 = compact == MS_OK ? cq : NULL;
+            /* GMRES starts from x^n moved along x^n - x^{n-1} to the least
+             * residual (ms_gmres_ws.dir).  In contact zones the interaction,
+             * explicit in the other cells, makes phi and mu alternate from
+             * step to step (docs/model.md), and alpha lands near -1: 9.4
+             * instead of 10.3 V-cycles per cell and step at N = 92 */
+            if (cl->have_old) {
+                for (int k = 0; k < n; ++k) {
+                    dir[2 * k] = cl->phi[k] - cl->phi_old[k];
+                    dir[2 * k + 1] = cl->mu[k] - cl->mu_old[k];
+                }
+                ws->dir = dir;
+            }
             rc = ms_gmres_prec(A, &M, rhs, x, p->solver_rtol, MG_MAX_ITERATIONS, &its, ws, &e2);
+            ws->dir = NULL;
             cl->mg.l0 = NULL;
             cl->t_gmres += now() - tg;
             cl->n_solves += ws->n_solves - s0;
@@ -1086,6 +1102,7 @@ solved:
             return 1;
         }
     memcpy(cl->phi_old, cl->phi, (size_t)n * sizeof(double));
+    memcpy(cl->mu_old, cl->mu, (size_t)n * sizeof(double));
     cl->have_old = 1;
     for (int k = 0; k < n; ++k) {
         cl->phi[k] = x[2 * k] + (fabs(x[2 * k]) < 0.9 ? shift : 0.0);
@@ -1273,6 +1290,7 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
             if (c->owner[i] != r)
                 continue;
             memcpy(cl->phi_old, cl->phi, (size_t)cl->n * sizeof(double));
+            memcpy(cl->mu_old, cl->mu, (size_t)cl->n * sizeof(double));
             cl->have_old = 1;
             memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
             memcpy(cl->phi, p, (size_t)cl->n * sizeof(double));
@@ -1329,7 +1347,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     const int me = ms_par_rank();
 #pragma omp parallel
     {
-        double *work = malloc((size_t)maxn * 9 * sizeof(double));
+        double *work = malloc((size_t)maxn * 11 * sizeof(double));
         ms_gmres_ws ws;
         ms_err e0;
         int wok = ms_gmres_ws_init(&ws, 2 * maxn, 20, &e0) == MS_OK;

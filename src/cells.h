@@ -65,8 +65,10 @@ typedef struct ms_cell {
     double *mu;     /* [n] chemical potential */
     double *mloc;   /* [n] lumped mass on the support's triangles (current surface) */
     double *mold;   /* [n] the same on the surface of the previous step */
-    double *phi_old; /* [n] phi at the previous step (for the extrapolated linearisation) */
-    int have_old;    /* phi_old valid (not right after a support rebuild) */
+    double *phi_old; /* [n] phi at the previous step (the extrapolated linearisation, and
+                        the direction of the solver's line search) */
+    double *mu_old;  /* [n] mu at the previous step (the line search) */
+    int have_old;    /* phi_old and mu_old valid (not right after a support rebuild) */
     double e[3];    /* self-propulsion direction (unit, tangent at the centre) */
     double centre[3];  /* centre of mass projected to the nearest support vertex */
     double com[3];     /* centre of mass int X (phi+1) / int (phi+1), unprojected */

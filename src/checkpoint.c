@@ -239,6 +239,10 @@ static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
         memcpy(dv + ptr[i], c->cell[i].have_old ? c->cell[i].phi_old : c->cell[i].phi,
                (size_t)c->cell[i].n * sizeof(double));
     w_d1(w, g, "phi_old", nt, dv);
+    for (int i = 0; i < n; ++i) /* the same for mu_old */
+        memcpy(dv + ptr[i], c->cell[i].have_old ? c->cell[i].mu_old : c->cell[i].mu,
+               (size_t)c->cell[i].n * sizeof(double));
+    w_d1(w, g, "mu_old", nt, dv);
     CAT_DBL(mloc, "mloc");
     CAT_DBL(mold, "mold");
 #undef CAT_INT
@@ -886,7 +890,8 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
 typedef struct cells_in {
     int64_t *ptr;
     int *vid, *hop, *have_old, *n_neigh, *updates;
-    double *phi, *mu, *phi_old, *mloc, *mold, *e, *centre, *com, *mass, *mass0, *prev_com;
+    double *phi, *mu, *phi_old, *mu_old, *mloc, *mold, *e, *centre, *com, *mass, *mass0;
+    double *prev_com;
     uint64_t *rng;
     int64_t *n_factor, *n_solves;
 } cells_in;
@@ -902,6 +907,7 @@ static void cells_in_free(cells_in *a)
     free(a->phi);
     free(a->mu);
     free(a->phi_old);
+    free(a->mu_old);
     free(a->mloc);
     free(a->mold);
     free(a->e);
@@ -936,6 +942,7 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
     a->phi = malloc(tot * sizeof(double));
     a->mu = malloc(tot * sizeof(double));
     a->phi_old = malloc(tot * sizeof(double));
+    a->mu_old = malloc(tot * sizeof(double));
     a->mloc = malloc(tot * sizeof(double));
     a->mold = malloc(tot * sizeof(double));
     a->have_old = malloc((size_t)n * sizeof(int));
@@ -950,7 +957,8 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
     a->rng = malloc((size_t)n * 4 * sizeof(uint64_t));
     a->n_factor = malloc((size_t)n * sizeof(int64_t));
     a->n_solves = malloc((size_t)n * sizeof(int64_t));
-    if (!a->vid || !a->hop || !a->phi || !a->mu || !a->phi_old || !a->mloc || !a->mold ||
+    if (!a->vid || !a->hop || !a->phi || !a->mu || !a->phi_old || !a->mu_old || !a->mloc ||
+        !a->mold ||
         !a->have_old || !a->n_neigh || !a->updates || !a->e || !a->centre || !a->com ||
         !a->prev_com || !a->mass || !a->mass0 || !a->rng || !a->n_factor || !a->n_solves)
         return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
@@ -960,6 +968,12 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
     MS_TRY(r_d1(r, g, G, "phi", nt, a->phi));
     MS_TRY(r_d1(r, g, G, "mu", nt, a->mu));
     MS_TRY(r_d1(r, g, G, "phi_old", nt, a->phi_old));
+    /* mu_old: optional (checkpoints before it existed): then mu, so the
+     * first line search after the restart goes along phi alone */
+    if (H5Lexists(g, "mu_old", H5P_DEFAULT) > 0)
+        MS_TRY(r_d1(r, g, G, "mu_old", nt, a->mu_old));
+    else
+        memcpy(a->mu_old, a->mu, tot * sizeof(double));
     MS_TRY(r_d1(r, g, G, "mloc", nt, a->mloc));
     MS_TRY(r_d1(r, g, G, "mold", nt, a->mold));
     MS_TRY(r_i1(r, g, G, "have_old", nn, a->have_old));
@@ -1022,6 +1036,7 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
         memcpy(cl->phi, a->phi + o, (size_t)len * sizeof(double));
         memcpy(cl->mu, a->mu + o, (size_t)len * sizeof(double));
         memcpy(cl->phi_old, a->phi_old + o, (size_t)len * sizeof(double));
+        memcpy(cl->mu_old, a->mu_old + o, (size_t)len * sizeof(double));
         memcpy(cl->mloc, a->mloc + o, (size_t)len * sizeof(double));
         memcpy(cl->mold, a->mold + o, (size_t)len * sizeof(double));
         cl->have_old = a->have_old[i];

@@ -16,7 +16,7 @@
  *             (its initial guesses, kept in ms_helfrich.work);
  *   fine mesh positions (its barycentric structure is rebuilt from the
  *             configuration, deterministically);
- *   cells     per cell its support (vid, hop), phi, mu, phi_old/have_old,
+ *   cells     per cell its support (vid, hop), phi, mu, phi_old/mu_old/have_old,
  *             the lumped masses mloc/mold, e, centre, com, mass, mass0,
  *             n_neigh, its random stream, its solver counters; t, step;
  *   model     t, step, prev_com/prev_t (angular momentum column), and the

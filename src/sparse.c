@@ -245,6 +245,7 @@ int ms_gmres_ws_init(ms_gmres_ws *w, int n, int restart, ms_err *err)
     w->n = n;
     w->m = restart;
     w->n_solves = 0;
+    w->dir = NULL;
     size_t sz = (size_t)(2 * restart + 1) * (size_t)n + 2 * (size_t)n +
                 (size_t)(restart + 1) * (size_t)(restart + 4);
     w->mem = malloc(sz * sizeof(double));
@@ -320,10 +321,19 @@ int ms_gmres_prec(const ms_csr *A, const ms_precond *M, const double *b, double 
         memset(x, 0, (size_t)n * sizeof(double));
         return MS_OK;
     }
-    for (;;) {
+    for (int cycle = 0;; ++cycle) {
         ms_csr_matvec(A, x, r);
         for (int i = 0; i < n; ++i)
             r[i] = b[i] - r[i];
+        if (cycle == 0 && w->dir) { /* the line search along dir (z as scratch) */
+            ms_csr_matvec(A, w->dir, z);
+            double zz = vdot(z, z, n), alpha = zz > 0 ? vdot(r, z, n) / zz : 0.0;
+            if (isfinite(alpha) && alpha != 0)
+                for (int i = 0; i < n; ++i) {
+                    x[i] += alpha * w->dir[i];
+                    r[i] -= alpha * z[i];
+                }
+        }
         double beta = vnorm(r, n);
         if (beta <= rtol * bnorm) {
             *iters = total;

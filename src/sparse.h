@@ -68,6 +68,11 @@ typedef struct ms_gmres_ws {
     int n, m;       /* size, restart length */
     double *mem;    /* (2m+1) n basis and directions + 2 n + (m+1)(m+4) scalars */
     long n_solves;  /* preconditioner applications so far (a cost counter) */
+    /* Optional line search before the first cycle (NULL: none; set by the
+     * caller for one solve): x += alpha dir with the alpha that minimises
+     * |b - A x|, for one product with A.  It can only lower the starting
+     * residual.  A time stepper passes x^n - x^{n-1}. */
+    const double *dir;
 } ms_gmres_ws;
 
 int ms_gmres_ws_init(ms_gmres_ws *w, int n, int restart, ms_err *err);

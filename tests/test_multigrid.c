@@ -9,7 +9,9 @@
  *  - a cell run with solver = multigrid matches solver = lu to the solver
  *    tolerance;
  *  - the cycle's fused product and the radix sort of the set-up match a
- *    separate product and qsort.
+ *    separate product and qsort;
+ *  - GMRES's line search along a given direction: exact along the error,
+ *    a no-op along zero, harmless along noise.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -409,6 +411,78 @@ static void test_solvers_agree(void)
     ms_finemesh_free(&f2);
 }
 
+/* ms_gmres_ws.dir on a nonsymmetric tridiagonal system, preconditioned by
+ * the LU factors of a nearby matrix: along the exact error the line search
+ * lands on the solution (alpha = 1, no iteration); along a zero direction
+ * nothing changes (bitwise the plain solve); along noise GMRES still
+ * reaches the same solution. */
+static void test_gmres_line_search(void)
+{
+    const int n = 300;
+    int *ptr = malloc((size_t)(n + 1) * sizeof(int)), *col = malloc((size_t)3 * n * sizeof(int));
+    int q = 0;
+    for (int i = 0; i < n; ++i) {
+        ptr[i] = q;
+        for (int j = i - 1; j <= i + 1; ++j)
+            if (j >= 0 && j < n)
+                col[q++] = j;
+    }
+    ptr[n] = q;
+    ms_csr A, P;
+    ms_err e;
+    CHECK_INT_EQ(ms_csr_init(&A, n, ptr, col, &e), MS_OK);
+    CHECK_INT_EQ(ms_csr_init(&P, n, ptr, col, &e), MS_OK);
+    for (int i = 0; i < n; ++i)
+        for (int p = A.ptr[i]; p < A.ptr[i + 1]; ++p) {
+            int j = A.col[p];
+            A.val[p] = j == i ? 2.5 + 0.3 * sin(0.1 * i) : j < i ? -1.3 : -0.7;
+            P.val[p] = j == i ? 2.5 : A.val[p];
+        }
+    ms_lu lu = {0};
+    CHECK_INT_EQ(ms_lu_factor(&lu, &P, &e), MS_OK);
+    double *xt = malloc((size_t)n * sizeof(double)), *b = malloc((size_t)n * sizeof(double));
+    double *x[4], *d = malloc((size_t)n * sizeof(double));
+    for (int i = 0; i < n; ++i)
+        xt[i] = sin(0.05 * i) + 0.1 * cos(0.7 * i);
+    ms_csr_matvec(&A, xt, b);
+    ms_gmres_ws ws;
+    CHECK_INT_EQ(ms_gmres_ws_init(&ws, n, 30, &e), MS_OK);
+    int its[4];
+    double err[4];
+    for (int r = 0; r < 4; ++r) {
+        x[r] = calloc((size_t)n, sizeof(double));
+        for (int i = 0; i < n; ++i) /* 0: none, 1: the error, 2: zero, 3: noise */
+            d[i] = r == 1 ? xt[i] : r == 2 ? 0.0 : sin(12.9898 * i) * 0.5;
+        ws.dir = r == 0 ? NULL : d;
+        CHECK_INT_EQ(ms_gmres(&A, &lu, &P, b, x[r], 1e-10, 60, &its[r], &ws, &e), MS_OK);
+        ws.dir = NULL;
+        err[r] = 0;
+        for (int i = 0; i < n; ++i)
+            err[r] = fmax(err[r], fabs(x[r][i] - xt[i]));
+    }
+    ms_test_note("iterations (max error): no direction %d (%.1e), along the error %d (%.1e), "
+                 "zero direction %d, noise %d (%.1e)",
+                 its[0], err[0], its[1], err[1], its[2], its[3], err[3]);
+    CHECK(its[0] >= 3); /* the preconditioner is not exact */
+    CHECK_INT_EQ(its[1], 0);
+    CHECK_LE(err[1], 1e-12);
+    CHECK_INT_EQ(its[2], its[0]);
+    CHECK_INT_EQ(memcmp(x[2], x[0], (size_t)n * sizeof(double)), 0);
+    CHECK_LE(err[3], 1e-8);
+    CHECK_LE(err[0], 1e-8);
+    for (int r = 0; r < 4; ++r)
+        free(x[r]);
+    free(xt);
+    free(b);
+    free(d);
+    free(ptr);
+    free(col);
+    ms_gmres_ws_free(&ws);
+    ms_lu_free(&lu);
+    ms_csr_free(&A);
+    ms_csr_free(&P);
+}
+
 /* the radix sort against qsort: random values over the whole int range,
  * small values with many repeats, sorted and reversed input, short arrays */
 static int cmp_ref(const void *a, const void *b)
@@ -451,5 +525,6 @@ int main(void)
     RUN(test_galerkin_stiffness);
     RUN(test_vcycle_on_cell_system);
     RUN(test_solvers_agree);
+    RUN(test_gmres_line_search);
     return ms_test_summary();
 }
