@@ -89,6 +89,7 @@ typedef struct bench_result {
     double res, step, kappa, surface, finemesh, solve, interaction, support, neighbours, other;
     double io;
     double dofs_rate;
+    double flicker_rms, flicker_ratio; /* interface band: see the timed loop */
     long peak_kb;
 } bench_result;
 
@@ -269,7 +270,22 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
     m.surf.timers = (ms_helfrich_timers){0};
     double tstep = 0, vmax = 0;
     int failed = 0;
+    /* the flicker of the interfaces (outside the timing): on the band
+     * |phi^n| < 0.5 of every cell whose support did not change, the one-step
+     * change phi^{n+1} - phi^n against the two-step change phi^{n+1} -
+     * phi^{n-1}; their rms ratio is 2 for a steady drift and 0 when phi
+     * alternates from step to step (docs/model.md, "Interface flicker") */
+    double *snap = malloc((size_t)sup0 * sizeof(double)), one = 0, two = 0;
+    long *supd = malloc((size_t)m.cells.n * 2 * sizeof(long)), band_n = 0;
     for (int k = 0; k < o->steps && !failed; ++k) {
+        if (snap && supd)
+            for (int i = 0, off = 0; i < m.cells.n; off += m.cells.cell[i].n, ++i) {
+                const ms_cell *cl = &m.cells.cell[i];
+                supd[2 * i] = cl->have_old && off + cl->n <= sup0 ? cl->support_updates : -1;
+                supd[2 * i + 1] = off;
+                if (supd[2 * i] >= 0)
+                    memcpy(snap + off, cl->phi_old, (size_t)cl->n * sizeof(double));
+            }
         double ts = wall();
         if (ms_model_step(&m, dt, &e) < 0) {
             fprintf(stderr, "bench_coupled: N = %d, timed step %d: %s\n", n, k + 1, e.msg);
@@ -277,7 +293,25 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
         }
         tstep += wall() - ts;
         vmax = fmax(vmax, ms_helfrich_vmax(&m.surf));
+        if (snap && supd)
+            for (int i = 0; i < m.cells.n; ++i) {
+                const ms_cell *cl = &m.cells.cell[i];
+                const long off = supd[2 * i + 1];
+                if (supd[2 * i] < 0 || cl->support_updates != supd[2 * i] || !cl->have_old)
+                    continue; /* its support was rebuilt: not the same vertices */
+                for (int q = 0; q < cl->n; ++q)
+                    if (fabs(cl->phi_old[q]) < 0.5) {
+                        double d1 = cl->phi[q] - cl->phi_old[q], d2 = cl->phi[q] - snap[off + q];
+                        one += d1 * d1;
+                        two += d2 * d2;
+                        band_n++;
+                    }
+            }
     }
+    free(snap);
+    free(supd);
+    r->flicker_rms = band_n ? sqrt(one / (double)band_n) : NAN;
+    r->flicker_ratio = one > 0 ? sqrt(two / one) : NAN;
     if (failed) {
         free(M0);
         free(X0);
@@ -372,6 +406,9 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
            "checksum %.12e\n",
            mass_drift, ok_mass ? "ok" : "FAILED", ok_surf ? "ok" : "FAILED",
            fin ? "finite" : "NOT FINITE", checksum);
+    printf("  interface band |phi| < 0.5: rms change of phi per step %.3g; two-step / one-step "
+           "change %.2f (2: steady drift, 0: alternating from step to step)\n",
+           r->flicker_rms, r->flicker_ratio);
     const double steps_paper = paper_time(n) / dt;
     printf("  projected: the paper's N = %d run (%.0f time units, %.0f steps) at this "
            "resolution: ",
