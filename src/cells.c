@@ -475,7 +475,7 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
         ms_csr A;
         rc = ms_csr_init(&A, N2, ptr, col, err);
         if (rc == MS_OK) {
-            int *slot = malloc((size_t)(nt ? nt : 1) * 18 * sizeof(int));
+            int *slot = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int));
             int *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
             if (!slot || !dslot) {
                 free(slot);
@@ -485,12 +485,14 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
             } else {
                 for (int k = 0; k < n; ++k)
                     dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
+                /* the (phi row, phi col) entry of corners (a, b); rows 2k and
+                 * 2k + 1 share their column list, so the (mu row, phi col)
+                 * entry is the same position in row 2k + 1 */
                 for (int t = 0; t < nt; ++t)
                     for (int a = 0; a < 3; ++a)
                         for (int b = 0; b < 3; ++b) {
                             int k = ltri[3 * t + a], l = ltri[3 * t + b];
-                            slot[18 * t + 6 * a + 2 * b] = ms_csr_slot(&A, 2 * k, 2 * l);
-                            slot[18 * t + 6 * a + 2 * b + 1] = ms_csr_slot(&A, 2 * k + 1, 2 * l);
+                            slot[9 * t + 3 * a + b] = ms_csr_slot(&A, 2 * k, 2 * l);
                         }
                 /* replace the cell's arrays */
                 free(cl->vid);
@@ -911,7 +913,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     for (int t = 0; t < cl->nt; ++t) {
         int tt = cl->tri[t];
         const int *lq = cl->ltri + 3 * t;
-        const int *sl = cl->slot + 18 * t;
+        const int *sl = cl->slot + 9 * t;
         if (need_grad) {
             double basis[3][3], area = fm->geom.face_area[tt], gr[3];
             tri_basis(fm, tt, basis);
@@ -941,14 +943,16 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             for (int a = 0; a < 3; ++a)
                 wadv[lq[a]] += 3 * wg[a]; /* the constant part of u = phi + 1: right-hand side */
         }
-        for (int a = 0; a < 3; ++a)
+        for (int a = 0; a < 3; ++a) {
+            const int row = 2 * lq[a], mu_off = A->ptr[row + 1] - A->ptr[row];
             for (int b = 0; b < 3; ++b) {
-                int pp = sl[6 * a + 2 * b], mp = sl[6 * a + 2 * b + 1];
+                int pp = sl[3 * a + b], mp = pp + mu_off;
                 if (moving)
                     A->val[pp] += wg[a] + wc[b]; /* (phi row, phi col) */
                 A->val[pp + 1] += S[a][b];       /* (phi row, mu col) */
                 A->val[mp] -= cm * S[a][b];      /* (mu row, phi col) */
             }
+        }
     }
     for (int k = 0; k < n; ++k) {
         double m = cl->mloc[k];
