@@ -712,6 +712,16 @@ static void tri_grad(const ms_finemesh *fm, int t, const double *u3, double *g)
     grad_from_basis(gr, 2 * fm->geom.face_area[t], u3, g);
 }
 
+/* the phi of cell cl at its vertex k that the other cells see in their
+ * interaction: phi^n, or (phi^n + phi^{n-1})/2 (ms_cell_params
+ * interaction_sums; phi^n alone right after a support rebuild) */
+static inline double interaction_phi(const ms_cells *c, const ms_cell *cl, int k)
+{
+    return c->p.interaction_sums == MS_INTERACTION_MEAN && cl->have_old
+               ? 0.5 * (cl->phi[k] + cl->phi_old[k])
+               : cl->phi[k];
+}
+
 /* the interaction sums S1, S2 over all cells at t^n */
 static void accumulate(ms_cells *c)
 {
@@ -721,7 +731,7 @@ static void accumulate(ms_cells *c)
     for (int i = 0; i < c->n; ++i) {
         const ms_cell *cl = &c->cell[i];
         for (int k = 0; k < cl->n; ++k) {
-            double f = cl->phi[k];
+            double f = interaction_phi(c, cl, k);
             c->S1[cl->vid[k]] += (f + 1) * (f + 1);
             c->S2[cl->vid[k]] += (f * f - 1) * (f * f - 1);
         }
@@ -969,8 +979,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         double W = 0.25 * (1 - f * f) * (1 - f * f), W1 = f * f * f - f, W2 = 3 * f * f - 1;
         if (convex && W2 < 0)
             W2 = 0; /* the concave part of W explicit */
-        double s1 = c->S1[cl->vid[k]] - (fn + 1) * (fn + 1);
-        double s2 = c->S2[cl->vid[k]] - (fn * fn - 1) * (fn * fn - 1);
+        const double fs = interaction_phi(c, cl, k); /* this cell's own part of S1, S2 */
+        double s1 = c->S1[cl->vid[k]] - (fs + 1) * (fs + 1);
+        double s2 = c->S2[cl->vid[k]] - (fs * fs - 1) * (fs * fs - 1);
         if (s1 < 0)
             s1 = 0;
         if (s2 < 0)

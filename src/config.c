@@ -61,6 +61,7 @@ static const char *const placement_names[] = {"thomson", "random", NULL};
 static const char *const kappa_mode_names[] = {"constant", "neighbours", NULL};
 static const char *const degennes_names[] = {"equilibrium", "full", "multiplied", NULL};
 static const char *const propulsion_names[] = {"conservative", "advective", NULL};
+static const char *const interaction_sums_names[] = {"tn", "mean", NULL};
 static const char *const cell_solver_names[] = {"multigrid", "lu", NULL};
 
 static const ms_config_section sections[] = {
@@ -193,6 +194,11 @@ static const ms_config_entry entries[] = {
             "cell's area on a curved surface) or advective (the paper's v0 e . grad phi; the "
             "area change it causes is removed by the mass correction after each solve); "
             "src/cells.c"},
+    {.section = "cells", .key = "interaction_sums", .type = MS_CFG_ENUM,
+     FIELD(cells, interaction_sums), .def = "tn", .choices = interaction_sums_names, .unit = "",
+     .doc = "the other cells' phi in the interaction: tn (phi at t^n, MODEL.md) or mean "
+            "((phi^n + phi^(n-1))/2, which removes the step-to-step alternation of touching "
+            "interfaces and needs fewer solver iterations; docs/model.md, Interface flicker)"},
     {.section = "cells", .key = "resolution", .type = MS_CFG_DOUBLE, FIELD(cells, resolution),
      .def = "4", GE(4), LE(20), .unit = "",
      .doc = "fine-mesh points across the interface (4.16 eps / h); the fine mesh is the "

@@ -153,6 +153,7 @@ typedef struct ms_config_cells {
     double delta;      /* de Gennes regularisation */
     int degennes_form; /* cells.h mu_form: 0 equilibrium, 1 full, 2 multiplied */
     int propulsion;    /* cells.h propulsion: 0 conservative, 1 advective (paper) */
+    int interaction_sums; /* cells.h interaction_sums: 0 tn, 1 mean */
     double resolution; /* fine-mesh points across the interface */
     int margin;        /* support margin (hops) */
     double solver_rtol; /* relative residual of the cells' GMRES solves */

@@ -168,6 +168,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     p.seed = (uint64_t)cc->seed;
     p.mu_form = cc->degennes_form;
     p.propulsion = cc->propulsion;
+    p.interaction_sums = cc->interaction_sums;
     p.solver = cc->solver;
     if ((rc = ms_cells_init(&m->cells, &m->fm, &p, err)) < 0) {
         ms_model_free(m);

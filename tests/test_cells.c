@@ -361,6 +361,95 @@ static void test_rotating_mesh(void)
     CHECK(without >= 0.9 && without <= 1.1);
 }
 
+/* The interface flicker (docs/model.md): with the other cells at t^n in
+ * the interaction sums, touching interfaces alternate from step to step
+ * (the two-step change of phi on |phi| < 0.5 is much smaller than the
+ * one-step change); with the mean of t^n and t^{n-1} they drift smoothly
+ * (ratio near 2) and the solves need fewer iterations.  N = 32 passive
+ * cells on the unit sphere, eps = 0.02, 4.4 points, 24 steps, the last 6
+ * measured. */
+static double flicker(int sums, double *rms, long *solves)
+{
+    ms_config cfg;
+    ms_config_defaults(&cfg);
+    cfg.surface.level = 3;
+    cfg.surface.evolve = false;
+    cfg.cells.n = 32;
+    cfg.cells.eps = 0.02;
+    cfg.cells.placement = MS_PLACEMENT_THOMSON;
+    cfg.cells.interaction_sums = sums;
+    ms_model m;
+    ms_err e;
+    CHECK_INT_EQ(ms_model_init(&m, &cfg, &e), MS_OK);
+    double one = 0, two = 0;
+    long cnt = 0, s0 = 0;
+    int k;
+    for (k = 0; k < 24; ++k) {
+        const int measured = k >= 18;
+        double **old = NULL;
+        int *upd = NULL;
+        if (k == 18)
+            for (int i = 0; i < m.cells.n; ++i)
+                s0 += m.cells.cell[i].n_solves;
+        if (measured) { /* phi^{n-1} of every cell, before the step */
+            const size_t nc = m.cells.n > 0 ? (size_t)m.cells.n : 1;
+            old = calloc(nc, sizeof *old);
+            upd = malloc(nc * sizeof *upd);
+            for (int i = 0; i < m.cells.n; ++i) {
+                const ms_cell *cl = &m.cells.cell[i];
+                upd[i] = cl->support_updates;
+                if (cl->have_old) {
+                    old[i] = malloc((size_t)cl->n * sizeof(double));
+                    memcpy(old[i], cl->phi_old, (size_t)cl->n * sizeof(double));
+                }
+            }
+        }
+        if (ms_model_step(&m, 0.005, &e) < 0) {
+            ms_test_note("step %d: %s", k, e.msg);
+            break;
+        }
+        if (measured) {
+            for (int i = 0; i < m.cells.n; ++i) {
+                const ms_cell *cl = &m.cells.cell[i];
+                if (old[i] && cl->support_updates == upd[i] && cl->have_old)
+                    for (int q = 0; q < cl->n; ++q)
+                        if (fabs(cl->phi_old[q]) < 0.5) {
+                            double d1 = cl->phi[q] - cl->phi_old[q], d2 = cl->phi[q] - old[i][q];
+                            one += d1 * d1;
+                            two += d2 * d2;
+                            cnt++;
+                        }
+                free(old[i]);
+            }
+            free(old);
+            free(upd);
+        }
+    }
+    CHECK_INT_EQ(k, 24);
+    *solves = -s0;
+    for (int i = 0; i < m.cells.n; ++i)
+        *solves += m.cells.cell[i].n_solves;
+    *rms = cnt ? sqrt(one / (double)cnt) : NAN;
+    ms_model_free(&m);
+    return one > 0 ? sqrt(two / one) : NAN;
+}
+
+static void test_interface_flicker(void)
+{
+    double rms_tn, rms_mean;
+    long sol_tn, sol_mean;
+    double r_tn = flicker(MS_INTERACTION_TN, &rms_tn, &sol_tn);
+    double r_mean = flicker(MS_INTERACTION_MEAN, &rms_mean, &sol_mean);
+    ms_test_note("interaction sums at t^n: rms change of phi on the band %.3g per step, two-step "
+                 "/ one-step %.2f, %ld solves in 6 steps; at the mean of t^n and t^{n-1}: %.3g, "
+                 "%.2f, %ld solves",
+                 rms_tn, r_tn, sol_tn, rms_mean, r_mean, sol_mean);
+    CHECK(r_tn < 0.7);   /* alternating */
+    CHECK(r_mean > 1.5); /* a steady drift */
+    CHECK(rms_mean < 0.5 * rms_tn);
+    CHECK(sol_mean < sol_tn);
+}
+
 /* N = 92 at the default resolution (4.4 points): from the Voronoi start
  * the Newton linearisation leaves the physical range in some cells at the
  * first steps (the shrunk regions' corners); those steps are redone with
@@ -814,6 +903,7 @@ int main(void)
     RUN(test_one_cell_multiplied);
     RUN(test_moving_cell);
     RUN(test_rotating_mesh);
+    RUN(test_interface_flicker);
     RUN(test_n92_start);
     RUN(test_packing_n12);
     RUN(test_packing_n32);
