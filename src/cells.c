@@ -140,7 +140,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->extrapolate = 0;
     p->propulsion = MS_PROPULSION_CONSERVATIVE;
     p->solver = MS_CELL_SOLVER_MULTIGRID;
-    p->interaction_sums = MS_INTERACTION_TN;
+    p->interaction_sums = MS_INTERACTION_MEAN;
 }
 
 static void cell_free(ms_cell *cl)

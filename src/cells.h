@@ -27,10 +27,10 @@ enum { MS_MU_EQUILIBRIUM = 0, MS_MU_FULL = 1, MS_MU_MULTIPLIED = 2 };
  * or the paper's v0 e . grad phi (cells.c). */
 enum { MS_PROPULSION_CONSERVATIVE = 0, MS_PROPULSION_ADVECTIVE = 1 };
 
-/* The other cells' phi in the interaction sums S1, S2 (cells.c): phi^n
- * (MODEL.md), or the mean (phi^n + phi^{n-1})/2, which cancels the
- * step-to-step alternation of touching interfaces that the explicit
- * coupling causes (docs/model.md, "Interface flicker"). */
+/* The other cells' phi in the interaction sums S1, S2 (cells.c): the mean
+ * (phi^n + phi^{n-1})/2 (default), which cancels the step-to-step
+ * alternation of touching interfaces that the explicit coupling with phi^n
+ * (MODEL.md's recommendation) causes (docs/model.md, "Interface flicker"). */
 enum { MS_INTERACTION_TN = 0, MS_INTERACTION_MEAN = 1 };
 
 /* The preconditioner of the cells' GMRES solves (cells.c): a multigrid
@@ -55,7 +55,7 @@ typedef struct ms_cell_params {
     int mu_form;     /* MS_MU_MULTIPLIED (default), MS_MU_FULL or MS_MU_EQUILIBRIUM (cells.c) */
     int propulsion;  /* MS_PROPULSION_CONSERVATIVE (default) or MS_PROPULSION_ADVECTIVE (cells.c) */
     int solver;      /* MS_CELL_SOLVER_MULTIGRID (default) or MS_CELL_SOLVER_LU */
-    int interaction_sums; /* MS_INTERACTION_TN (default) or MS_INTERACTION_MEAN */
+    int interaction_sums; /* MS_INTERACTION_MEAN (default) or MS_INTERACTION_TN */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,

@@ -195,10 +195,12 @@ static const ms_config_entry entries[] = {
             "area change it causes is removed by the mass correction after each solve); "
             "src/cells.c"},
     {.section = "cells", .key = "interaction_sums", .type = MS_CFG_ENUM,
-     FIELD(cells, interaction_sums), .def = "tn", .choices = interaction_sums_names, .unit = "",
-     .doc = "the other cells' phi in the interaction: tn (phi at t^n, MODEL.md) or mean "
-            "((phi^n + phi^(n-1))/2, which removes the step-to-step alternation of touching "
-            "interfaces and needs fewer solver iterations; docs/model.md, Interface flicker)"},
+     FIELD(cells, interaction_sums), .def = "mean", .choices = interaction_sums_names,
+     .unit = "",
+     .doc = "the other cells' phi in the interaction: mean ((phi^n + phi^(n-1))/2) or tn "
+            "(phi at t^n, MODEL.md's recommendation, whose explicit coupling makes touching "
+            "interfaces alternate from step to step and biases the interaction energy at "
+            "dt = 0.005; docs/model.md, Interface flicker)"},
     {.section = "cells", .key = "resolution", .type = MS_CFG_DOUBLE, FIELD(cells, resolution),
      .def = "4", GE(4), LE(20), .unit = "",
      .doc = "fine-mesh points across the interface (4.16 eps / h); the fine mesh is the "
