@@ -1042,10 +1042,10 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             double tg = now();
             cl->mg.l0 = compact == MS_OK ? cq : NULL;
             /* GMRES starts from x^n moved along x^n - x^{n-1} to the least
-             * residual (ms_gmres_ws.dir).  In contact zones the interaction,
-             * explicit in the other cells, makes phi and mu alternate from
-             * step to step (docs/model.md), and alpha lands near -1: 9.4
-             * instead of 10.3 V-cycles per cell and step at N = 92 */
+             * residual (ms_gmres_ws.dir).  With interaction_sums = tn the
+             * touching interfaces alternate from step to step (docs/model.md)
+             * and alpha lands near -1: 9.2 instead of 10.3 V-cycles per cell
+             * and step at N = 92 */
             if (cl->have_old) {
                 for (int k = 0; k < n; ++k) {
                     dir[2 * k] = cl->phi[k] - cl->phi_old[k];

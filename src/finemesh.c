@@ -352,7 +352,7 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         goto fail;
     if ((rc = ms_finemesh_update(fm, macro, err)) < 0)
         goto fail;
-    if ((rc = ms_geom_init_lite(&fm->geom, &fm->mesh, err)) < 0 ||
+    if ((rc = ms_geom_alloc_lite(&fm->geom, &fm->mesh, err)) < 0 ||
         (rc = ms_finemesh_geometry(fm, err)) < 0)
         goto fail;
     fm->h = ms_mesh_mean_edge(&fm->mesh, &fm->topo);

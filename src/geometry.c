@@ -34,7 +34,16 @@ void ms_geom_free(ms_geom *g)
     memset(g, 0, sizeof *g);
 }
 
-static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err);
+static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, int scratch, ms_err *err);
+
+static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
+{
+    MS_TRY(geom_alloc(g, m, lite, 1, err));
+    int rc = ms_geom_refresh(g, m, err);
+    if (rc < 0)
+        ms_geom_free(g);
+    return rc;
+}
 
 int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err)
 {
@@ -46,7 +55,13 @@ int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err)
     return geom_init(g, m, 1, err);
 }
 
-static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
+int ms_geom_alloc_lite(ms_geom *g, const ms_mesh *m, ms_err *err)
+{
+    return geom_alloc(g, m, 1, 0, err);
+}
+
+/* the arrays for m's sizes; the scratch of ms_geom_refresh only if asked */
+static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, int scratch, ms_err *err)
 {
     memset(g, 0, sizeof *g);
     size_t nv = (size_t)m->nv, nf = (size_t)m->nf;
@@ -64,17 +79,15 @@ static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
         g->curv = malloc(3 * nv * sizeof(double));
         g->H = malloc(nv * sizeof(double));
     }
-    g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
+    if (scratch)
+        g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
     g->vstatus = malloc((nv ? nv : 1) * sizeof(int));
     if (!g->face_area || !g->face_normal || !g->cot || !g->mass || !g->omega || !g->normal ||
-        (!lite && (!g->K || !g->curv || !g->H)) || !g->scratch || !g->vstatus) {
+        (!lite && (!g->K || !g->curv || !g->H)) || (scratch && !g->scratch) || !g->vstatus) {
         ms_geom_free(g);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     }
-    int rc = ms_geom_refresh(g, m, err);
-    if (rc < 0)
-        ms_geom_free(g);
-    return rc;
+    return MS_OK;
 }
 
 static void sub3(double *r, const double *a, const double *b)
@@ -97,6 +110,8 @@ static void cross3(double *r, const double *a, const double *b)
 int ms_geom_refresh(ms_geom *g, const ms_mesh *m, ms_err *err)
 {
     const int nv = m->nv, nf = m->nf, lite = g->lite;
+    if (!g->scratch && !(g->scratch = malloc(4 * (nf ? (size_t)nf : 1) * sizeof(double))))
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     double *ang = g->scratch, *fvol = g->scratch + 3 * (size_t)nf;
     /* 1. per face, in parallel: area, normal, cotangents and angles */
 #pragma omp parallel for schedule(static) if (nf > 20000)
