@@ -32,9 +32,39 @@
 
 /* ---- writing ------------------------------------------------------------- */
 
+/*
+ * Every writer below goes through the w_* calls, which either write into an
+ * open HDF5 file or record: a recording (ms_checkpoint_snap) keeps the
+ * calls in order -- groups, datasets, attributes, each with a copy of its
+ * data -- in one buffer that is reused from step to step, and replays them
+ * into HDF5 only when an image is asked for.  So the in-memory last good
+ * state of ms_model_run costs one copy of the state per step, not an HDF5
+ * file built in fresh memory, and its image is the direct one byte for byte
+ * (object times are not stored, so equal states give equal files).
+ */
+enum { REC_GROUP, REC_DATASET, REC_ATTR, REC_ATTR_STR, REC_DATASET_STR };
+
+typedef struct rec_entry {
+    int kind, parent, rank; /* parent: 0 the root, k > 0 the k-th group */
+    hid_t ftype, mtype;     /* predefined types (strings: rebuilt on replay) */
+    hsize_t dims[3];
+    size_t off, nbytes; /* the data in ms_checkpoint_snap.data */
+    char name[40];
+} rec_entry;
+
+struct ms_checkpoint_snap {
+    rec_entry *e;
+    int n, cap, ngroups;
+    char *data;
+    size_t len, dcap;
+    int bad; /* out of memory while recording: no state kept */
+};
+
 typedef struct wctx {
-    int bad;            /* an HDF5 call failed */
+    int bad;            /* an HDF5 call failed, or the recording ran out of memory */
     char what[96];      /* the first object that failed */
+    ms_checkpoint_snap *rec; /* recording instead of writing (loc ids are then group ordinals) */
+    hid_t dcpl, gcpl;    /* dataset and group creation properties: no time stamps */
 } wctx;
 
 static void w_fail(wctx *w, const char *name)
@@ -44,23 +74,111 @@ static void w_fail(wctx *w, const char *name)
     w->bad = 1;
 }
 
+/* a new entry of the recording with room for nbytes of data (NULL: out of
+ * memory, w->bad set) */
+static rec_entry *rec_add(wctx *w, int kind, hid_t parent, const char *name, size_t nbytes)
+{
+    ms_checkpoint_snap *s = w->rec;
+    if (strlen(name) >= sizeof s->e[0].name) {
+        w_fail(w, name);
+        return NULL;
+    }
+    if (s->n == s->cap) {
+        int cap = s->cap ? 2 * s->cap : 64;
+        rec_entry *e = realloc(s->e, (size_t)cap * sizeof *e);
+        if (!e) {
+            w_fail(w, name);
+            return NULL;
+        }
+        s->e = e;
+        s->cap = cap;
+    }
+    size_t need = s->len + ((nbytes + 15) & ~(size_t)15);
+    if (need > s->dcap) {
+        size_t cap = s->dcap ? s->dcap : 1 << 16;
+        while (cap < need)
+            cap *= 2;
+        char *d = realloc(s->data, cap);
+        if (!d) {
+            w_fail(w, name);
+            return NULL;
+        }
+        s->data = d;
+        s->dcap = cap;
+    }
+    rec_entry *e = &s->e[s->n++];
+    memset(e, 0, sizeof *e);
+    e->kind = kind;
+    e->parent = (int)parent;
+    snprintf(e->name, sizeof e->name, "%s", name);
+    e->off = s->len;
+    e->nbytes = nbytes;
+    s->len = need;
+    return e;
+}
+
 static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype, int rank,
                  const hsize_t *dims, const void *data)
 {
     if (w->bad)
         return;
-    hid_t sp = H5Screate_simple(rank, dims, NULL);
-    hid_t d = sp >= 0 ? H5Dcreate2(loc, name, ftype, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT)
-                      : -1;
     hsize_t count = 1;
     for (int k = 0; k < rank; ++k)
         count *= dims[k];
+    if (w->rec) {
+        size_t nb = (size_t)count * H5Tget_size(mtype);
+        rec_entry *e = rec_add(w, REC_DATASET, loc, name, nb);
+        if (!e)
+            return;
+        e->ftype = ftype;
+        e->mtype = mtype;
+        e->rank = rank;
+        for (int k = 0; k < rank && k < 3; ++k)
+            e->dims[k] = dims[k];
+        if (nb)
+            memcpy(w->rec->data + e->off, data, nb);
+        return;
+    }
+    hid_t sp = H5Screate_simple(rank, dims, NULL);
+    hid_t d = sp >= 0 ? H5Dcreate2(loc, name, ftype, sp, H5P_DEFAULT, w->dcpl, H5P_DEFAULT) : -1;
     if (d < 0 || (count > 0 && H5Dwrite(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0))
         w_fail(w, name);
     if (d >= 0)
         H5Dclose(d);
     if (sp >= 0)
         H5Sclose(sp);
+}
+
+/* a one-dimensional dataset of n pieces concatenated (piece[i], count[i]
+ * elements of esize bytes): gathered into tmp to write, copied straight
+ * into a recording */
+static void w_cat(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype, int n,
+                  const void *const *piece, const int *count, void *tmp)
+{
+    if (w->bad)
+        return;
+    const size_t es = H5Tget_size(mtype);
+    hsize_t total = 0;
+    for (int i = 0; i < n; ++i)
+        total += (hsize_t)count[i];
+    char *dst = tmp;
+    rec_entry *e = NULL;
+    if (w->rec) {
+        if (!(e = rec_add(w, REC_DATASET, loc, name, (size_t)total * es)))
+            return;
+        e->ftype = ftype;
+        e->mtype = mtype;
+        e->rank = 1;
+        e->dims[0] = total;
+        dst = w->rec->data + e->off;
+    }
+    for (int i = 0; i < n; ++i) {
+        if (count[i])
+            memcpy(dst, piece[i], (size_t)count[i] * es);
+        dst += (size_t)count[i] * es;
+    }
+    if (!e)
+        w_ds(w, loc, name, ftype, mtype, 1, &total, tmp);
 }
 
 static void w_d1(wctx *w, hid_t loc, const char *name, hsize_t n, const double *x)
@@ -84,6 +202,16 @@ static void w_attr(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtyp
 {
     if (w->bad)
         return;
+    if (w->rec) {
+        size_t nb = H5Tget_size(mtype);
+        rec_entry *e = rec_add(w, REC_ATTR, loc, name, nb);
+        if (e) {
+            e->ftype = ftype;
+            e->mtype = mtype;
+            memcpy(w->rec->data + e->off, v, nb);
+        }
+        return;
+    }
     hid_t sp = H5Screate(H5S_SCALAR);
     hid_t a = sp >= 0 ? H5Acreate2(loc, name, ftype, sp, H5P_DEFAULT, H5P_DEFAULT) : -1;
     if (a < 0 || H5Awrite(a, mtype, v) < 0)
@@ -105,31 +233,61 @@ static void w_al(wctx *w, hid_t loc, const char *name, long v)
     w_attr(w, loc, name, H5T_STD_I64LE, H5T_NATIVE_INT64, &x);
 }
 
-/* a fixed-length, NUL-terminated string attribute */
-static void w_as(wctx *w, hid_t loc, const char *name, const char *s)
+/* a fixed-length, NUL-terminated string: an attribute, or (dataset = 1) a
+ * scalar dataset */
+static void w_str(wctx *w, hid_t loc, const char *name, const char *s, int dataset)
 {
+    if (w->bad)
+        return;
+    if (w->rec) {
+        size_t nb = strlen(s) + 1;
+        rec_entry *e = rec_add(w, dataset ? REC_DATASET_STR : REC_ATTR_STR, loc, name, nb);
+        if (e)
+            memcpy(w->rec->data + e->off, s, nb);
+        return;
+    }
     hid_t t = H5Tcopy(H5T_C_S1);
-    if (t < 0 || H5Tset_size(t, strlen(s) + 1) < 0 || H5Tset_strpad(t, H5T_STR_NULLTERM) < 0)
+    if (t < 0 || H5Tset_size(t, strlen(s) + 1) < 0 || H5Tset_strpad(t, H5T_STR_NULLTERM) < 0) {
         w_fail(w, name);
-    else
+    } else if (!dataset) {
         w_attr(w, loc, name, t, t, s);
+    } else {
+        hid_t sp = H5Screate(H5S_SCALAR);
+        hid_t d = sp >= 0 ? H5Dcreate2(loc, name, t, sp, H5P_DEFAULT, w->dcpl, H5P_DEFAULT) : -1;
+        if (d < 0 || H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, s) < 0)
+            w_fail(w, name);
+        if (d >= 0)
+            H5Dclose(d);
+        if (sp >= 0)
+            H5Sclose(sp);
+    }
     if (t >= 0)
         H5Tclose(t);
+}
+
+static void w_as(wctx *w, hid_t loc, const char *name, const char *s)
+{
+    w_str(w, loc, name, s, 0);
 }
 
 static hid_t w_group(wctx *w, hid_t f, const char *name)
 {
     if (w->bad)
         return -1;
-    hid_t g = H5Gcreate2(f, name, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    if (w->rec) {
+        if (!rec_add(w, REC_GROUP, f, name, 0))
+            return -1;
+        return ++w->rec->ngroups;
+    }
+    hid_t g = H5Gcreate2(f, name, H5P_DEFAULT, w->gcpl, H5P_DEFAULT);
     if (g < 0)
         w_fail(w, name);
     return g;
 }
 
-static void w_close_group(hid_t g)
+static void w_close_group(const wctx *w, hid_t g)
 {
-    if (g >= 0)
+    if (!w->rec && g >= 0)
         H5Gclose(g);
 }
 
@@ -179,7 +337,7 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
     w_al(w, g, "gmres_iters", h->gmres_iters);
     w_al(w, g, "n_factor", h->n_factor);
     w_al(w, g, "n_prefactor", h->n_prefactor);
-    w_close_group(g);
+    w_close_group(w, g);
 }
 
 static void write_surface(wctx *w, hid_t f, const ms_model *m)
@@ -188,7 +346,7 @@ static void write_surface(wctx *w, hid_t f, const ms_model *m)
     hid_t g = w_group(w, f, "fine");
     w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
     w_al(w, g, "levels", m->fm.levels);
-    w_close_group(g);
+    w_close_group(w, g);
 }
 
 static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
@@ -199,54 +357,49 @@ static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
     for (int i = 0; i < n; ++i)
         total += c->cell[i].n;
     int64_t *ptr = malloc(((size_t)n + 1) * sizeof *ptr);
-    int *iv = malloc((size_t)(total ? total : 1) * sizeof(int));
-    double *dv = malloc((size_t)(total ? total : 1) * sizeof(double));
+    /* the concatenated arrays are gathered into tmp to be written (a
+     * recording copies the pieces straight into its buffer) */
+    void *tmp = w->rec ? NULL : malloc((size_t)(total ? total : 1) * sizeof(double));
+    const void **piece = malloc(((size_t)n + 1) * sizeof *piece);
+    int *cnt = malloc(((size_t)n + 1) * sizeof(int));
     int *ic = malloc(((size_t)n + 1) * sizeof(int));
     double *dc = malloc(((size_t)n + 1) * 3 * sizeof(double));
     uint64_t *rng = malloc(((size_t)n + 1) * 4 * sizeof(uint64_t));
     int64_t *lc = malloc(((size_t)n + 1) * sizeof(int64_t));
     int rc = MS_OK;
-    if (!ptr || !iv || !dv || !ic || !dc || !rng || !lc) {
+    if (!ptr || (!w->rec && !tmp) || !piece || !cnt || !ic || !dc || !rng || !lc) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing a checkpoint");
         goto done;
     }
     hid_t g = w_group(w, f, "cells");
     ptr[0] = 0;
-    for (int i = 0; i < n; ++i)
+    for (int i = 0; i < n; ++i) {
         ptr[i + 1] = ptr[i] + c->cell[i].n;
-    hsize_t np = (hsize_t)n + 1, nt = (hsize_t)total, nn = (hsize_t)n;
+        cnt[i] = c->cell[i].n;
+    }
+    hsize_t np = (hsize_t)n + 1, nn = (hsize_t)n;
     w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, ptr);
     /* concatenated per-vertex arrays */
-#define CAT_INT(field, name)                                                                   \
+#define CAT(expr, name, ftype, mtype)                                                          \
     do {                                                                                       \
         for (int i = 0; i < n; ++i)                                                            \
-            memcpy(iv + ptr[i], c->cell[i].field, (size_t)c->cell[i].n * sizeof(int));         \
-        w_i1(w, g, name, nt, iv);                                                              \
+            piece[i] = c->cell[i].expr;                                                        \
+        w_cat(w, g, name, ftype, mtype, n, piece, cnt, tmp);                                   \
     } while (0)
-#define CAT_DBL(field, name)                                                                   \
-    do {                                                                                       \
-        for (int i = 0; i < n; ++i)                                                            \
-            memcpy(dv + ptr[i], c->cell[i].field, (size_t)c->cell[i].n * sizeof(double));      \
-        w_d1(w, g, name, nt, dv);                                                              \
-    } while (0)
-    CAT_INT(vid, "vid");
-    CAT_INT(hop, "hop");
-    CAT_DBL(phi, "phi");
-    CAT_DBL(mu, "mu");
+    CAT(vid, "vid", H5T_STD_I32LE, H5T_NATIVE_INT);
+    CAT(hop, "hop", H5T_STD_I32LE, H5T_NATIVE_INT);
+    CAT(phi, "phi", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
+    CAT(mu, "mu", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
     /* phi_old is undefined right after a support rebuild (have_old = 0):
-     * store phi there, so that equal states give equal files */
-    for (int i = 0; i < n; ++i)
-        memcpy(dv + ptr[i], c->cell[i].have_old ? c->cell[i].phi_old : c->cell[i].phi,
-               (size_t)c->cell[i].n * sizeof(double));
-    w_d1(w, g, "phi_old", nt, dv);
-    for (int i = 0; i < n; ++i) /* the same for mu_old */
-        memcpy(dv + ptr[i], c->cell[i].have_old ? c->cell[i].mu_old : c->cell[i].mu,
-               (size_t)c->cell[i].n * sizeof(double));
-    w_d1(w, g, "mu_old", nt, dv);
-    CAT_DBL(mloc, "mloc");
-    CAT_DBL(mold, "mold");
-#undef CAT_INT
-#undef CAT_DBL
+     * store phi there, so that equal states give equal files; the same for
+     * mu_old */
+    CAT(have_old ? c->cell[i].phi_old : c->cell[i].phi, "phi_old", H5T_IEEE_F64LE,
+        H5T_NATIVE_DOUBLE);
+    CAT(have_old ? c->cell[i].mu_old : c->cell[i].mu, "mu_old", H5T_IEEE_F64LE,
+        H5T_NATIVE_DOUBLE);
+    CAT(mloc, "mloc", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
+    CAT(mold, "mold", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
+#undef CAT
     /* per-cell arrays */
 #define PER_INT(expr, name)                                                                    \
     do {                                                                                       \
@@ -293,11 +446,12 @@ static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
     w_al(w, g, "n", n);
     w_ad(w, g, "t", c->t);
     w_al(w, g, "step", c->step);
-    w_close_group(g);
+    w_close_group(w, g);
 done:
     free(ptr);
-    free(iv);
-    free(dv);
+    free(tmp);
+    free(piece);
+    free(cnt);
     free(ic);
     free(dc);
     free(rng);
@@ -313,7 +467,7 @@ static void write_model(wctx *w, hid_t f, const ms_model *m)
     w_ad(w, g, "t", m->t);
     w_al(w, g, "step", m->step);
     w_al(w, g, "n_split", m->n_split);
-    w_close_group(g);
+    w_close_group(w, g);
     g = w_group(w, f, "run");
     w_d1(w, g, "frame_times", (hsize_t)m->frames, m->frame_t);
     w_ad(w, g, "next_frame", m->next_frame);
@@ -323,56 +477,95 @@ static void write_model(wctx *w, hid_t f, const ms_model *m)
     w_al(w, g, "frames", m->frames);
     w_al(w, g, "series_bytes", m->series_bytes);
     w_al(w, g, "cells_bytes", m->cells_bytes);
-    w_close_group(g);
+    w_close_group(w, g);
 }
 
 /* The body of a checkpoint: the groups below the root (the cells' or the
  * surface run's). */
 typedef int (*body_fn)(wctx *w, hid_t f, const void *arg, ms_err *err);
 
-/* Build a checkpoint image in memory: the root attributes (format, program,
+/* The whole checkpoint through w: the root attributes (format, program,
  * version, kind, time, step), /config_ini, then body(arg). */
+static int emit(wctx *w, hid_t f, const ms_config *cfg, const char *kind, double t, long step,
+                body_fn body, const void *arg, ms_err *err)
+{
+    char *ini = config_text(cfg);
+    if (!ini)
+        return ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot format the configuration");
+    int fmt = MS_CHECKPOINT_FORMAT;
+    w_attr(w, f, "format_version", H5T_STD_I32LE, H5T_NATIVE_INT, &fmt);
+    w_as(w, f, "program", "morphosurf");
+    w_as(w, f, "program_version", ms_version());
+    w_as(w, f, "kind", kind);
+    w_ad(w, f, "time", t);
+    w_al(w, f, "step", step);
+    w_str(w, f, "config_ini", ini, 1); /* the effective configuration */
+    free(ini);
+    return body(w, f, arg, err);
+}
+
+/* Replay a recording into the open file f (group ordinals to group ids). */
+static void replay(wctx *w, hid_t f, const ms_checkpoint_snap *s)
+{
+    hid_t *grp = malloc(((size_t)s->ngroups + 1) * sizeof *grp);
+    if (!grp) {
+        w_fail(w, "(the recording)");
+        return;
+    }
+    int ng = 0;
+    grp[0] = f;
+    for (int k = 0; k < s->n && !w->bad; ++k) {
+        const rec_entry *e = &s->e[k];
+        const void *d = s->data + e->off;
+        hid_t loc = e->parent >= 0 && e->parent <= ng ? grp[e->parent] : -1;
+        if (loc < 0) {
+            w_fail(w, e->name);
+            break;
+        }
+        switch (e->kind) {
+        case REC_GROUP:
+            grp[++ng] = w_group(w, loc, e->name);
+            break;
+        case REC_DATASET:
+            w_ds(w, loc, e->name, e->ftype, e->mtype, e->rank, e->dims, d);
+            break;
+        case REC_ATTR:
+            w_attr(w, loc, e->name, e->ftype, e->mtype, d);
+            break;
+        default:
+            w_str(w, loc, e->name, d, e->kind == REC_DATASET_STR);
+        }
+    }
+    for (int k = 1; k <= ng; ++k)
+        w_close_group(w, grp[k]);
+    free(grp);
+}
+
+/* Build a checkpoint image in memory: emit(...) into a file of the core
+ * driver, or the replay of a recording (s != NULL). */
 static int build_image(const ms_config *cfg, const char *kind, double t, long step, body_fn body,
-                       const void *arg, void **buf, size_t *len, ms_err *err)
+                       const void *arg, const ms_checkpoint_snap *s, void **buf, size_t *len,
+                       ms_err *err)
 {
     *buf = NULL;
     *len = 0;
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-    char *ini = config_text(cfg);
-    if (!ini)
-        return ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot format the configuration");
     wctx w = {0};
     int rc = MS_OK;
     hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
     hid_t f = -1;
-    if (fapl < 0 || H5Pset_fapl_core(fapl, (size_t)1 << 20, 0) < 0 ||
+    w.dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    w.gcpl = H5Pcreate(H5P_GROUP_CREATE);
+    if (fapl < 0 || w.dcpl < 0 || w.gcpl < 0 || H5Pset_obj_track_times(w.dcpl, 0) < 0 ||
+        H5Pset_obj_track_times(w.gcpl, 0) < 0 ||
+        H5Pset_fapl_core(fapl, (size_t)1 << 20, 0) < 0 ||
         (f = H5Fcreate("morphosurf-checkpoint", H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot create an HDF5 image in memory");
         goto done;
     }
-    int fmt = MS_CHECKPOINT_FORMAT;
-    w_attr(&w, f, "format_version", H5T_STD_I32LE, H5T_NATIVE_INT, &fmt);
-    w_as(&w, f, "program", "morphosurf");
-    w_as(&w, f, "program_version", ms_version());
-    w_as(&w, f, "kind", kind);
-    w_ad(&w, f, "time", t);
-    w_al(&w, f, "step", step);
-    /* the effective configuration: one scalar fixed-length string */
-    {
-        hid_t ty = H5Tcopy(H5T_C_S1), sp = H5Screate(H5S_SCALAR), d = -1;
-        if (ty >= 0 && sp >= 0 && H5Tset_size(ty, strlen(ini) + 1) >= 0 &&
-            H5Tset_strpad(ty, H5T_STR_NULLTERM) >= 0)
-            d = H5Dcreate2(f, "config_ini", ty, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-        if (d < 0 || H5Dwrite(d, ty, H5S_ALL, H5S_ALL, H5P_DEFAULT, ini) < 0)
-            w_fail(&w, "config_ini");
-        if (d >= 0)
-            H5Dclose(d);
-        if (sp >= 0)
-            H5Sclose(sp);
-        if (ty >= 0)
-            H5Tclose(ty);
-    }
-    if ((rc = body(&w, f, arg, err)) < 0)
+    if (s)
+        replay(&w, f, s);
+    else if ((rc = emit(&w, f, cfg, kind, t, step, body, arg, err)) < 0)
         goto done;
     if (w.bad) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot write %s into the HDF5 image",
@@ -397,7 +590,10 @@ done:
         H5Fclose(f);
     if (fapl >= 0)
         H5Pclose(fapl);
-    free(ini);
+    if (w.dcpl >= 0)
+        H5Pclose(w.dcpl);
+    if (w.gcpl >= 0)
+        H5Pclose(w.gcpl);
     return rc;
 }
 
@@ -412,8 +608,50 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 
 int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
 {
-    return build_image(&m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, buf,
-                       len, err);
+    return build_image(&m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, NULL,
+                       buf, len, err);
+}
+
+int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err *err)
+{
+    ms_checkpoint_snap *s = *snap;
+    if (!s && !(s = *snap = calloc(1, sizeof *s)))
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the last good state");
+    s->n = s->ngroups = 0;
+    s->len = 0;
+    s->bad = 1; /* until the recording is complete */
+    wctx w = {0};
+    w.rec = s;
+    MS_TRY(emit(&w, 0, &m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, err));
+    if (w.bad)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory recording the last good state (%s)",
+                          w.what);
+    s->bad = 0;
+    return MS_OK;
+}
+
+int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err)
+{
+    if (!s || s->bad) {
+        *buf = NULL;
+        *len = 0;
+        return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded");
+    }
+    return build_image(NULL, NULL, 0, 0, NULL, NULL, s, buf, len, err);
+}
+
+size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s)
+{
+    return s ? s->dcap + (size_t)s->cap * sizeof *s->e : 0;
+}
+
+void ms_checkpoint_snap_free(ms_checkpoint_snap *s)
+{
+    if (!s)
+        return;
+    free(s->e);
+    free(s->data);
+    free(s);
 }
 
 /* ---- surface-only runs: /surface, /relax, /run ---------------------------- */
@@ -434,7 +672,7 @@ static int surface_body(wctx *w, hid_t f, const void *arg, ms_err *err)
     w_al(w, g, "good_steps", st->good);
     w_al(w, g, "rejected", st->rejected);
     w_al(w, g, "converged", st->converged);
-    w_close_group(g);
+    w_close_group(w, g);
     g = w_group(w, f, "run");
     w_d1(w, g, "frame_times", (hsize_t)st->frames, st->frame_t);
     w_ad(w, g, "next_frame", st->next_frame);
@@ -442,7 +680,7 @@ static int surface_body(wctx *w, hid_t f, const void *arg, ms_err *err)
     w_ad(w, g, "next_checkpoint", st->next_ckpt);
     w_al(w, g, "frames", st->frames);
     w_al(w, g, "series_bytes", st->series_bytes);
-    w_close_group(g);
+    w_close_group(w, g);
     return MS_OK;
 }
 
@@ -450,8 +688,8 @@ int ms_checkpoint_surface_image(const ms_helfrich *h, const ms_relax_state *st,
                                 const ms_config *c, void **buf, size_t *len, ms_err *err)
 {
     surface_arg a = {h, st};
-    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, buf, len,
-                       err);
+    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, NULL, buf,
+                       len, err);
 }
 
 int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,

@@ -61,6 +61,23 @@
  * the caller frees *buf).  The state is not changed. */
 int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err);
 
+/* A recorded checkpoint: the state of a model kept in memory as the
+ * writer's calls with copies of their data, in one buffer reused from one
+ * recording to the next (no HDF5 work, one copy of the state).  It is the
+ * last good state of ms_model_run, written as last_good.h5 only when a step
+ * fails.  Its image is byte for byte ms_checkpoint_image of the recorded
+ * state. */
+typedef struct ms_checkpoint_snap ms_checkpoint_snap;
+
+/* Record the state of m into *snap (allocated on first use; a failed
+ * recording leaves *snap without a state). */
+int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err *err);
+/* The HDF5 image of the recorded state (malloc'ed; the caller frees *buf). */
+int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err);
+/* Bytes held by the recording. */
+size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s);
+void ms_checkpoint_snap_free(ms_checkpoint_snap *s);
+
 /* Write len bytes to dir/name atomically: dir/name.tmp, fsync, rename,
  * fsync of dir.  Errors (MS_ERR_IO) name the file; the previous dir/name is
  * then untouched. */

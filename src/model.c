@@ -724,8 +724,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     char p[4200];
     FILE *series = NULL, *cells = NULL;
     ms_pvd pvd = {0}, spvd = {0};
-    void *good = NULL; /* checkpoint image of the last completed step */
-    size_t good_len = 0;
+    ms_checkpoint_snap *good = NULL; /* the state of the last completed step */
     /* distributed runs (par.h): every rank steps, rank 0 alone writes; the
      * ranks agree on the status after every output and on stop requests */
     const int io = ms_par_root();
@@ -773,8 +772,6 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     int stop_now = rc >= 0 && stop_requested(m);
 #define MS_RUN_GOES_ON (m->t < c->time.t_end * (1 - 1e-12) && m->step < c->time.max_steps)
     while (rc >= 0 && MS_RUN_GOES_ON && !stop_now) {
-        free(good);
-        good = NULL;
         double ti0 = wall();
         if (io) {
             struct stat st1, st2; /* the image records the csv lengths of this state */
@@ -783,7 +780,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 m->series_bytes = (long)st1.st_size;
                 m->cells_bytes = (long)st2.st_size;
             }
-            rc = ms_checkpoint_image(m, &good, &good_len, err);
+            rc = ms_checkpoint_snap_take(m, &good, err);
         }
         if ((rc = ms_par_agree(rc, err)) < 0)
             break;
@@ -860,12 +857,15 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     if (rc < 0 && (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE) && io) {
         /* the state before the failing step, and the failed state itself */
         ms_err e2;
-        if (good)
-            ms_checkpoint_write_bytes(dir, "last_good.h5", good, good_len, &e2);
+        void *img = NULL;
+        size_t len = 0;
+        if (good && ms_checkpoint_snap_image(good, &img, &len, &e2) == MS_OK)
+            ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
+        free(img);
         if (join(p, sizeof p, dir, "cells_failed.vtp", &e2) == MS_OK)
             ms_model_write_cells_vtp(m, p, &e2);
     }
-    free(good);
+    ms_checkpoint_snap_free(good);
     /* the checkpoint at the end comes before the end frame, which is not on
      * the frame schedule: a continuation overwrites it and so writes the
      * same frames as the uninterrupted run */

@@ -198,6 +198,59 @@ static void test_truncated_and_foreign(void)
     ms_model_free(&b);
 }
 
+/* The recorded last good state (ms_checkpoint_snap): its image is the
+ * direct image of the same state byte for byte, also when the recording is
+ * reused after steps that rebuild supports and change sizes; two direct
+ * images of one state are equal (no time stamps). */
+static void test_snapshot_image(void)
+{
+    ms_config c;
+    small_config(&c);
+    c.cells.v0 = 0.5; /* moving cells: supports are rebuilt */
+    ms_model m;
+    ms_err err;
+    CHECK(ms_model_init(&m, &c, &err) == MS_OK);
+    ms_checkpoint_snap *s = NULL;
+    int updates0 = 0;
+    for (int i = 0; i < m.cells.n; ++i)
+        updates0 += m.cells.cell[i].support_updates;
+    for (int round = 0; round < 4; ++round) {
+        CHECK_INT_EQ(ms_checkpoint_snap_take(&m, &s, &err), MS_OK);
+        void *a = NULL, *b = NULL, *d = NULL;
+        size_t la = 0, lb = 0, ld = 0;
+        CHECK_INT_EQ(ms_checkpoint_snap_image(s, &a, &la, &err), MS_OK);
+        CHECK_INT_EQ(ms_checkpoint_image(&m, &b, &lb, &err), MS_OK);
+        CHECK_INT_EQ(ms_checkpoint_image(&m, &d, &ld, &err), MS_OK);
+        CHECK(la == lb && a && b && memcmp(a, b, la) == 0);
+        CHECK(lb == ld && d && memcmp(b, d, lb) == 0);
+        if (round == 0)
+            ms_test_note("image %zu bytes, recording %zu bytes", lb, ms_checkpoint_snap_bytes(s));
+        free(a);
+        free(b);
+        free(d);
+        for (int k = 0; k < 3; ++k)
+            CHECK(ms_model_step(&m, 0.01, &err) == MS_OK);
+    }
+    int updates = 0;
+    for (int i = 0; i < m.cells.n; ++i)
+        updates += m.cells.cell[i].support_updates;
+    ms_test_note("support rebuilds during the rounds: %d", updates - updates0);
+    CHECK(updates > updates0);
+    /* the recording holds its own copy: changing the model does not change it */
+    CHECK_INT_EQ(ms_checkpoint_snap_take(&m, &s, &err), MS_OK);
+    void *a = NULL, *b = NULL;
+    size_t la = 0, lb = 0;
+    CHECK_INT_EQ(ms_checkpoint_image(&m, &b, &lb, &err), MS_OK);
+    m.cells.cell[0].phi[0] += 1;
+    CHECK_INT_EQ(ms_checkpoint_snap_image(s, &a, &la, &err), MS_OK);
+    CHECK(la == lb && a && b && memcmp(a, b, la) == 0);
+    free(a);
+    free(b);
+    ms_checkpoint_snap_free(s);
+    CHECK(ms_checkpoint_snap_image(NULL, &a, &la, &err) == MS_ERR_ARG);
+    ms_model_free(&m);
+}
+
 int main(void)
 {
     snprintf(dir, sizeof dir, "/tmp/ms-restart-io-XXXXXX");
@@ -206,6 +259,7 @@ int main(void)
     RUN(test_roundtrip);
     RUN(test_damaged);
     RUN(test_truncated_and_foreign);
+    RUN(test_snapshot_image);
     char p[128];
     snprintf(p, sizeof p, "%s/checkpoint.h5", dir);
     unlink(p);
