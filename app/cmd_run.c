@@ -225,6 +225,7 @@ static int model_summary(const ms_model *m, ms_err *err)
         ms_json_num(&j, "coupling", m->coupling_seconds);
     }
     ms_json_num(&j, "output", m->io_seconds);
+    ms_json_num(&j, "output_last_good", m->last_good_seconds); /* inside output */
     ms_json_end(&j, 0);
     ms_json_raw(&j, "config", write_config_json, &m->cfg);
     return ms_json_close(&j, err);

@@ -780,7 +780,9 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 m->series_bytes = (long)st1.st_size;
                 m->cells_bytes = (long)st2.st_size;
             }
+            double tg = wall();
             rc = ms_checkpoint_snap_take(m, &good, err);
+            m->last_good_seconds += wall() - tg;
         }
         if ((rc = ms_par_agree(rc, err)) < 0)
             break;
