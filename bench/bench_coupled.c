@@ -38,7 +38,11 @@
  *              directions, the model's watchdogs);
  *   I/O        (not part of the step; --no-io skips it) one frame of the
  *              cells and the surface (.vtp) written to a temporary directory
- *              after the timed steps, then removed.
+ *              after the timed steps, then removed; and the record of the
+ *              last good state that `morphosurf run` keeps before every step
+ *              (ms_checkpoint_snap_take, the mean of 3 recordings after the
+ *              first), checked against the direct checkpoint image byte for
+ *              byte; the projection is also given with it (a whole run).
  * The surface step's share of the step is printed (the goal: a small fraction
  * at N = 92), and the throughput in cell degrees of freedom x steps per
  * second (2 unknowns per support vertex, the support averaged over the timed
@@ -71,6 +75,7 @@
 #include <omp.h>
 #endif
 
+#include "checkpoint.h"
 #include "config.h"
 #include "model.h"
 #include "watchdog.h"
@@ -87,7 +92,7 @@ typedef struct bench_opts {
 typedef struct bench_result {
     int n, ok, ran;
     double res, step, kappa, surface, finemesh, solve, interaction, support, neighbours, other;
-    double io;
+    double io, record; /* frame; the run's record of the last good state per step */
     double dofs_rate;
     double flicker_rms, flicker_ratio; /* interface band: see the timed loop */
     long peak_kb;
@@ -170,6 +175,38 @@ static double write_frame(ms_model *m, long *bytes)
     unlink(ps);
     rmdir(dir);
     return rc < 0 ? -1 : t;
+}
+
+/* The record of the last good state that ms_model_run takes before every
+ * step: seconds per recording (the mean of 3 after a first one that
+ * allocates), -1 on failure or if its image is not the direct image. */
+static double time_record(const ms_model *m, long *bytes)
+{
+    ms_checkpoint_snap *s = NULL;
+    ms_err e;
+    double t = -1;
+    void *a = NULL, *b = NULL;
+    size_t la = 0, lb = 0;
+    if (ms_checkpoint_snap_take(m, &s, &e) == MS_OK) {
+        double t0 = wall();
+        int ok = 1;
+        for (int k = 0; k < 3 && ok; ++k)
+            ok = ms_checkpoint_snap_take(m, &s, &e) == MS_OK;
+        t = ok ? (wall() - t0) / 3 : -1;
+        if (ok && (ms_checkpoint_snap_image(s, &a, &la, &e) < 0 ||
+                   ms_checkpoint_image(m, &b, &lb, &e) < 0 || la != lb || memcmp(a, b, la))) {
+            fprintf(stderr, "bench_coupled: the recorded last good state is not the checkpoint "
+                            "image\n");
+            t = -1;
+        }
+    }
+    if (t < 0 && e.msg[0])
+        fprintf(stderr, "bench_coupled: recording the last good state: %s\n", e.msg);
+    *bytes = (long)lb;
+    free(a);
+    free(b);
+    ms_checkpoint_snap_free(s);
+    return t;
 }
 
 static int finite_state(const ms_model *m)
@@ -364,11 +401,12 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
     const int fin = finite_state(&m) && isfinite(g->area) && isfinite(g->volume);
     const int ok_mass = mass_drift <= 1e-8, ok_surf = area_err <= 1e-10 && vol_err <= 1e-10;
     r->ok = fin && ok_mass && ok_surf && isfinite(checksum);
-    r->io = -1;
-    long io_bytes = 0;
+    r->io = r->record = -1;
+    long io_bytes = 0, rec_bytes = 0;
     if (o->io) {
         r->io = write_frame(&m, &io_bytes);
-        if (r->io < 0)
+        r->record = time_record(&m, &rec_bytes);
+        if (r->io < 0 || r->record < 0)
             r->ok = 0;
     }
     r->peak_kb = peak_rss_kb();
@@ -391,8 +429,10 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
            100 * (r->solve + r->interaction + r->support + r->neighbours) / st,
            100 * r->other / st);
     if (o->io)
-        printf("  I/O: one frame (cells + surface .vtp, %.1f MB) %.3f s\n", (double)io_bytes / 1e6,
-               r->io);
+        printf("  I/O: one frame (cells + surface .vtp, %.1f MB) %.3f s; the record of the last "
+               "good state that `run` keeps before every step (%.1f MB, its image checked) %.4f s "
+               "per step\n",
+               (double)io_bytes / 1e6, r->io, (double)rec_bytes / 1e6, r->record);
     printf("  support %ld -> %ld vertices (%.2f x fine); %.3g dof*steps/s; solver %s: "
            "factorisations/cell/step %.2f, preconditioner applications/cell/step %.1f, multigrid "
            "fallbacks to LU over the run %ld; peak RSS %.0f MB\n",
@@ -414,6 +454,10 @@ static void run_case(int n, double res, const bench_opts *o, bench_result *r)
            "resolution: ",
            n, paper_time(n), steps_paper);
     print_duration(steps_paper * st);
+    if (r->record >= 0) {
+        printf(", with the record of `run` ");
+        print_duration(steps_paper * (st + r->record));
+    }
     printf("%s\n", res >= 7 ? "" : " (the paper's runs are at resolution 7)");
     fflush(stdout);
     r->ran = 1;
