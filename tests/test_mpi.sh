@@ -89,7 +89,9 @@ mpirun --oversubscribe -n 2 "$M" run "${LONG[@]}" --out "$T/sig" >"$T/sig.log" 2
 pid=$! # mpirun itself (timeout would not pass SIGUSR1 on): a watchdog instead
 (sleep 300 && kill -9 "$pid") >/dev/null 2>&1 &
 dog=$!
-sleep 3
+# the signal right after the first checkpoint (step 20 of 100): the whole run
+# takes under 3 s on 2 cores, so a fixed delay could come after its end
+for _ in $(seq 1 600); do [ -s "$T/sig/checkpoint.h5" ] && break; sleep 0.05; done
 kill -USR1 "$pid" 2>/dev/null
 wait "$pid"
 rc=$?

@@ -63,10 +63,12 @@ same "$T/fa" "$T/fb" "fixed surface, restart at step 10"
 same "$T/ca" "$T/cb" "coupled, restart at step 10"
 
 # ---- 2. SIGINT --------------------------------------------------------------
-"$M" run "${FIXED[@]}" --set time.t_end=0.2 --out "$T/sig" >"$T/sig.out" 2>&1 &
+# 100 steps (about 1.5 s on 2 cores): the signal comes soon after the first
+# checkpoint (step 10) and well before the end, also on a fast machine
+"$M" run "${FIXED[@]}" --set time.t_end=0.5 --out "$T/sig" >"$T/sig.out" 2>&1 &
 pid=$!
-for _ in $(seq 1 100); do [ -s "$T/sig/checkpoint.h5" ] && break; sleep 0.1; done
-sleep 0.3
+for _ in $(seq 1 200); do [ -s "$T/sig/checkpoint.h5" ] && break; sleep 0.05; done
+sleep 0.1
 kill -INT "$pid"
 wait "$pid"
 rc=$?
@@ -80,7 +82,7 @@ fi
 if "$M" run --restart "$T/sig" --quiet >/dev/null 2>&1; then ok "SIGINT: restart finished"; else
   bad "SIGINT: restart failed"; fi
 n=$(($(grep -c '' "$T/sig/series.csv")))
-if [ "$n" -eq 42 ] && [ "$(tail -n 1 "$T/sig/series.csv" | cut -d, -f1-2)" = "40,0.2" ]; then
+if [ "$n" -eq 102 ] && [ "$(tail -n 1 "$T/sig/series.csv" | cut -d, -f1-2)" = "100,0.5" ]; then
   ok "SIGINT: continued series has all $n rows"
 else bad "SIGINT: continued series has $n rows"; fi
 # rows up to the first checkpoint (step 10) are the uninterrupted ones
