@@ -12,8 +12,9 @@
  *
  * The file is assembled in memory with the core driver and only then
  * written with plain write(2) calls, so a full disk or an I/O error is an
- * ordinary errno naming the file, and the same image serves as the
- * in-memory "last good state" of ms_model_run.
+ * ordinary errno naming the file.  The in-memory "last good state" of
+ * ms_model_run is a recording of the same writers (ms_checkpoint_snap,
+ * below), turned into that image only when it is needed.
  */
 #include "checkpoint.h"
 
@@ -127,6 +128,10 @@ static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype,
         count *= dims[k];
     if (w->rec) {
         size_t nb = (size_t)count * H5Tget_size(mtype);
+        if (rank > 3) { /* rec_entry.dims */
+            w_fail(w, name);
+            return;
+        }
         rec_entry *e = rec_add(w, REC_DATASET, loc, name, nb);
         if (!e)
             return;
@@ -150,8 +155,8 @@ static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype,
 }
 
 /* a one-dimensional dataset of n pieces concatenated (piece[i], count[i]
- * elements of esize bytes): gathered into tmp to write, copied straight
- * into a recording */
+ * elements of the memory type mtype): gathered into tmp (room for all of
+ * them) to write, copied straight into a recording (tmp unused) */
 static void w_cat(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype, int n,
                   const void *const *piece, const int *count, void *tmp)
 {
