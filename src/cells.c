@@ -140,6 +140,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->extrapolate = 0;
     p->propulsion = MS_PROPULSION_CONSERVATIVE;
     p->solver = MS_CELL_SOLVER_MULTIGRID;
+    p->coarse_reuse = 4;
     p->interaction_sums = MS_INTERACTION_MEAN;
 }
 
@@ -225,12 +226,12 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     memset(c, 0, sizeof *c);
     if (!(p->eps > 0) || !(p->Ca > 0) || !(p->In > 0) || !(p->a_rep >= 0) ||
         !(p->a_att >= 0) || !(p->v0 >= 0) || !(p->D_r >= 0) || !(p->delta > 0) ||
-        p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1) ||
+        p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1) || p->coarse_reuse < 1 ||
         (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
         return ms_err_set(err, MS_ERR_ARG,
                           "cell parameters out of range (eps, Ca, In, delta > 0; a_rep, a_att, "
-                          "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1; solver multigrid or "
-                          "lu)");
+                          "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1; coarse_reuse >= 1; "
+                          "solver multigrid or lu)");
     double points = 4.16 * p->eps / fm->h;
     if (points < 4.0)
         return ms_err_set(err, MS_ERR_ARG,
@@ -1018,23 +1019,32 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * rough starts: corners of the random Voronoi start at 4.4 points,
          * where the Newton-linearised double well is anti-diffusive) or
          * meets a singular block, this step goes to the LU path below */
-        double tf = now();
         ms_err e2;
         int rc = MS_OK;
-        if (cl->mg.nlev == 0)
-            rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
-        if (rc == MS_OK)
-            rc = ms_mg_numeric(&cl->mg, A, &e2);
-        /* the sweeps of level 0 read a compact copy of A in this thread's
-         * buffer (multigrid.h): fewer bytes per sweep, no memory per cell */
-        int compact = rc == MS_OK && cq ? ms_mg_compact_build(cq, &cl->mg, A, &e2) : 1;
-        if (compact < 0)
-            rc = compact;
-        cl->t_factor += now() - tf;
-        if (rc == MS_ERR_NOMEM)
-            return ms_err_set(err, rc, "%s", e2.msg);
-        if (rc == MS_OK) {
-            cl->n_mg_setup++;
+        /* the coarse levels and the coarsest factorisation are kept for
+         * coarse_reuse steps (only level 0's smoother follows A): with
+         * interaction_sums = mean the cells' matrices change little from
+         * step to step, and at N = 92 the V-cycles per step stay within 1 %
+         * for 4 steps (docs/performance.md, session 11).  A solve that fails
+         * with kept levels is redone once with fresh ones. */
+        for (int fresh = cl->mg.nlev == 0 || cl->mg_age >= p->coarse_reuse;; fresh = 1) {
+            double tf = now();
+            if (cl->mg.nlev == 0)
+                rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
+            if (rc == MS_OK)
+                rc = fresh ? ms_mg_numeric(&cl->mg, A, &e2) : ms_mg_numeric_fine(&cl->mg, A, &e2);
+            cl->mg_age = rc == MS_OK ? (fresh ? 1 : cl->mg_age + 1) : 0;
+            /* the sweeps of level 0 read a compact copy of A in this thread's
+             * buffer (multigrid.h): fewer bytes per sweep, no memory per cell */
+            int compact = rc == MS_OK && cq ? ms_mg_compact_build(cq, &cl->mg, A, &e2) : 1;
+            if (compact < 0)
+                rc = compact;
+            cl->t_factor += now() - tf;
+            if (rc == MS_ERR_NOMEM)
+                return ms_err_set(err, rc, "%s", e2.msg);
+            if (rc != MS_OK)
+                break;
+            cl->n_mg_setup += fresh;
             mg_ctx q = {&cl->mg, A};
             ms_precond M = {mg_apply, &q, mg_apply_mul};
             long s0 = ws->n_solves;
@@ -1060,6 +1070,10 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             cl->n_solves += ws->n_solves - s0;
             if (rc == MS_OK)
                 goto solved;
+            if (fresh)
+                break;
+            initial_guess(cl, x);
+            rc = MS_OK;
         }
         cl->n_mg_fallback++;
         initial_guess(cl, x);

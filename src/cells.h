@@ -55,6 +55,8 @@ typedef struct ms_cell_params {
     int mu_form;     /* MS_MU_MULTIPLIED (default), MS_MU_FULL or MS_MU_EQUILIBRIUM (cells.c) */
     int propulsion;  /* MS_PROPULSION_CONSERVATIVE (default) or MS_PROPULSION_ADVECTIVE (cells.c) */
     int solver;      /* MS_CELL_SOLVER_MULTIGRID (default) or MS_CELL_SOLVER_LU */
+    int coarse_reuse; /* multigrid: coarse levels recomputed every this many steps (default
+                         4; 1: every step), only the finest level's smoother in between */
     int interaction_sums; /* MS_INTERACTION_MEAN (default) or MS_INTERACTION_TN */
 } ms_cell_params;
 
@@ -92,10 +94,12 @@ typedef struct ms_cell {
     int *dslot;     /* [n] slot of the diagonal entry (2k, 2k) */
     ms_lu lu;       /* factorisation of an earlier step's matrix (GMRES preconditioner) */
     ms_mg mg;       /* multigrid hierarchy of the support (solver = multigrid) */
+    int mg_age;     /* steps since mg's coarse levels were computed (0: never) */
     double lu_dt, lu_cost;
     int lu_age;
     long n_factor, n_solves; /* LU factorisations, preconditioner applications */
-    long n_mg_setup, n_mg_fallback; /* multigrid set-ups; steps it did not converge (LU used) */
+    long n_mg_setup, n_mg_fallback; /* multigrid set-ups (of fresh coarse levels); steps it
+                                       did not converge (LU used) */
     double t_assemble, t_factor, t_gmres; /* this step's thread-seconds (ms_cells_step sums them) */
     int support_updates;
     long n_convex;      /* steps redone with the convex splitting (cells.c) */

@@ -214,6 +214,13 @@ static const ms_config_entry entries[] = {
             "refinement levels, set up every step; falls back to lu for a step where it does "
             "not converge) or lu (UMFPACK factorisation of an earlier step, renewed when "
             "solves get costly); src/multigrid.c, docs/performance.md"},
+    {.section = "cells", .key = "coarse_reuse", .type = MS_CFG_INT, FIELD(cells, coarse_reuse),
+     .def = "4", GE(1), LE(50), .unit = "steps",
+     .doc = "solver = multigrid: a cell's coarse multigrid operators and coarsest factorisation "
+            "are recomputed every this many steps (1: every step) and kept in between, when "
+            "only the finest level's smoother follows the matrix; a step whose GMRES does not "
+            "converge with kept ones is redone with fresh ones (docs/performance.md, session "
+            "11)"},
     {.section = "cells", .key = "solver_rtol", .type = MS_CFG_DOUBLE, FIELD(cells, solver_rtol),
      .def = "3e-7", GE(1e-12), LE(1e-3), .unit = "",
      .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops; the cell's area is "

@@ -158,6 +158,7 @@ typedef struct ms_config_cells {
     int margin;        /* support margin (hops) */
     double solver_rtol; /* relative residual of the cells' GMRES solves */
     int solver;        /* cells.h solver: 0 multigrid, 1 lu */
+    int coarse_reuse;  /* steps a cell's coarse multigrid levels are kept */
     int seed;          /* run seed */
 } ms_config_cells;
 

@@ -399,6 +399,17 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
     return ms_lu_factor(&mg->lu, A, err); /* one level: a plain LU */
 }
 
+int ms_mg_numeric_fine(ms_mg *mg, const ms_csr *A, ms_err *err)
+{
+    if (mg->nlev < 1)
+        return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    if (mg->nlev == 1) /* the plain LU is the whole solver: it must be A's */
+        return ms_mg_numeric(mg, A, err);
+    if (!diag_inverses(&mg->lev[0], A))
+        return ms_err_set(err, MS_ERR_SOLVE, "multigrid: singular 2x2 diagonal block on level 0");
+    return MS_OK;
+}
+
 /* (s0, s1) -= sg * (block q of vertex row k) x_q for the blocks q0 <= q < q1
  * other than skip (-1: none); r0, r1 are the starts of the rows 2k and
  * 2k + 1.  sg is 1 or -1 (then it adds, exactly as s += ... would).  The

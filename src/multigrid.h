@@ -71,6 +71,11 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
 /* Coarse operators, smoother blocks and the coarsest factorisation for the
  * current values of A. */
 int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err);
+/* Only the finest level's smoother blocks for the current values of A; the
+ * coarse operators and the coarsest factorisation stay those of the last
+ * ms_mg_numeric (a preconditioner of an earlier A's coarse levels).  A
+ * one-level hierarchy is refreshed whole. */
+int ms_mg_numeric_fine(ms_mg *mg, const ms_csr *A, ms_err *err);
 /* z = one V-cycle applied to v (zero initial guess). */
 int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *err);
 /* The same, and Az = A z, for less than the cost of a separate product

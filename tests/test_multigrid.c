@@ -156,7 +156,7 @@ static void test_galerkin_stiffness(void)
 }
 
 /* one elongated cell relaxed for a few steps: its last assembled system */
-static void relaxed_cell(ms_finemesh *fm, ms_cells *c, int solver, double rtol)
+static void relaxed_cell_reuse(ms_finemesh *fm, ms_cells *c, int solver, double rtol, int reuse)
 {
     ms_err e;
     CHECK_INT_EQ(make_fine(fm, 3, 4), MS_OK);
@@ -164,6 +164,7 @@ static void relaxed_cell(ms_finemesh *fm, ms_cells *c, int solver, double rtol)
     ms_cell_params_default(&p);
     p.solver = solver;
     p.solver_rtol = rtol;
+    p.coarse_reuse = reuse;
     p.v0 = 0.16;
     p.D_r = 0;
     CHECK_INT_EQ(ms_cells_init(c, fm, &p, &e), MS_OK);
@@ -179,6 +180,11 @@ static void relaxed_cell(ms_finemesh *fm, ms_cells *c, int solver, double rtol)
     free(phi);
     for (int k = 0; k < 20; ++k)
         CHECK_INT_EQ(ms_cells_step(c, 0.005, &e), MS_OK);
+}
+
+static void relaxed_cell(ms_finemesh *fm, ms_cells *c, int solver, double rtol)
+{
+    relaxed_cell_reuse(fm, c, solver, rtol, 1);
 }
 
 typedef struct ctx {
@@ -411,6 +417,48 @@ static void test_solvers_agree(void)
     ms_finemesh_free(&f2);
 }
 
+
+/* [cells] coarse_reuse: the coarse levels kept for 4 steps, and for the whole
+ * run, solve the same problem as fresh ones every step (the same moving cell
+ * after 20 steps at a tight tolerance); 4 steps need 5 set-ups (a few more
+ * where kept levels did not converge and the step was redone) instead of 20 and at most 25 % more V-cycles (this cell
+ * moves fast over a coarse mesh; at N = 92 it is 1 %), since only level 0's
+ * smoother has to follow the matrix; kept all run long they still converge,
+ * with more V-cycles. */
+static void test_coarse_reuse(void)
+{
+    ms_finemesh f[3];
+    ms_cells c[3];
+    const int reuse[3] = {1, 4, 50};
+    for (int r = 0; r < 3; ++r)
+        relaxed_cell_reuse(&f[r], &c[r], MS_CELL_SOLVER_MULTIGRID, 1e-11, reuse[r]);
+    const ms_cell *a = &c[0].cell[0];
+    for (int r = 1; r < 3; ++r) {
+        const ms_cell *b = &c[r].cell[0];
+        CHECK_INT_EQ(a->n, b->n);
+        double d = 0;
+        for (int k = 0; k < a->n && a->n == b->n; ++k)
+            d = fmax(d, fabs(a->phi[k] - b->phi[k]));
+        ms_test_note("coarse_reuse %d against 1: max |phi difference| %.1e; set-ups %ld against "
+                     "%ld, V-cycles %ld against %ld, fallbacks %ld",
+                     reuse[r], d, b->n_mg_setup, a->n_mg_setup, b->n_solves, a->n_solves,
+                     b->n_mg_fallback);
+        CHECK_LE(d, 1e-7);
+        CHECK_INT_EQ(b->n_mg_fallback, 0);
+    }
+    /* a solve that does not converge with kept levels is redone with fresh
+     * ones, which restarts the count of steps: a few set-ups more */
+    CHECK_INT_EQ(a->n_mg_setup, 20);
+    CHECK(c[1].cell[0].n_mg_setup >= 5 && c[1].cell[0].n_mg_setup <= 8);
+    CHECK(c[2].cell[0].n_mg_setup >= 1 && c[2].cell[0].n_mg_setup <= 4);
+    CHECK_LE((double)c[1].cell[0].n_solves, 1.25 * (double)a->n_solves);
+    CHECK(c[2].cell[0].n_solves > c[1].cell[0].n_solves);
+    for (int r = 0; r < 3; ++r) {
+        ms_cells_free(&c[r]);
+        ms_finemesh_free(&f[r]);
+    }
+}
+
 /* ms_gmres_ws.dir on a nonsymmetric tridiagonal system, preconditioned by
  * the LU factors of a nearby matrix: along the exact error the line search
  * lands on the solution (alpha = 1, no iteration); along a zero direction
@@ -525,6 +573,7 @@ int main(void)
     RUN(test_galerkin_stiffness);
     RUN(test_vcycle_on_cell_system);
     RUN(test_solvers_agree);
+    RUN(test_coarse_reuse);
     RUN(test_gmres_line_search);
     return ms_test_summary();
 }
