@@ -40,8 +40,9 @@
  *              cells and the surface (.vtp) written to a temporary directory
  *              after the timed steps, then removed; and the record of the
  *              last good state that `morphosurf run` keeps before every step
- *              (ms_checkpoint_snap_take, the mean of 3 recordings after the
- *              first), checked against the direct checkpoint image byte for
+ *              (ms_checkpoint_snap_take, the mean of 3 recordings after two
+ *              that grow and first touch its buffer), checked against the
+ *              direct checkpoint image byte for
  *              byte; the projection is also given with it (a whole run).
  * The surface step's share of the step is printed (the goal: a small fraction
  * at N = 92), and the throughput in cell degrees of freedom x steps per
@@ -178,8 +179,10 @@ static double write_frame(ms_model *m, long *bytes)
 }
 
 /* The record of the last good state that ms_model_run takes before every
- * step: seconds per recording (the mean of 3 after a first one that
- * allocates), -1 on failure or if its image is not the direct image. */
+ * step: seconds per recording (the mean of 3 after two that allocate and
+ * first touch the buffer: on this project's machines the first touch of
+ * fresh memory is slow, 0.07-0.1 s for 90 MB), -1 on failure or if its
+ * image is not the direct image. */
 static double time_record(const ms_model *m, long *bytes)
 {
     ms_checkpoint_snap *s = NULL;
@@ -187,7 +190,8 @@ static double time_record(const ms_model *m, long *bytes)
     double t = -1;
     void *a = NULL, *b = NULL;
     size_t la = 0, lb = 0;
-    if (ms_checkpoint_snap_take(m, &s, &e) == MS_OK) {
+    if (ms_checkpoint_snap_take(m, &s, &e) == MS_OK &&
+        ms_checkpoint_snap_take(m, &s, &e) == MS_OK) {
         double t0 = wall();
         int ok = 1;
         for (int k = 0; k < 3 && ok; ++k)

@@ -420,11 +420,11 @@ static void test_solvers_agree(void)
 
 /* [cells] coarse_reuse: the coarse levels kept for 4 steps, and for the whole
  * run, solve the same problem as fresh ones every step (the same moving cell
- * after 20 steps at a tight tolerance); 4 steps need 5 set-ups (a few more
- * where kept levels did not converge and the step was redone) instead of 20 and at most 25 % more V-cycles (this cell
- * moves fast over a coarse mesh; at N = 92 it is 1 %), since only level 0's
- * smoother has to follow the matrix; kept all run long they still converge,
- * with more V-cycles. */
+ * after 20 steps at a tight tolerance).  4 steps need 5 set-ups instead of
+ * 20 (a few more where kept levels did not converge and the step was redone)
+ * and at most 25 % more V-cycles (this cell moves fast over a coarse mesh; at
+ * N = 92 it is 1 %), since only level 0's smoother has to follow the matrix;
+ * kept all run long they still converge, with more V-cycles. */
 static void test_coarse_reuse(void)
 {
     ms_finemesh f[3];
