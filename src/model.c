@@ -775,7 +775,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     while (rc >= 0 && MS_RUN_GOES_ON && !stop_now) {
         double ti0 = wall();
         if (io) {
-            struct stat st1, st2; /* the image records the csv lengths of this state */
+            struct stat st1, st2; /* the record keeps the csv lengths of this state */
             if (fflush(series) == 0 && fflush(cells) == 0 && fstat(fileno(series), &st1) == 0 &&
                 fstat(fileno(cells), &st2) == 0) {
                 m->series_bytes = (long)st1.st_size;
@@ -821,7 +821,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             if (MS_RUN_GOES_ON && !stop_now)
                 rc = checkpoint(m, dir, series, cells, err);
         }
-        /* outputs: the in-memory image of the last good state, rows,
+        /* outputs: the in-memory record of the last good state, rows,
          * frames, checkpoints */
         m->io_seconds += (tw0 - ti0) + (wall() - tw0 - step_seconds);
         if (rc >= 0 && m->on_step)

@@ -113,8 +113,8 @@ void ms_model_free(ms_model *m);
  * cells.csv are cut back to their length at the checkpoint and appended,
  * the .pvd collections rebuilt with the earlier frames.
  * On a numerical failure (MS_ERR_NUMERIC, MS_ERR_SOLVE) the state of the
- * last completed step, kept in memory as a checkpoint image before every
- * step, is written as last_good.h5 (checkpoint layout; restartable when
+ * last completed step, recorded in memory before every step
+ * (ms_checkpoint_snap), is written as last_good.h5 (checkpoint layout; restartable when
  * copied to checkpoint.h5), and the state at the failure as
  * cells_failed.vtp for diagnosis; checkpoint.h5 stays the last periodic
  * one.  File errors (MS_ERR_IO) name the file. */
