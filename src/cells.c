@@ -1025,8 +1025,9 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * coarse_reuse steps (only level 0's smoother follows A): with
          * interaction_sums = mean the cells' matrices change little from
          * step to step, and at N = 92 the V-cycles per step stay within 1 %
-         * for 4 steps (docs/performance.md, session 11).  A solve that fails
-         * with kept levels is redone once with fresh ones. */
+         * for 4 steps (docs/performance.md, session 11).  A step that fails
+         * with kept levels (a singular block, or GMRES not converging) is
+         * redone once with fresh ones before the LU path. */
         for (int fresh = cl->mg.nlev == 0 || cl->mg_age >= p->coarse_reuse;; fresh = 1) {
             double tf = now();
             if (cl->mg.nlev == 0)
@@ -1042,8 +1043,12 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             cl->t_factor += now() - tf;
             if (rc == MS_ERR_NOMEM)
                 return ms_err_set(err, rc, "%s", e2.msg);
-            if (rc != MS_OK)
-                break;
+            if (rc != MS_OK) { /* a singular block: with kept levels, try fresh ones */
+                if (fresh)
+                    break;
+                rc = MS_OK;
+                continue;
+            }
             cl->n_mg_setup += fresh;
             mg_ctx q = {&cl->mg, A};
             ms_precond M = {mg_apply, &q, mg_apply_mul};
