@@ -68,6 +68,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "par.h"
 #include "status.h"
 
 static double now(void)
@@ -391,6 +392,63 @@ int ms_helfrich_prefactor(ms_helfrich *s, double dt)
     return 1;
 }
 
+/* After the three solves of a distributed step (r solved by rank r mod P):
+ * every rank receives the solutions, iteration counts, statuses and solve
+ * counts of the others, and the message of any failed solve, so that all
+ * go on exactly as after solving all three themselves. */
+static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3],
+                        ms_gmres_ws *ws3[3], long solves0, ms_err e3[3], ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank(), nv = s->mesh.nv;
+    const int per = 4 * nv + 3;
+    int *counts = calloc((size_t)P, sizeof(int)), *displs = calloc((size_t)P, sizeof(int));
+    double *buf = malloc(3 * (size_t)per * sizeof(double));
+    if (!counts || !displs || !buf) {
+        free(counts);
+        free(displs);
+        free(buf);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory sharing the surface solves");
+    }
+    for (int r = 0; r < 3; ++r) /* ranks from 3 on solve none and send nothing */
+        counts[r % P] += per;
+    for (int q = 1; q < P; ++q)
+        displs[q] = displs[q - 1] + counts[q - 1];
+    /* rank q's block holds its right-hand sides in ascending order */
+    for (int r = 0, at[3] = {0, 0, 0}; r < 3; ++r) {
+        const int q = r % P;
+        double *p = buf + displs[q] + at[q];
+        at[q] += per;
+        if (q != me)
+            continue;
+        memcpy(p, sols[r], 4 * (size_t)nv * sizeof(double));
+        p[4 * nv] = rc3[r];
+        p[4 * nv + 1] = its3[r];
+        p[4 * nv + 2] = (double)(r == 0 ? ws3[0]->n_solves - solves0 : ws3[r]->n_solves);
+    }
+    ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
+    for (int r = 0, at[3] = {0, 0, 0}; r < 3; ++r) {
+        const int q = r % P;
+        const double *p = buf + displs[q] + at[q];
+        at[q] += per;
+        if (q == me)
+            continue;
+        memcpy(sols[r], p, 4 * (size_t)nv * sizeof(double));
+        rc3[r] = (int)p[4 * nv];
+        its3[r] = (int)p[4 * nv + 1];
+        if (r == 0)
+            ws3[0]->n_solves = solves0 + (long)p[4 * nv + 2];
+        else
+            ws3[r]->n_solves = (long)p[4 * nv + 2];
+    }
+    free(buf);
+    free(counts);
+    free(displs);
+    for (int r = 0; r < 3; ++r) /* a hard failure: its message, from the rank that met it */
+        if (rc3[r] < 0)
+            ms_par_bcast(&e3[r], sizeof e3[r], r % P);
+    return MS_OK;
+}
+
 int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
@@ -465,12 +523,18 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         ms_gmres_ws *ws3[3] = {&s->gmres, &s->gmres_more[0], &s->gmres_more[1]};
         int rc3[3], its3[3];
         ms_err e3[3];
+        /* distributed (the coupled model under MPI, every rank stepping the
+         * same surface): rank q solves the right-hand sides r = q mod P, and
+         * the solutions, counts and status are then shared (share_solves) */
+        const int P = s->distributed ? ms_par_size() : 1, me = P > 1 ? ms_par_rank() : 0;
         int nthr = 1;
 #ifdef _OPENMP
         nthr = omp_get_max_threads() < 3 ? omp_get_max_threads() : 3;
 #endif
 #pragma omp parallel for schedule(dynamic, 1) num_threads(nthr) if (nv >= 1000)
         for (int r = 0; r < 3; ++r) {
+            if (r % P != me)
+                continue;
             double *b = rhs3[r];
             for (int i = 0; i < nv; ++i) {
                 const double *om = g->omega + 3 * i, *xi = s->mesh.x + 3 * i;
@@ -489,6 +553,8 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
             its3[r] = 0;
             rc3[r] = ms_gmres_prec(&s->L, &M, b, sols[r], 1e-10, 60, &its3[r], ws3[r], &e3[r]);
         }
+        if (P > 1 && (rc = share_solves(s, sols, rc3, its3, ws3, solves0, e3, err)) < 0)
+            return rc;
         s->gmres.n_solves += s->gmres_more[0].n_solves + s->gmres_more[1].n_solves;
         s->gmres_more[0].n_solves = s->gmres_more[1].n_solves = 0; /* counted in s->gmres */
         int worst = 0, failed = 0;

@@ -66,6 +66,8 @@ typedef struct ms_helfrich {
     long n_prefactor;      /* of them, done ahead by ms_helfrich_prefactor */
     ms_gmres_ws gmres;     /* GMRES of the first right-hand side; n_solves counts all three */
     ms_gmres_ws gmres_more[2]; /* the other two, solved concurrently */
+    int distributed;       /* 1: every MPI rank steps this surface alike (the coupled model,
+                              par.h), and the three solves are shared out over the ranks */
     double *work;          /* scratch: rhs, 3 solutions, positions, 2 more rhs */
     ms_helfrich_timers timers;
 } ms_helfrich;

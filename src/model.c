@@ -121,6 +121,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         ms_mesh_free(&mesh);
         return rc;
     }
+    m->surf.distributed = 1; /* under MPI every rank steps it: share the solves */
     for (int i = 0; i < mesh.nv; ++i)
         m->surf.kappa[i] = c->surface.kappa;
     m->surf.energy = ms_geom_bending_energy(&m->surf.geom, m->surf.kappa);
