@@ -10,7 +10,8 @@
  * whole surface, the fine mesh and every cell's support and fields, and does
  * the cheap parts of the step identically (interaction sums, neighbours,
  * supports, centres, directions with each cell's own random stream, the
- * surface step, kappa); each cell's linear solve -- the cost of a step --
+ * surface step -- whose three linear solves are shared out over the ranks,
+ * helfrich.c -- and kappa); each cell's linear solve -- the cost of a step --
  * runs only on the rank that owns the cell, which also keeps that cell's
  * factorisation.  After the solves the owners' new phi and mu go to every
  * rank (one allgatherv).  Ownership is balanced by support size and
