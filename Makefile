@@ -44,7 +44,7 @@ install: deps
 demo: build
 	@echo "== morphosurf demo: 12 cells on a vesicle whose volume is lowered to V_r = 0.9 at fixed"
 	@echo "   area; the rigidity comes from each cell's neighbour count (all five-fold here, so it"
-	@echo "   is uniform).  About a minute on 2 cores (examples/coupled_n12_uniform.ini, t = 2)."
+	@echo "   is uniform).  About 15 seconds on 2 cores (examples/coupled_n12_uniform.ini, t = 2)."
 	./$(BUILD)/morphosurf run examples/coupled_n12_uniform.ini --set time.t_end=2 \
 	  --set output.frame_interval=0.25 --out demo --force
 	@echo
