@@ -2,7 +2,7 @@
 # Distributed runs with cells (src/par.h, app/par_mpi.c, docs/performance.md
 # "MPI"): `mpirun -n P morphosurf run` must give the serial result bitwise.
 #  1. a coupled run (surface moving, kappa from neighbours, 20 steps with
-#     two checkpoints) with P = 2 and P = 3 (oversubscribed), and P = 2 with
+#     two checkpoints) with P = 2, 3 and 4 (oversubscribed), and P = 2 with
 #     2 threads per rank: checkpoint datasets (h5diff), series.csv,
 #     cells.csv, .pvd and every .vtp frame equal to the serial run's; the
 #     summary says how many ranks ran and how much they sent;
@@ -44,7 +44,7 @@ COUPLED=("$SRC/examples/coupled_n12.ini" --set cells.eps=0.04 --set cells.resolu
   --set output.checkpoint_interval=0.05 --quiet)
 
 "$M" run "${COUPLED[@]}" --out "$T/serial" >/dev/null 2>&1 || bad "serial run failed"
-for np in 2 3; do
+for np in 2 3 4; do # 4: a rank without a surface solve (helfrich.c, share_solves)
   if "${MPI[@]}" -n $np "$M" run "${COUPLED[@]}" --out "$T/p$np" >"$T/p$np.log" 2>&1; then
     ok "mpirun -n $np: exit 0"
     same "$T/serial" "$T/p$np" "P = $np"
