@@ -49,7 +49,7 @@ typedef struct rec_entry {
     int kind, parent, rank; /* parent: 0 the root, k > 0 the k-th group */
     hid_t ftype, mtype;     /* predefined types (strings: rebuilt on replay) */
     hsize_t dims[3];
-    size_t off, nbytes; /* the data in ms_checkpoint_snap.data */
+    size_t off; /* its data in ms_checkpoint_snap.data */
     char name[40];
 } rec_entry;
 
@@ -113,9 +113,28 @@ static rec_entry *rec_add(wctx *w, int kind, hid_t parent, const char *name, siz
     e->parent = (int)parent;
     snprintf(e->name, sizeof e->name, "%s", name);
     e->off = s->len;
-    e->nbytes = nbytes;
     s->len = need;
     return e;
+}
+
+/* a dataset entry of the recording (rank <= 3): where its data goes, or
+ * NULL (w->bad set) */
+static char *rec_dataset(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype,
+                         int rank, const hsize_t *dims, size_t nbytes)
+{
+    if (rank > 3) { /* rec_entry.dims */
+        w_fail(w, name);
+        return NULL;
+    }
+    rec_entry *e = rec_add(w, REC_DATASET, loc, name, nbytes);
+    if (!e)
+        return NULL;
+    e->ftype = ftype;
+    e->mtype = mtype;
+    e->rank = rank;
+    for (int k = 0; k < rank; ++k)
+        e->dims[k] = dims[k];
+    return w->rec->data + e->off;
 }
 
 static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype, int rank,
@@ -128,20 +147,9 @@ static void w_ds(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype,
         count *= dims[k];
     if (w->rec) {
         size_t nb = (size_t)count * H5Tget_size(mtype);
-        if (rank > 3) { /* rec_entry.dims */
-            w_fail(w, name);
-            return;
-        }
-        rec_entry *e = rec_add(w, REC_DATASET, loc, name, nb);
-        if (!e)
-            return;
-        e->ftype = ftype;
-        e->mtype = mtype;
-        e->rank = rank;
-        for (int k = 0; k < rank && k < 3; ++k)
-            e->dims[k] = dims[k];
-        if (nb)
-            memcpy(w->rec->data + e->off, data, nb);
+        char *dst = rec_dataset(w, loc, name, ftype, mtype, rank, dims, nb);
+        if (dst && nb)
+            memcpy(dst, data, nb);
         return;
     }
     hid_t sp = H5Screate_simple(rank, dims, NULL);
@@ -166,23 +174,16 @@ static void w_cat(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype
     hsize_t total = 0;
     for (int i = 0; i < n; ++i)
         total += (hsize_t)count[i];
-    char *dst = tmp;
-    rec_entry *e = NULL;
-    if (w->rec) {
-        if (!(e = rec_add(w, REC_DATASET, loc, name, (size_t)total * es)))
-            return;
-        e->ftype = ftype;
-        e->mtype = mtype;
-        e->rank = 1;
-        e->dims[0] = total;
-        dst = w->rec->data + e->off;
-    }
+    char *dst = w->rec ? rec_dataset(w, loc, name, ftype, mtype, 1, &total, (size_t)total * es)
+                       : tmp;
+    if (!dst)
+        return;
     for (int i = 0; i < n; ++i) {
         if (count[i])
             memcpy(dst, piece[i], (size_t)count[i] * es);
         dst += (size_t)count[i] * es;
     }
-    if (!e)
+    if (!w->rec)
         w_ds(w, loc, name, ftype, mtype, 1, &total, tmp);
 }
 
