@@ -404,7 +404,7 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
         for (int a = 0; a < 3; ++a)
             ltri[3 * j + a] = sc->loc[q[a]];
         for (int a = 0; a < 3; ++a)
-            mloc[ltri[3 * j + a]] += fm->geom.face_area[tri[j]] / 3.0;
+            mloc[ltri[3 * j + a]] += ms_fine_face_area(fm, tri[j]) / 3.0;
     }
     /* pattern of the 2n system: (k, l) whenever a local triangle has both
      * corners, every pair as a 2x2 block; row k gathers the corners of the
@@ -565,9 +565,18 @@ static void refresh_mass(const ms_cells *c, ms_cell *cl)
 {
     memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
     memset(cl->mloc, 0, (size_t)cl->n * sizeof(double));
-    for (int t = 0; t < cl->nt; ++t)
+    /* the support's triangles are sorted, so their macro triangle (whose
+     * area every one of its fine faces has) changes rarely */
+    int T = -1;
+    double third = 0;
+    for (int t = 0; t < cl->nt; ++t) {
+        if (ms_fine_face_of(c->fm, cl->tri[t]) != T) {
+            T = ms_fine_face_of(c->fm, cl->tri[t]);
+            third = ms_fine_face_area(c->fm, cl->tri[t]) / 3.0;
+        }
         for (int a = 0; a < 3; ++a)
-            cl->mloc[cl->ltri[3 * t + a]] += c->fm->geom.face_area[cl->tri[t]] / 3.0;
+            cl->mloc[cl->ltri[3 * t + a]] += third;
+    }
 }
 
 void ms_cells_geometry_changed(ms_cells *c)
@@ -688,7 +697,7 @@ static void degennes(double phi, double delta, double *b, double *db)
 static void tri_basis(const ms_finemesh *fm, int t, double gr[3][3])
 {
     const int *q = fm->mesh.f + 3 * t;
-    const double *n = fm->geom.face_normal + 3 * t;
+    const double *n = ms_fine_face_normal(fm, t);
     for (int a = 0; a < 3; ++a) {
         const double *x1 = fm->mesh.x + 3 * q[(a + 1) % 3], *x2 = fm->mesh.x + 3 * q[(a + 2) % 3];
         double e[3] = {x2[0] - x1[0], x2[1] - x1[1], x2[2] - x1[2]};
@@ -711,7 +720,7 @@ static void tri_grad(const ms_finemesh *fm, int t, const double *u3, double *g)
 {
     double gr[3][3];
     tri_basis(fm, t, gr);
-    grad_from_basis(gr, 2 * fm->geom.face_area[t], u3, g);
+    grad_from_basis(gr, 2 * ms_fine_face_area(fm, t), u3, g);
 }
 
 /* the phi of cell cl at its vertex k that the other cells see in their
@@ -927,7 +936,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         const int *lq = cl->ltri + 3 * t;
         const int *sl = cl->slot + 9 * t;
         if (need_grad) {
-            double basis[3][3], area = fm->geom.face_area[tt], gr[3];
+            double basis[3][3], area = ms_fine_face_area(fm, tt), gr[3];
             tri_basis(fm, tt, basis);
             double u3[3] = {lin[lq[0]], lin[lq[1]], lin[lq[2]]};
             grad_from_basis(basis, 2 * area, u3, gr);
@@ -1638,7 +1647,7 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
                 bT += b / 3;
                 pot += b * 0.25 * (1 - f * f) * (1 - f * f) / p->eps / 3;
             }
-            double area = fm->geom.face_area[tt];
+            double area = ms_fine_face_area(fm, tt);
             F += area * (bT * 0.5 * p->eps * (gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]) + pot) /
                  p->Ca;
         }

@@ -181,7 +181,7 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
 {
     ms_geom *g = &fm->geom;
     const ms_mesh *m = &fm->mesh;
-    const int L = fm->levels, nfm = fm->nf_macro, nv = m->nv, nf = m->nf;
+    const int L = fm->levels, nfm = fm->nf_macro, nv = m->nv;
     const double scale = ldexp(1.0, -2 * L); /* 4^-L, exact */
     double *mg = fm->macro_geo;
     /* 1. per macro triangle, from the fine positions of the macro vertices
@@ -229,20 +229,11 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
         if (o[MS_FG_ASPECT] > aspect)
             aspect = o[MS_FG_ASPECT];
     }
-    /* 2. per fine face: its macro triangle's values, corners rotated */
-    const int sub = (1 << (2 * L)) - 1;
-#pragma omp parallel for schedule(static) if (nf > 20000)
-    for (int t = 0; t < nf; ++t) {
-        const double *o = mg + MS_FINE_GEO * (t >> (2 * L));
-        int s = fm->sub_shift[t & sub];
-        g->face_area[t] = o[MS_FG_AREA];
-        for (int d = 0; d < 3; ++d) {
-            g->face_normal[3 * t + d] = o[MS_FG_NORMAL + d];
-            g->cot[3 * t + d] = o[MS_FG_COT + (d + s) % 3];
-        }
-    }
-    /* 3. per fine vertex: mass and normal from the incident macro triangles */
-#pragma omp parallel for schedule(static) if (nv > 20000)
+    /* 2. per fine vertex: mass and normal from the incident macro triangles
+     * (the face quantities stay per macro triangle: ms_fine_face_area and
+     * friends); the lowest vertex without a normal is reported */
+    int bad = nv;
+#pragma omp parallel for schedule(static) reduction(min : bad) if (nv > 20000)
     for (int v = 0; v < nv; ++v) {
         double a = 0, om[3] = {0, 0, 0};
         for (int p = fm->vf_ptr[v]; p < fm->vf_ptr[v + 1]; ++p) {
@@ -253,21 +244,20 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
                 om[d] += ca * o[MS_FG_NORMAL + d];
         }
         g->mass[v] = a / 3.0;
-        g->vstatus[v] = 0;
+        double w[3]; /* the BGN vertex normal omega_v (geometry.h), not kept */
         for (int d = 0; d < 3; ++d)
-            g->omega[3 * v + d] = om[d] / a;
-        const double *w = g->omega + 3 * v;
+            w[d] = om[d] / a;
         double len = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
         if (!(len > 0)) {
-            g->vstatus[v] = 2;
+            if (v < bad)
+                bad = v;
             continue;
         }
         for (int d = 0; d < 3; ++d)
             g->normal[3 * v + d] = w[d] / len;
     }
-    for (int v = 0; v < nv; ++v)
-        if (g->vstatus[v])
-            return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", v);
+    if (bad < nv)
+        return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", bad);
     g->area = area;
     g->volume = vol;
     g->min_face_area = amin;
@@ -352,8 +342,16 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         goto fail;
     if ((rc = ms_finemesh_update(fm, macro, err)) < 0)
         goto fail;
-    if ((rc = ms_geom_alloc_lite(&fm->geom, &fm->mesh, err)) < 0 ||
-        (rc = ms_finemesh_geometry(fm, err)) < 0)
+    fm->geom.nv = fm->mesh.nv;
+    fm->geom.nf = fm->mesh.nf;
+    fm->geom.lite = 1;
+    fm->geom.mass = malloc((size_t)fm->mesh.nv * sizeof(double));
+    fm->geom.normal = malloc((size_t)fm->mesh.nv * 3 * sizeof(double));
+    if (!fm->geom.mass || !fm->geom.normal) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine geometry");
+        goto fail;
+    }
+    if ((rc = ms_finemesh_geometry(fm, err)) < 0)
         goto fail;
     fm->h = ms_mesh_mean_edge(&fm->mesh, &fm->topo);
     return MS_OK;

@@ -24,8 +24,11 @@
  *     m_v = sum_T c_vT |T| 4^-L / 3,   omega_v = sum_T c_vT |T| 4^-L n_T,
  * with c_vT the number of fine triangles of T at v (6 inside T).  This is
  * exactly the geometry of the fine positions (up to rounding), computed in
- * O(macro) plus one write per fine face and vertex instead of cross
- * products of short, cancelling fine edges.  The same holds for the hat
+ * O(macro) plus one pass over the fine vertices instead of cross products
+ * of short, cancelling fine edges.  The face quantities are not copied to
+ * the fine faces: ms_fine_face_area, ms_fine_face_normal and ms_fine_cot
+ * read them from T's (at N = 92 and the paper's resolution, 1.3 M faces,
+ * the copy was half the cost of following a moving surface).  The same holds for the hat
  * function gradients, 2|t| grad psi_a = n x (x_{a+2} - x_{a+1}): on fine
  * face t they are sigma 2^-L times T's at corner a + s, with sigma = -1
  * where the fine face is turned (an odd number of middle children), and a
@@ -50,7 +53,8 @@ typedef struct ms_finemesh {
     int levels;
     ms_mesh mesh;    /* fine triangles and current positions */
     ms_topo topo;    /* fine topology; topo.adj is the P1 pattern */
-    ms_geom geom;    /* fine geometry (areas, cotangents, normals) */
+    ms_geom geom;    /* fine geometry: only mass, normal, area, volume, min_face_area and
+                        max_aspect (the face arrays are NULL: ms_fine_face_area etc.) */
     int *par;        /* [nv][3] macro parent vertices (repeated where weight 0) */
     double *w;       /* [nv][3] barycentric weights, sum 1 */
     double h;        /* mean fine edge length at build time */
@@ -84,12 +88,31 @@ static inline int ms_fine_sub(const ms_finemesh *fm, int t)
     return t & ((1 << (2 * fm->levels)) - 1);
 }
 
+/* the geometry of fine face t, that of its macro triangle T: the area
+ * |T| 4^-L, the unit normal n_T, and the cotangent at t's corner k */
+static inline const double *ms_fine_macro_geo(const ms_finemesh *fm, int t)
+{
+    return fm->macro_geo + (size_t)MS_FINE_GEO * (size_t)ms_fine_face_of(fm, t);
+}
+static inline double ms_fine_face_area(const ms_finemesh *fm, int t)
+{
+    return ms_fine_macro_geo(fm, t)[MS_FG_AREA];
+}
+static inline const double *ms_fine_face_normal(const ms_finemesh *fm, int t)
+{
+    return ms_fine_macro_geo(fm, t) + MS_FG_NORMAL;
+}
+static inline double ms_fine_cot(const ms_finemesh *fm, int t, int k)
+{
+    return ms_fine_macro_geo(fm, t)[MS_FG_COT + (k + fm->sub_shift[ms_fine_sub(fm, t)]) % 3];
+}
+
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
-/* The fine geometry (fm->geom: face areas, face normals, cotangents,
- * lumped masses, vertex normals, total area and volume, smallest face and
- * largest aspect) from the current fine positions of the macro vertices,
+/* The fine geometry (fm->macro_geo per macro triangle; fm->geom: lumped
+ * masses, vertex normals, total area and volume, smallest face and largest
+ * aspect) from the current fine positions of the macro vertices,
  * as described above.  Fails (MS_ERR_NUMERIC) on a degenerate or
  * non-finite macro triangle or a vertex without area or normal. */
 int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err);

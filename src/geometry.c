@@ -34,11 +34,11 @@ void ms_geom_free(ms_geom *g)
     memset(g, 0, sizeof *g);
 }
 
-static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, int scratch, ms_err *err);
+static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, ms_err *err);
 
 static int geom_init(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
 {
-    MS_TRY(geom_alloc(g, m, lite, 1, err));
+    MS_TRY(geom_alloc(g, m, lite, err));
     int rc = ms_geom_refresh(g, m, err);
     if (rc < 0)
         ms_geom_free(g);
@@ -55,13 +55,9 @@ int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err)
     return geom_init(g, m, 1, err);
 }
 
-int ms_geom_alloc_lite(ms_geom *g, const ms_mesh *m, ms_err *err)
-{
-    return geom_alloc(g, m, 1, 0, err);
-}
 
-/* the arrays for m's sizes; the scratch of ms_geom_refresh only if asked */
-static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, int scratch, ms_err *err)
+/* the arrays for m's sizes, with the scratch of ms_geom_refresh */
+static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, ms_err *err)
 {
     memset(g, 0, sizeof *g);
     size_t nv = (size_t)m->nv, nf = (size_t)m->nf;
@@ -79,11 +75,10 @@ static int geom_alloc(ms_geom *g, const ms_mesh *m, int lite, int scratch, ms_er
         g->curv = malloc(3 * nv * sizeof(double));
         g->H = malloc(nv * sizeof(double));
     }
-    if (scratch)
-        g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
+    g->scratch = malloc(4 * (nf ? nf : 1) * sizeof(double));
     g->vstatus = malloc((nv ? nv : 1) * sizeof(int));
     if (!g->face_area || !g->face_normal || !g->cot || !g->mass || !g->omega || !g->normal ||
-        (!lite && (!g->K || !g->curv || !g->H)) || (scratch && !g->scratch) || !g->vstatus) {
+        (!lite && (!g->K || !g->curv || !g->H)) || !g->scratch || !g->vstatus) {
         ms_geom_free(g);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for mesh geometry");
     }

@@ -40,8 +40,7 @@ typedef struct ms_geom {
     double area, volume;
     double min_face_area; /* smallest |T| (mesh-quality watchdog) */
     double max_aspect;    /* largest longest-edge^2 / (2 |T|) over faces */
-    double *scratch;      /* [nf][4] corner angles and face volumes (ms_geom_refresh; NULL
-                             until its first call after ms_geom_alloc_lite) */
+    double *scratch;      /* [nf][4] corner angles and face volumes (ms_geom_refresh) */
     int *vstatus;         /* [nv] per-vertex check of ms_geom_refresh */
     int lite;             /* 1: K, curv and H are not computed (NULL) */
 } ms_geom;
@@ -49,13 +48,9 @@ typedef struct ms_geom {
 /* Allocate for m's sizes and compute everything.  On failure *g is empty. */
 int ms_geom_init(ms_geom *g, const ms_mesh *m, ms_err *err);
 /* The same without the curvatures (K, curv, H stay NULL): what the cells'
- * fine mesh needs (areas, normals, lumped masses, cotangents), without the
+ * flat geometry needs (areas, normals, lumped masses, cotangents), without the
  * corner angles' atan2 and the curvature sums. */
 int ms_geom_init_lite(ms_geom *g, const ms_mesh *m, ms_err *err);
-/* The arrays of a lite geometry for m's sizes, not computed: for a geometry
- * that is computed elsewhere (the fine mesh: ms_finemesh_geometry).  The
- * scratch of ms_geom_refresh is allocated if that is ever called. */
-int ms_geom_alloc_lite(ms_geom *g, const ms_mesh *m, ms_err *err);
 /* Recompute all fields after the vertices of m moved (same connectivity).
  * Returns MS_ERR_NUMERIC if a face is degenerate or a value is not finite.
  * The per-face and per-vertex work runs in OpenMP threads on large meshes;

@@ -247,20 +247,18 @@ static void test_finemesh_geometry_from_macro(void)
             ms_geom ref;
             CHECK_INT_EQ(ms_geom_init_lite(&ref, &fm.mesh, &e), MS_OK);
             const ms_geom *g = &fm.geom;
-            double da = 0, dn = 0, dc = 0, dm = 0, dvn = 0, dom = 0, amean = ref.area / ref.nf;
+            double da = 0, dn = 0, dc = 0, dm = 0, dvn = 0, amean = ref.area / ref.nf;
             for (int t = 0; t < ref.nf; ++t) {
-                da = fmax(da, fabs(g->face_area[t] - ref.face_area[t]) / amean);
+                da = fmax(da, fabs(ms_fine_face_area(&fm, t) - ref.face_area[t]) / amean);
                 for (int d = 0; d < 3; ++d) {
-                    dn = fmax(dn, fabs(g->face_normal[3 * t + d] - ref.face_normal[3 * t + d]));
-                    dc = fmax(dc, fabs(g->cot[3 * t + d] - ref.cot[3 * t + d]));
+                    dn = fmax(dn, fabs(ms_fine_face_normal(&fm, t)[d] - ref.face_normal[3 * t + d]));
+                    dc = fmax(dc, fabs(ms_fine_cot(&fm, t, d) - ref.cot[3 * t + d]));
                 }
             }
             for (int v = 0; v < ref.nv; ++v) {
                 dm = fmax(dm, fabs(g->mass[v] - ref.mass[v]) / (3 * amean));
-                for (int d = 0; d < 3; ++d) {
+                for (int d = 0; d < 3; ++d)
                     dvn = fmax(dvn, fabs(g->normal[3 * v + d] - ref.normal[3 * v + d]));
-                    dom = fmax(dom, fabs(g->omega[3 * v + d] - ref.omega[3 * v + d]));
-                }
             }
             ms_test_note("levels %d%s: largest differences from the geometry of the fine "
                          "positions: area %.1e, normal %.1e, cot %.1e, mass %.1e, vertex normal "
@@ -303,7 +301,6 @@ static void test_finemesh_geometry_from_macro(void)
             CHECK(dc <= tol);
             CHECK(dm <= tol);
             CHECK(dvn <= tol);
-            CHECK(dom <= tol);
             CHECK_NEAR(g->area, ref.area, tol * ref.area);
             CHECK_NEAR(g->volume, ref.volume, tol * fabs(ref.volume));
             CHECK_NEAR(g->min_face_area, ref.min_face_area, tol * amean);

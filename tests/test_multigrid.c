@@ -41,7 +41,7 @@ static double *dense_stiffness(const ms_finemesh *fm)
     for (int t = 0; t < fm->mesh.nf; ++t)
         for (int k = 0; k < 3; ++k) {
             int a = fm->mesh.f[3 * t + (k + 1) % 3], b = fm->mesh.f[3 * t + (k + 2) % 3];
-            double w = 0.5 * fm->geom.cot[3 * t + k];
+            double w = 0.5 * ms_fine_cot(fm, t, k);
             S[(size_t)a * n + b] -= w;
             S[(size_t)b * n + a] -= w;
             S[(size_t)a * n + a] += w;
