@@ -125,6 +125,45 @@ static int write_config_ini(const ms_config *c, ms_err *err)
 /* bytes sent through MPI by all ranks together (run_cells, before the summary) */
 static long mpi_bytes_sent;
 
+/* distributed runs: every rank's own timers (run_cells, before the summary),
+ * RANK_FIELDS doubles per rank in rank order, for the load balance */
+enum { RANK_VERTICES, RANK_SOLVE, RANK_THREAD, RANK_EXCHANGE, RANK_SURFACE, RANK_OUTPUT,
+       RANK_FIELDS };
+static double *rank_timers;
+
+static void gather_rank_timers(const ms_model *m)
+{
+    const int P = ms_par_size();
+    free(rank_timers);
+    rank_timers = NULL;
+    if (P < 2)
+        return;
+    const ms_cells_timers *ct = &m->cells.timers;
+    double mine[RANK_FIELDS] = {
+        [RANK_VERTICES] = (double)ct->solved_vertices,
+        [RANK_SOLVE] = ct->solve,
+        [RANK_THREAD] = ct->assemble + ct->factor + ct->gmres,
+        [RANK_EXCHANGE] = ct->exchange,
+        [RANK_SURFACE] = m->surf.timers.solve + m->surf.timers.prefactor,
+        [RANK_OUTPUT] = m->io_seconds};
+    double *all = malloc((size_t)P * RANK_FIELDS * sizeof(double));
+    int *counts = malloc((size_t)P * sizeof(int)), *displs = malloc((size_t)P * sizeof(int));
+    long ok = all && counts && displs;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* all ranks gather, or none */
+    if (ok) {
+        for (int r = 0; r < P; ++r) {
+            counts[r] = RANK_FIELDS;
+            displs[r] = r * RANK_FIELDS;
+        }
+        ms_par_allgatherv(mine, RANK_FIELDS, all, counts, displs);
+        rank_timers = all;
+        all = NULL;
+    }
+    free(all);
+    free(counts);
+    free(displs);
+}
+
 /* summary.json of a run with cells */
 static int model_summary(const ms_model *m, ms_err *err)
 {
@@ -227,6 +266,22 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_num(&j, "output", m->io_seconds);
     ms_json_num(&j, "output_last_good", m->last_good_seconds); /* inside output */
     ms_json_end(&j, 0);
+    if (rank_timers) { /* distributed runs: each rank's own (docs/output.md) */
+        ms_json_begin(&j, "ranks", 1);
+        for (int r = 0; r < ms_par_size(); ++r) {
+            const double *v = rank_timers + (size_t)r * RANK_FIELDS;
+            ms_json_begin(&j, NULL, 0);
+            ms_json_int(&j, "rank", r);
+            ms_json_num(&j, "solved_support_vertices", v[RANK_VERTICES]);
+            ms_json_num(&j, "cells_solve", v[RANK_SOLVE]);
+            ms_json_num(&j, "cells_thread", v[RANK_THREAD]);
+            ms_json_num(&j, "cells_exchange", v[RANK_EXCHANGE]);
+            ms_json_num(&j, "surface_solve", v[RANK_SURFACE]);
+            ms_json_num(&j, "output", v[RANK_OUTPUT]);
+            ms_json_end(&j, 0);
+        }
+        ms_json_end(&j, 1);
+    }
     ms_json_raw(&j, "config", write_config_json, &m->cfg);
     return ms_json_close(&j, err);
 }
@@ -346,6 +401,7 @@ static int run_cells(const ms_config *c, const char *restart, int quiet, int ver
     ms_model_neighbour_histogram(&m, hist);
     mpi_bytes_sent = (long)ms_par_bytes_sent();
     ms_par_allreduce(&mpi_bytes_sent, 1, MS_PAR_SUM);
+    gather_rank_timers(&m);
     if (ms_par_root()) {
         printf("cells = %d  t = %.4g  steps = %ld  seconds = %.2f  neighbours:", m.cells.n, m.t,
                m.step, m.wall_seconds);
@@ -360,6 +416,8 @@ static int run_cells(const ms_config *c, const char *restart, int quiet, int ver
     double t = m.t;
     long step = m.step;
     ms_model_free(&m);
+    free(rank_timers);
+    rank_timers = NULL;
     if (rc < 0) {
         cli_error("%s", err.msg);
         return cli_exit_code(rc);

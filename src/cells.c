@@ -1406,6 +1406,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             if (c->owner[i] != me) /* another rank solves it (par.h) */
                 continue;
             ms_err e;
+#pragma omp atomic
+            c->timers.solved_vertices += c->cell[i].n;
             ws.n = 2 * c->cell[i].n;
             int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &cq, &e)
                                 : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");

@@ -119,6 +119,8 @@ typedef struct ms_cells_timers {
     double assemble, solve, interaction, neighbours, support;
     double factor, gmres;
     double exchange; /* distributed runs: agreeing on failures and the allgatherv of phi, mu */
+    long long solved_vertices; /* support vertices of the cells this rank solved, summed over
+                                  the steps (the load balance of docs/performance.md) */
 } ms_cells_timers;
 
 /* Scratch of a support build: marks and the BFS over the fine mesh, and

@@ -31,7 +31,11 @@ void ms_par_allgatherv(const double *send, int count, double *recv, const int *c
         return;
     }
     bytes_sent += (long long)count * (long long)sizeof(double);
-    ops.allgatherv(send, count, recv, counts, displs, ops.ctx);
+    /* the installed operation gathers in place (app/par_mpi.c): this rank's
+     * block first goes where it belongs in recv */
+    if (count > 0 && recv + displs[ops.rank] != send)
+        memmove(recv + displs[ops.rank], send, (size_t)count * sizeof(double));
+    ops.allgatherv(recv + displs[ops.rank], count, recv, counts, displs, ops.ctx);
 }
 
 void ms_par_allreduce(long *v, int n, ms_par_op op)

@@ -32,7 +32,8 @@ typedef enum { MS_PAR_MIN = 0, MS_PAR_MAX = 1, MS_PAR_SUM = 2 } ms_par_op;
 typedef struct ms_par_ops {
     int rank, size;
     /* every rank sends `count` doubles, receives all ranks' in rank order
-     * (counts[r] from rank r at displs[r]) */
+     * (counts[r] from rank r at displs[r]); called with send = recv +
+     * displs[rank], so an implementation may gather in place */
     void (*allgatherv)(const double *send, int count, double *recv, const int *counts,
                        const int *displs, void *ctx);
     /* element-wise reduction of n longs in place, the result on every rank */
@@ -50,6 +51,7 @@ int ms_par_size(void);
 /* 1 on the rank that writes files (rank 0) */
 int ms_par_root(void);
 
+/* send may be anywhere, recv + displs[rank] included */
 void ms_par_allgatherv(const double *send, int count, double *recv, const int *counts,
                        const int *displs);
 void ms_par_allreduce(long *v, int n, ms_par_op op);

@@ -60,6 +60,16 @@ if [ "${n:-0}" -eq 1 ] && [ "${b:-0}" -gt 0 ]; then
 else
   bad "P = 3: summary.json lacks mpi_ranks / mpi_bytes_sent"
 fi
+# summary.json's per-rank entries: one per rank, and every step's cells
+# solved once, whichever rank owned them (the same total for P = 2, 3, 4)
+solved() { sed -n 's/.*"solved_support_vertices": \([0-9.e+]*\).*/\1/p' "$1" | awk '{s += $1; n++} END {printf "%d %.0f", n, s}'; }
+s2=$(solved "$T/p2/summary.json"); s3=$(solved "$T/p3/summary.json"); s4=$(solved "$T/p4/summary.json")
+if [ "${s2%% *}" = 2 ] && [ "${s3%% *}" = 3 ] && [ "${s4%% *}" = 4 ] && [ "${s2#* }" -gt 0 ] &&
+  [ "${s2#* }" = "${s3#* }" ] && [ "${s2#* }" = "${s4#* }" ]; then
+  ok "summary.json ranks: 2, 3, 4 entries, ${s2#* } support vertices solved with every P"
+else
+  bad "summary.json ranks: P = 2, 3, 4 give (entries, vertices solved) $s2 / $s3 / $s4"
+fi
 lines=$(wc -l <"$T/p2.log")
 if [ "$lines" -le 3 ]; then ok "P = 2: one rank reports ($lines lines)"; else bad "P = 2: $lines lines of output"; fi
 if OMP_NUM_THREADS=2 "${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --out "$T/p2t2" >/dev/null 2>&1; then
