@@ -392,7 +392,27 @@ int ms_helfrich_prefactor(ms_helfrich *s, double dt)
     return 1;
 }
 
-/* After the three solves of a distributed step (r solved by rank r mod P):
+/* The rank that solves right-hand side r of a distributed step: counted
+ * from the last rank down, so that rank 0, which also writes the outputs
+ * and records the last good state after each step, gets the fewest (with
+ * P = 2 it solves one of three; from P = 4 on none). */
+static int solver_rank(int r, int P)
+{
+    return P - 1 - r % P;
+}
+
+/* where right-hand side r sits in the shared buffer: in its rank's block
+ * (at displs[rank]), after that rank's lower right-hand sides */
+static size_t share_offset(int r, int P, const int *displs, int per)
+{
+    size_t at = (size_t)displs[solver_rank(r, P)];
+    for (int q = 0; q < r; ++q)
+        if (solver_rank(q, P) == solver_rank(r, P))
+            at += (size_t)per;
+    return at;
+}
+
+/* After the three solves of a distributed step (r solved by solver_rank):
  * every rank receives the solutions, iteration counts, statuses and solve
  * counts of the others, and the message of any failed solve, so that all
  * go on exactly as after solving all three themselves. */
@@ -409,16 +429,14 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
         free(buf);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory sharing the surface solves");
     }
-    for (int r = 0; r < 3; ++r) /* ranks from 3 on solve none and send nothing */
-        counts[r % P] += per;
+    for (int r = 0; r < 3; ++r) /* ranks below P - 3 solve none and send nothing */
+        counts[solver_rank(r, P)] += per;
     for (int q = 1; q < P; ++q)
         displs[q] = displs[q - 1] + counts[q - 1];
     /* rank q's block holds its right-hand sides in ascending order */
-    for (int r = 0, at[3] = {0, 0, 0}; r < 3; ++r) {
-        const int q = r % P;
-        double *p = buf + displs[q] + at[q];
-        at[q] += per;
-        if (q != me)
+    for (int r = 0; r < 3; ++r) {
+        double *p = buf + share_offset(r, P, displs, per);
+        if (solver_rank(r, P) != me)
             continue;
         memcpy(p, sols[r], 4 * (size_t)nv * sizeof(double));
         p[4 * nv] = rc3[r];
@@ -426,11 +444,9 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
         p[4 * nv + 2] = (double)(r == 0 ? ws3[0]->n_solves - solves0 : ws3[r]->n_solves);
     }
     ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
-    for (int r = 0, at[3] = {0, 0, 0}; r < 3; ++r) {
-        const int q = r % P;
-        const double *p = buf + displs[q] + at[q];
-        at[q] += per;
-        if (q == me)
+    for (int r = 0; r < 3; ++r) {
+        const double *p = buf + share_offset(r, P, displs, per);
+        if (solver_rank(r, P) == me)
             continue;
         memcpy(sols[r], p, 4 * (size_t)nv * sizeof(double));
         rc3[r] = (int)p[4 * nv];
@@ -445,7 +461,7 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
     free(displs);
     for (int r = 0; r < 3; ++r) /* a hard failure: its message, from the rank that met it */
         if (rc3[r] < 0)
-            ms_par_bcast(&e3[r], sizeof e3[r], r % P);
+            ms_par_bcast(&e3[r], sizeof e3[r], solver_rank(r, P));
     return MS_OK;
 }
 
@@ -524,7 +540,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         int rc3[3], its3[3];
         ms_err e3[3];
         /* distributed (the coupled model under MPI, every rank stepping the
-         * same surface): rank q solves the right-hand sides r = q mod P, and
+         * same surface): rank solver_rank(r, P) solves right-hand side r, and
          * the solutions, counts and status are then shared (share_solves) */
         const int P = s->distributed ? ms_par_size() : 1, me = P > 1 ? ms_par_rank() : 0;
         int nthr = 1;
@@ -533,7 +549,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
 #endif
 #pragma omp parallel for schedule(dynamic, 1) num_threads(nthr) if (nv >= 1000)
         for (int r = 0; r < 3; ++r) {
-            if (r % P != me)
+            if (solver_rank(r, P) != me)
                 continue;
             double *b = rhs3[r];
             for (int i = 0; i < nv; ++i) {
