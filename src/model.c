@@ -775,6 +775,13 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
 #define MS_RUN_GOES_ON (m->t < c->time.t_end * (1 - 1e-12) && m->step < c->time.max_steps)
     while (rc >= 0 && MS_RUN_GOES_ON && !stop_now) {
         double ti0 = wall();
+        /* the record of the state before the step (rank 0).  Its status is
+         * agreed on with the outputs' after the step: the other ranks go on
+         * meanwhile instead of waiting for it, and if it failed the step is
+         * computed in vain and the run stops after it (a failed record
+         * leaves no last good state to write) */
+        int rc_rec = MS_OK;
+        ms_err err_rec = {0};
         if (io) {
             struct stat st1, st2; /* the record keeps the csv lengths of this state */
             if (fflush(series) == 0 && fflush(cells) == 0 && fstat(fileno(series), &st1) == 0 &&
@@ -783,19 +790,22 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 m->cells_bytes = (long)st2.st_size;
             }
             double tg = wall();
-            rc = ms_checkpoint_snap_take(m, &good, err);
+            rc_rec = ms_checkpoint_snap_take(m, &good, &err_rec);
             m->last_good_seconds += wall() - tg;
         }
-        if ((rc = ms_par_agree(rc, err)) < 0)
-            break;
         double step_dt = fmin(dt, c->time.t_end - m->t), t_prev = m->t, tw0 = wall();
         rc = ms_model_step(m, step_dt, err);
         if (rc < 0)
             break;
         double step_seconds = wall() - tw0;
         stop_now = stop_requested(m);
+        if (rc_rec < 0) {
+            rc = rc_rec;
+            if (err)
+                *err = err_rec;
+        }
         if (o->series_interval <= 0 || m->t >= m->next_row - 1e-12) {
-            if (io)
+            if (io && rc >= 0)
                 rc = series_row(m, series, err);
             m->next_row += o->series_interval;
         }
