@@ -251,6 +251,7 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_num(&j, "cells_interaction", ct->interaction);
     ms_json_num(&j, "cells_neighbours", ct->neighbours);
     ms_json_num(&j, "cells_support", ct->support);
+    ms_json_num(&j, "cells_centres", ct->centres);
     if (ms_par_size() > 1) /* rank 0's: the wait for the other ranks' solves is in it */
         ms_json_num(&j, "cells_exchange", ct->exchange);
     if (m->cfg.surface.evolve) {

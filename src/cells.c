@@ -1354,6 +1354,128 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
     return MS_OK;
 }
 
+/* Distributed runs with the owner table of the current cells (par.h): the
+ * per-cell work that follows the solves (centres, directions, neighbour
+ * lists) is done by each cell's owner and then shared (share_cell_data).
+ * The same on every rank, so all take the same branch. */
+static int owners_split(const ms_cells *c)
+{
+    return ms_par_size() > 1 && c->owner && c->owner_n == c->n;
+}
+
+/* data[off[i] .. off[i+1]) is cell i's, filled on its owner: afterwards on
+ * every rank.  off is the same on every rank.  One allgatherv of the
+ * owners' blocks (cells ascending within each); an allocation that fails
+ * on any rank fails on all, before anything is sent. */
+static int share_cell_data(const ms_cells *c, double *data, const long *off, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank();
+    int *counts = calloc((size_t)P, sizeof(int)), *displs = calloc((size_t)P, sizeof(int));
+    long *at = calloc((size_t)P, sizeof(long));
+    double *buf = malloc((size_t)(off[c->n] > 0 ? off[c->n] : 1) * sizeof(double));
+    long ok = counts && displs && at && buf && off[c->n] <= 2147483647L;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        free(counts);
+        free(displs);
+        free(at);
+        free(buf);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory sharing the cells' data");
+    }
+    for (int i = 0; i < c->n; ++i)
+        counts[c->owner[i]] += (int)(off[i + 1] - off[i]);
+    for (int r = 1; r < P; ++r)
+        displs[r] = displs[r - 1] + counts[r - 1];
+    for (int r = 0; r < P; ++r)
+        at[r] = displs[r];
+    for (int i = 0; i < c->n; ++i) /* pack (own block) and, below, unpack the others */
+        if (c->owner[i] == me) {
+            memcpy(buf + at[me], data + off[i], (size_t)(off[i + 1] - off[i]) * sizeof(double));
+            at[me] += off[i + 1] - off[i];
+        }
+    ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
+    for (int i = 0; i < c->n; ++i) {
+        const int r = c->owner[i];
+        if (r == me)
+            continue;
+        memcpy(data + off[i], buf + at[r], (size_t)(off[i + 1] - off[i]) * sizeof(double));
+        at[r] += off[i + 1] - off[i];
+    }
+    free(counts);
+    free(displs);
+    free(at);
+    free(buf);
+    return MS_OK;
+}
+
+/* a cell's centre, direction and random stream as doubles (the stream's
+ * 64-bit words as 32-bit halves, exact) */
+enum { CENTRE_DOUBLES = 18 };
+static void centre_pack(const ms_cell *cl, double *v)
+{
+    v[0] = cl->mass;
+    for (int d = 0; d < 3; ++d) {
+        v[1 + d] = cl->com[d];
+        v[4 + d] = cl->centre[d];
+        v[7 + d] = cl->e[d];
+    }
+    for (int w = 0; w < 4; ++w) {
+        v[10 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
+        v[11 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
+    }
+}
+
+static void centre_unpack(ms_cell *cl, const double *v)
+{
+    cl->mass = v[0];
+    for (int d = 0; d < 3; ++d) {
+        cl->com[d] = v[1 + d];
+        cl->centre[d] = v[4 + d];
+        cl->e[d] = v[7 + d];
+    }
+    for (int w = 0; w < 4; ++w)
+        cl->rng.s[w] = (uint64_t)v[10 + 2 * w] << 32 | (uint64_t)v[11 + 2 * w];
+}
+
+/* centres and directions, each cell from its own data and random stream
+ * (the same on any number of threads and ranks) */
+static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
+{
+    const int split = owners_split(c), me = ms_par_rank();
+#pragma omp parallel for schedule(dynamic, 4) if (c->n > 8)
+    for (int i = 0; i < c->n; ++i) {
+        if (split && c->owner[i] != me)
+            continue;
+        ms_cell *cl = &c->cell[i];
+        double nrm[3];
+        cell_centre(c, cl, nrm);
+        tangent_dir(cl->e, nrm);
+        if (c->p.D_r > 0)
+            rotate_about(cl->e, nrm, sqrt(2 * c->p.D_r * dt) * ms_rng_normal(&cl->rng));
+    }
+    if (!split)
+        return MS_OK;
+    double *v = malloc((size_t)(c->n ? c->n : 1) * CENTRE_DOUBLES * sizeof(double));
+    long *off = malloc(((size_t)c->n + 1) * sizeof(long));
+    long ok = v && off;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory sharing the centres");
+    if (ok) {
+        for (int i = 0; i <= c->n; ++i)
+            off[i] = (long)i * CENTRE_DOUBLES;
+        for (int i = 0; i < c->n; ++i)
+            if (c->owner[i] == me)
+                centre_pack(&c->cell[i], v + off[i]);
+        rc = share_cell_data(c, v, off, err);
+        for (int i = 0; i < c->n && rc >= 0; ++i)
+            if (c->owner[i] != me)
+                centre_unpack(&c->cell[i], v + off[i]);
+    }
+    free(v);
+    free(off);
+    return rc;
+}
+
 /* In a parallel loop over the cells: keep the failure of the lowest cell
  * index, the one a serial loop would meet first, so that the message does
  * not depend on the thread count. */
@@ -1496,18 +1618,10 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                              "cell %d, step %ld (t = %.6g): support update", bad, c->step + 1,
                              c->t + dt);
     }
-    c->timers.support += now() - t2;
-    /* centres and directions (each cell from its own data and random
-     * stream: the same on any number of threads) */
-#pragma omp parallel for schedule(dynamic, 4) if (c->n > 8)
-    for (int i = 0; i < c->n; ++i) {
-        ms_cell *cl = &c->cell[i];
-        double nrm[3];
-        cell_centre(c, cl, nrm);
-        tangent_dir(cl->e, nrm);
-        if (c->p.D_r > 0)
-            rotate_about(cl->e, nrm, sqrt(2 * c->p.D_r * dt) * ms_rng_normal(&cl->rng));
-    }
+    double t3 = now();
+    c->timers.support += t3 - t2;
+    MS_TRY(centres_and_directions(c, dt, err));
+    c->timers.centres += now() - t3;
     c->t += dt;
     c->step++;
     return MS_OK;
@@ -1521,98 +1635,148 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
      * ascending), then each cell's neighbours from the vertices of its own
      * {phi > -0.5}: two passes over the cells (count, fill), each cell on
      * its own with a per-thread marker, the lists sorted ascending (as the
-     * relation is symmetric, j is in i's list iff i is in j's) */
+     * relation is symmetric, j is in i's list iff i is in j's).  In a
+     * distributed run each rank does the passes for the cells it owns and
+     * the lists are then shared (owners_split); every rank has every
+     * cell's phi, so the vertex table is built on each. */
+    const int split = owners_split(c), me = ms_par_rank();
     int *cnt = calloc((size_t)nv + 1, sizeof(int));
     int *deg = calloc((size_t)n + 1, sizeof(int));
-    if (!cnt || !deg) {
-        free(cnt);
-        free(deg);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
-    }
-    long long tot = 0;
-    for (int i = 0; i < n; ++i)
-        for (int k = 0; k < c->cell[i].n; ++k)
-            if (c->cell[i].phi[k] > -0.5) {
-                cnt[c->cell[i].vid[k] + 1]++;
-                tot++;
-            }
-    for (int v = 0; v < nv; ++v)
-        cnt[v + 1] += cnt[v];
-    int *who = malloc((size_t)(tot ? tot : 1) * sizeof(int));
-    int *fill = calloc((size_t)nv, sizeof(int));
-    if (!who || !fill) {
-        free(cnt);
-        free(deg);
-        free(who);
+    long *ldeg = split ? malloc(((size_t)n + 1) * sizeof(long)) : NULL;
+    int *who = NULL, *nb = NULL;
+    long fail = !cnt || !deg || (split && !ldeg);
+    if (!fail) {
+        long long tot = 0;
+        for (int i = 0; i < n; ++i)
+            for (int k = 0; k < c->cell[i].n; ++k)
+                if (c->cell[i].phi[k] > -0.5) {
+                    cnt[c->cell[i].vid[k] + 1]++;
+                    tot++;
+                }
+        for (int v = 0; v < nv; ++v)
+            cnt[v + 1] += cnt[v];
+        who = malloc((size_t)(tot ? tot : 1) * sizeof(int));
+        int *fill = calloc((size_t)nv, sizeof(int));
+        fail = !who || !fill;
+        for (int i = 0; i < n && !fail; ++i)
+            for (int k = 0; k < c->cell[i].n; ++k)
+                if (c->cell[i].phi[k] > -0.5) {
+                    int v = c->cell[i].vid[k];
+                    who[cnt[v] + fill[v]++] = i;
+                }
         free(fill);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
     }
-    for (int i = 0; i < n; ++i)
-        for (int k = 0; k < c->cell[i].n; ++k)
-            if (c->cell[i].phi[k] > -0.5) {
-                int v = c->cell[i].vid[k];
-                who[cnt[v] + fill[v]++] = i;
-            }
-    free(fill);
-    int *nb = NULL, nomem = 0;
-    for (int pass = 0; pass < 2 && !nomem; ++pass) {
+    /* split: a failure on any rank stops all, agreed before each exchange */
+    for (int pass = 0; pass < 2; ++pass) {
+        if (split)
+            ms_par_allreduce(&fail, 1, MS_PAR_MAX);
+        if (fail)
+            break;
         if (pass == 1) {
+            if (split) { /* the owners' counts on every rank */
+                for (int i = 0; i < n; ++i)
+                    ldeg[i] = deg[i + 1];
+                ms_par_allreduce(ldeg, n, MS_PAR_SUM);
+                for (int i = 0; i < n; ++i)
+                    deg[i + 1] = (int)ldeg[i];
+            }
             for (int i = 0; i < n; ++i)
                 deg[i + 1] += deg[i];
             nb = malloc((size_t)(deg[n] ? deg[n] : 1) * sizeof(int));
-            if (!nb) {
-                nomem = 1;
+            fail = !nb;
+            if (split)
+                ms_par_allreduce(&fail, 1, MS_PAR_MAX);
+            if (fail)
                 break;
-            }
         }
 #pragma omp parallel if (n > 8)
         {
             int *mark = malloc((size_t)(n ? n : 1) * sizeof(int));
             if (!mark) {
 #pragma omp atomic write
-                nomem = 1;
+                fail = 1;
             } else {
                 for (int j = 0; j < n; ++j)
                     mark[j] = -1;
-#pragma omp for schedule(dynamic, 4)
-                for (int i = 0; i < n; ++i) {
-                    const ms_cell *cl = &c->cell[i];
-                    int m = 0, *out = pass == 1 ? nb + deg[i] : NULL;
-                    mark[i] = i;
-                    for (int k = 0; k < cl->n; ++k) {
-                        if (!(cl->phi[k] > -0.5))
-                            continue;
-                        int v = cl->vid[k];
-                        for (int q = cnt[v]; q < cnt[v + 1]; ++q) {
-                            int j = who[q];
-                            if (mark[j] == i)
-                                continue;
-                            mark[j] = i;
-                            if (out) { /* insertion into the sorted list */
-                                int r = m;
-                                while (r > 0 && out[r - 1] > j) {
-                                    out[r] = out[r - 1];
-                                    --r;
-                                }
-                                out[r] = j;
-                            }
-                            m++;
-                        }
-                    }
-                    if (pass == 0)
-                        deg[i + 1] = m;
-                }
-                free(mark);
             }
+#pragma omp for schedule(dynamic, 4)
+            for (int i = 0; i < n; ++i) {
+                if (!mark || (split && c->owner[i] != me))
+                    continue;
+                const ms_cell *cl = &c->cell[i];
+                int m = 0, *out = pass == 1 ? nb + deg[i] : NULL;
+                mark[i] = i;
+                for (int k = 0; k < cl->n; ++k) {
+                    if (!(cl->phi[k] > -0.5))
+                        continue;
+                    int v = cl->vid[k];
+                    for (int q = cnt[v]; q < cnt[v + 1]; ++q) {
+                        int j = who[q];
+                        if (mark[j] == i)
+                            continue;
+                        mark[j] = i;
+                        if (out) { /* insertion into the sorted list */
+                            int r = m;
+                            while (r > 0 && out[r - 1] > j) {
+                                out[r] = out[r - 1];
+                                --r;
+                            }
+                            out[r] = j;
+                        }
+                        m++;
+                    }
+                }
+                if (pass == 0)
+                    deg[i + 1] = m;
+            }
+            free(mark);
         }
+    }
+    if (split) /* the fill pass's markers (every rank gets here, agreed or not) */
+        ms_par_allreduce(&fail, 1, MS_PAR_MAX);
+    if (split && !fail) { /* the lists of the other ranks' cells */
+        double *v = malloc((size_t)(deg[n] ? deg[n] : 1) * sizeof(double));
+        long *off = ldeg; /* reused: the list offsets */
+        for (int i = 0; i <= n; ++i)
+            off[i] = deg[i];
+        for (int i = 0; v && i < n; ++i)
+            if (c->owner[i] == me)
+                for (int q = deg[i]; q < deg[i + 1]; ++q)
+                    v[q] = nb[q];
+        long ok = v != NULL;
+        ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+        fail = !ok || share_cell_data(c, v, off, err) < 0;
+        for (int i = 0; v && !fail && i < n; ++i)
+            if (c->owner[i] != me)
+                for (int q = deg[i]; q < deg[i + 1]; ++q)
+                    nb[q] = (int)v[q];
+        free(v);
     }
     free(cnt);
     free(who);
-    if (nomem) {
+    free(ldeg);
+    if (fail) {
         free(deg);
         free(nb);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for neighbours");
     }
+    /* the relation is symmetric: with lists from several ranks, a check
+     * that they fit together (the same data, so the same verdict, on every
+     * rank) */
+    for (int i = 0; split && i < n; ++i)
+        for (int q = deg[i]; q < deg[i + 1]; ++q) {
+            const int j = nb[q];
+            int found = 0;
+            if (j >= 0 && j < n)
+                for (int r = deg[j]; r < deg[j + 1] && !found; ++r)
+                    found = nb[r] == i;
+            if (!found) {
+                free(deg);
+                free(nb);
+                return ms_err_set(err, MS_ERR_INTERNAL,
+                                  "neighbour lists of the ranks disagree (cell %d lists %d)", i, j);
+            }
+        }
     free(c->nb_ptr);
     free(c->nb);
     c->nb_ptr = deg;

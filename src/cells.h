@@ -118,6 +118,7 @@ typedef struct ms_cell {
 typedef struct ms_cells_timers {
     double assemble, solve, interaction, neighbours, support;
     double factor, gmres;
+    double centres;  /* the cells' centres and directions after the support updates */
     double exchange; /* distributed runs: agreeing on failures and the allgatherv of phi, mu */
     long long solved_vertices; /* support vertices of the cells this rank solved, summed over
                                   the steps (the load balance of docs/performance.md) */
