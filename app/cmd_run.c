@@ -57,8 +57,9 @@ static void usage(FILE *fp)
                 "  --force        overwrite a directory that holds the results of a run\n"
                 "  --restart DIR  continue the run in DIR (with cells or surface-only) from\n"
                 "                 DIR/checkpoint.h5\n"
-                "                 (its configuration; only time.t_end, time.max_steps and\n"
-                "                 output.checkpoint_interval may be changed with --set)\n"
+                "                 (its configuration; only time.t_end, time.max_steps,\n"
+                "                 output.checkpoint_interval and cells.migrate_gap may be\n"
+                "                 changed with --set)\n"
                 "  --threads N    OpenMP threads (default: OMP_NUM_THREADS, else all\n"
                 "                 cores); the results do not depend on N (bitwise)\n"
                 "  --quiet        no progress lines\n"
@@ -79,7 +80,8 @@ static void usage(FILE *fp)
 
 /* keys that may change on --restart (they do not alter the state) */
 static const char *const restart_keys[] = {"time.t_end", "time.max_steps",
-                                           "output.checkpoint_interval", "output.dir"};
+                                           "output.checkpoint_interval", "cells.migrate_gap",
+                                           "output.dir"};
 
 /* set by the signal handler, read between steps */
 static volatile sig_atomic_t stop_flag = 0, stop_signal = 0;
@@ -238,8 +240,10 @@ static int model_summary(const ms_model *m, ms_err *err)
         ms_json_int(&j, "surface_factorisations", m->surf.n_factor);
         ms_json_int(&j, "surface_factorisations_ahead", m->surf.n_prefactor);
     }
-    if (ms_par_size() > 1) /* summed over the ranks, the whole run (docs/performance.md) */
+    if (ms_par_size() > 1) { /* summed over the ranks, the whole run (docs/performance.md) */
         ms_json_int(&j, "mpi_bytes_sent", mpi_bytes_sent);
+        ms_json_int(&j, "cell_moves", m->cells.n_moves);
+    }
     /* wall seconds per phase; *_thread: thread-seconds summed over the
      * cells inside cells_solve (docs/output.md) */
     const ms_cells_timers *ct = &m->cells.timers;
@@ -490,7 +494,8 @@ static int restart_config(const char *dir, char **sets, int nsets, ms_config *c,
             allowed |= !strcmp(key, restart_keys[q]);
         if (strcmp(a, b) != 0 && !allowed) {
             cli_error("--restart: [%s] %s cannot change on restart (checkpoint: %s, given: %s); "
-                      "only time.t_end, time.max_steps and output.checkpoint_interval can",
+                      "only time.t_end, time.max_steps, output.checkpoint_interval and "
+                      "cells.migrate_gap can",
                       e[k].section, e[k].key, a, b);
             return EXIT_USAGE;
         }

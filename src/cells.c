@@ -142,6 +142,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->solver = MS_CELL_SOLVER_MULTIGRID;
     p->coarse_reuse = 4;
     p->interaction_sums = MS_INTERACTION_MEAN;
+    p->migrate_gap = 0.03;
 }
 
 static void cell_free(ms_cell *cl)
@@ -227,11 +228,11 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     if (!(p->eps > 0) || !(p->Ca > 0) || !(p->In > 0) || !(p->a_rep >= 0) ||
         !(p->a_att >= 0) || !(p->v0 >= 0) || !(p->D_r >= 0) || !(p->delta > 0) ||
         p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1) || p->coarse_reuse < 1 ||
-        (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
+        !(p->migrate_gap >= -1) || (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
         return ms_err_set(err, MS_ERR_ARG,
                           "cell parameters out of range (eps, Ca, In, delta > 0; a_rep, a_att, "
                           "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1; coarse_reuse >= 1; "
-                          "solver multigrid or lu)");
+                          "migrate_gap >= -1; solver multigrid or lu)");
     double points = 4.16 * p->eps / fm->h;
     if (points < 4.0)
         return ms_err_set(err, MS_ERR_ARG,
@@ -1039,6 +1040,13 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * redone once with fresh ones before the LU path. */
         for (int fresh = cl->mg.nlev == 0 || cl->mg_age >= p->coarse_reuse;; fresh = 1) {
             double tf = now();
+            /* fresh levels keep nothing of earlier steps but the hierarchy's
+             * structure (a function of the support alone): also the coarsest
+             * level's symbolic analysis is redone, as after a new set-up, so
+             * that the cell may change owner at this step (migrate) */
+            if (fresh && cl->mg.nlev > 0)
+                ms_lu_free(&cl->mg.lu);
+            cl->full_setup |= cl->mg.nlev == 0;
             if (cl->mg.nlev == 0)
                 rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
             if (rc == MS_OK)
@@ -1218,17 +1226,26 @@ static int rebuild(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, ms_er
 }
 
 /*
- * Owners of the cells in a distributed run (par.h): by support size,
- * largest first (ties: lower index), each to the rank with the least load
- * so far (ties: lower rank).  A function of the supports only, so every
- * rank computes the same table.
+ * Owners of the cells in a distributed run (par.h): by weight, largest
+ * first (ties: lower index), each to the rank with the least load so far
+ * (ties: lower rank).  The weight is the running mean of the cell's
+ * measured solve seconds once every cell has one (migrate), else its
+ * support size.  Every rank has the same weights, so all compute the same
+ * table; and it is computed only where no cell keeps solver state (the
+ * first step, after ms_cells_reset_solvers), so the results do not depend
+ * on it.
  */
-static int cmp_size_desc(const void *a, const void *b)
+typedef struct weight_key {
+    double w;
+    int i;
+} weight_key;
+
+static int cmp_weight_desc(const void *a, const void *b)
 {
-    const int *x = a, *y = b; /* (size, index) */
-    if (x[0] != y[0])
-        return x[0] < y[0] ? 1 : -1;
-    return (x[1] > y[1]) - (x[1] < y[1]);
+    const weight_key *x = a, *y = b;
+    if (x->w != y->w)
+        return x->w < y->w ? 1 : -1;
+    return (x->i > y->i) - (x->i < y->i);
 }
 
 static int balance(ms_cells *c, ms_err *err)
@@ -1236,32 +1253,116 @@ static int balance(ms_cells *c, ms_err *err)
     const int P = ms_par_size();
     free(c->owner);
     c->owner = calloc((size_t)(c->n ? c->n : 1), sizeof(int));
-    int *key = malloc((size_t)(c->n ? c->n : 1) * 2 * sizeof(int));
-    long long *load = calloc((size_t)P, sizeof(long long));
+    weight_key *key = malloc((size_t)(c->n ? c->n : 1) * sizeof *key);
+    double *load = calloc((size_t)P, sizeof(double));
     if (!c->owner || !key || !load) {
         free(key);
         free(load);
         c->owner_n = 0;
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell owners");
     }
+    int measured = c->n > 0;
+    for (int i = 0; i < c->n; ++i)
+        measured &= c->cell[i].cost > 0;
     for (int i = 0; i < c->n; ++i) {
-        key[2 * i] = c->cell[i].n;
-        key[2 * i + 1] = i;
+        key[i].w = measured ? c->cell[i].cost : (double)c->cell[i].n;
+        key[i].i = i;
     }
-    qsort(key, (size_t)c->n, 2 * sizeof(int), cmp_size_desc);
+    qsort(key, (size_t)c->n, sizeof *key, cmp_weight_desc);
     for (int q = 0; q < c->n; ++q) {
         int best = 0;
         for (int r = 1; r < P; ++r)
             if (load[r] < load[best])
                 best = r;
-        c->owner[key[2 * q + 1]] = best;
-        load[best] += key[2 * q];
+        c->owner[key[q].i] = best;
+        load[best] += key[q].w;
     }
     c->owner_n = c->n;
     free(key);
     free(load);
     return MS_OK;
 }
+
+/*
+ * Load balance during a distributed run.  The cells' costs differ at equal
+ * support size (at N = 92 the cells of one rank needed 10-20 % more solve
+ * seconds than the other's in every step), and a rank's speed can differ
+ * too, so the owners' measured seconds decide: every rank keeps each
+ * cell's running mean (weight 1/4 on the last step) of the thread-seconds
+ * its owner shared in the exchange (steps that set up a whole new
+ * hierarchy left out), and the ranks' loads are their cells' sums.  While the most loaded rank's load exceeds the least loaded one's
+ * by more than migrate_gap of the mean, it gives that rank the movable
+ * cell whose cost is nearest half the gap (only one that narrows it; at
+ * most MIGRATE_MAX per step; with migrate_gap < 0, for the tests, a cell
+ * moves at every chance).  A cell is movable when its next solve
+ * starts from nothing its owner keeps: fresh multigrid levels (rebuilt
+ * from its support, which every rank has) and no LU.  Its old owner drops
+ * its solver state, and the new owner's first solve is the one the old
+ * owner would have done, so a move changes no bit of the results.  All
+ * ranks compute the same moves from the same numbers.
+ */
+#define MIGRATE_MAX 8
+
+static void migrate(ms_cells *c)
+{
+    const int P = ms_par_size(), me = ms_par_rank();
+    double load[64];
+    if (P > 64)
+        return; /* the balance at the next checkpoint only */
+    for (int i = 0; i < c->n; ++i) {
+        ms_cell *cl = &c->cell[i];
+        if (cl->t_step > 0)
+            cl->cost = cl->cost > 0 ? 0.75 * cl->cost + 0.25 * cl->t_step : cl->t_step;
+    }
+    for (int moves = 0; moves < MIGRATE_MAX; ++moves) {
+        for (int r = 0; r < P; ++r)
+            load[r] = 0;
+        for (int i = 0; i < c->n; ++i)
+            load[c->owner[i]] += c->cell[i].cost;
+        int hi = 0, lo = 0;
+        double mean = 0;
+        for (int r = 0; r < P; ++r) {
+            mean += load[r] / P;
+            if (load[r] > load[hi])
+                hi = r;
+            if (load[r] < load[lo])
+                lo = r;
+        }
+        const double gap = load[hi] - load[lo];
+        const int always = c->p.migrate_gap < 0; /* tests: every chance, even one that widens it */
+        if (!always && (!(gap > c->p.migrate_gap * mean) || !(gap > 0)))
+            return;
+        if (hi == lo)
+            hi = (lo + 1) % P;
+        int best = -1;
+        for (int i = 0; i < c->n; ++i) {
+            const ms_cell *cl = &c->cell[i];
+            if (c->owner[i] != hi || !cl->movable || !(always || (cl->cost > 0 && cl->cost < gap)))
+                continue;
+            if (best < 0 ||
+                fabs(cl->cost - 0.5 * gap) < fabs(c->cell[best].cost - 0.5 * gap))
+                best = i;
+        }
+        if (best < 0)
+            return;
+        ms_cell *cl = &c->cell[best];
+        if (me == hi || me == lo) { /* nothing of the old owner's solver goes along */
+            ms_mg_free(&cl->mg);
+            ms_lu_free(&cl->lu);
+            cl->lu.use_amd = 1;
+            cl->lu_age = 0;
+            cl->lu_cost = 0;
+            cl->lu_dt = 0;
+        }
+        cl->movable = 0;
+        c->owner[best] = lo;
+        c->n_moves++;
+    }
+}
+
+/* the doubles per cell after its phi and mu in the exchange: five solver
+ * counters, the step's thread-seconds and the movable flag (migrate) */
+#define EXCHANGE_EXTRA 7
 
 /*
  * After the solves of a distributed step: every rank agrees on the first
@@ -1297,7 +1398,7 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
     }
     for (int i = 0; i < c->n; ++i)
-        counts[c->owner[i]] += 2 * c->cell[i].n + 5;
+        counts[c->owner[i]] += 2 * c->cell[i].n + EXCHANGE_EXTRA;
     long long total = 0;
     for (int r = 0; r < P; ++r) {
         displs[r] = (int)total;
@@ -1323,6 +1424,8 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
         *q++ = (double)cl->n_convex;
         *q++ = (double)cl->n_mg_setup;
         *q++ = (double)cl->n_mg_fallback;
+        *q++ = cl->t_step;
+        *q++ = (double)cl->movable;
     }
     ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
     for (int r = 0; r < P; ++r) {
@@ -1345,7 +1448,9 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t m
             cl->n_convex = (long)p[2];
             cl->n_mg_setup = (long)p[3];
             cl->n_mg_fallback = (long)p[4];
-            p += 5;
+            cl->t_step = p[5];
+            cl->movable = (int)p[6];
+            p += EXCHANGE_EXTRA;
         }
     }
     free(buf);
@@ -1559,6 +1664,14 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         c->timers.assemble += cl->t_assemble;
         c->timers.factor += cl->t_factor;
         c->timers.gmres += cl->t_gmres;
+        if (c->owner[i] == me) { /* what migrate needs, shared in the exchange */
+            /* a step with a whole new hierarchy (after a restart, a checkpoint,
+             * a support rebuild or a move) is not typical: not counted */
+            cl->t_step = cl->full_setup ? -1 : cl->t_assemble + cl->t_factor + cl->t_gmres;
+            cl->full_setup = 0;
+            cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
+                          !cl->lu.numeric && !cl->lu.symbolic;
+        }
         cl->t_assemble = cl->t_factor = cl->t_gmres = 0;
     }
     if (ms_par_size() > 1) {
@@ -1621,6 +1734,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     double t3 = now();
     c->timers.support += t3 - t2;
     MS_TRY(centres_and_directions(c, dt, err));
+    if (owners_split(c))
+        migrate(c);
     c->timers.centres += now() - t3;
     c->t += dt;
     c->step++;

@@ -58,6 +58,9 @@ typedef struct ms_cell_params {
     int coarse_reuse; /* multigrid: coarse levels recomputed every this many steps (default
                          4; 1: every step), only the finest level's smoother in between */
     int interaction_sums; /* MS_INTERACTION_MEAN (default) or MS_INTERACTION_TN */
+    double migrate_gap; /* distributed runs: relative load gap of the ranks above which a
+                           cell moves (default 0.03; < 0: at every chance, for tests;
+                           cells.c, migrate) */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,
@@ -101,6 +104,12 @@ typedef struct ms_cell {
     long n_mg_setup, n_mg_fallback; /* multigrid set-ups (of fresh coarse levels); steps it
                                        did not converge (LU used) */
     double t_assemble, t_factor, t_gmres; /* this step's thread-seconds (ms_cells_step sums them) */
+    /* distributed runs (cells.c, migrate): the last step's thread-seconds on
+     * the owner, their running mean, and whether the next solve starts from
+     * fresh multigrid levels without an LU (so that the cell may move) --
+     * shared by the owner with every rank */
+    double t_step, cost; /* t_step < 0: a step with a new hierarchy, not counted */
+    int movable, full_setup;
     int support_updates;
     long n_convex;      /* steps redone with the convex splitting (cells.c) */
     double bad_value;   /* the out-of-range value of the last rejected solve, and where */
@@ -172,6 +181,7 @@ typedef struct ms_cells {
      * ms_cells_reset_solvers (NULL / 0 before) */
     int *owner;
     int owner_n;
+    long n_moves; /* cells moved to another rank to balance the load (cells.c, migrate) */
 } ms_cells;
 
 int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, ms_err *err);

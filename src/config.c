@@ -221,6 +221,14 @@ static const ms_config_entry entries[] = {
             "only the finest level's smoother follows the matrix; a step whose GMRES does not "
             "converge with kept ones is redone with fresh ones (docs/performance.md, session "
             "11)"},
+    {.section = "cells", .key = "migrate_gap", .type = MS_CFG_DOUBLE, FIELD(cells, migrate_gap),
+     .def = "0.03", GE(-1), LE(1e9), .unit = "",
+     .doc = "distributed runs (mpirun): after each step a cell moves from the most to the least "
+            "loaded rank when their loads (the measured seconds of their cells' solves) differ "
+            "by more than this fraction of the mean, and only a cell whose next solve starts "
+            "from fresh multigrid levels, so the results stay bitwise the same (0: whenever a "
+            "move narrows the gap; 1 or more: never; negative: at every chance, also where "
+            "that widens the gap, which tests the bitwise independence); docs/performance.md"},
     {.section = "cells", .key = "solver_rtol", .type = MS_CFG_DOUBLE, FIELD(cells, solver_rtol),
      .def = "3e-7", GE(1e-12), LE(1e-3), .unit = "",
      .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops; the cell's area is "

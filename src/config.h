@@ -159,6 +159,7 @@ typedef struct ms_config_cells {
     double solver_rtol; /* relative residual of the cells' GMRES solves */
     int solver;        /* cells.h solver: 0 multigrid, 1 lu */
     int coarse_reuse;  /* steps a cell's coarse multigrid levels are kept */
+    double migrate_gap; /* distributed runs: load gap of the ranks above which cells move */
     int seed;          /* run seed */
 } ms_config_cells;
 

@@ -172,6 +172,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     p.interaction_sums = cc->interaction_sums;
     p.solver = cc->solver;
     p.coarse_reuse = cc->coarse_reuse;
+    p.migrate_gap = cc->migrate_gap;
     if ((rc = ms_cells_init(&m->cells, &m->fm, &p, err)) < 0) {
         ms_model_free(m);
         return rc;

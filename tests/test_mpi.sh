@@ -4,8 +4,10 @@
 #  1. a coupled run (surface moving, kappa from neighbours, 20 steps with
 #     two checkpoints) with P = 2, 3 and 4 (oversubscribed), and P = 2 with
 #     2 threads per rank: checkpoint datasets (h5diff), series.csv,
-#     cells.csv, .pvd and every .vtp frame equal to the serial run's; the
-#     summary says how many ranks ran and how much they sent;
+#     cells.csv, .pvd and every .vtp frame equal to the serial run's, with
+#     cells moving between the ranks at every chance (cells.migrate_gap
+#     < 0; the summary counts the moves); the summary says how many ranks
+#     ran, how much they sent, and each rank's solved support vertices;
 #  2. a run stopped at max_steps by P = 2 and continued with --restart by
 #     P = 3 ends in the serial uninterrupted state;
 #  3. SIGUSR1 to mpirun: every rank stops after the same step, exit 5, a
@@ -38,10 +40,12 @@ MPI=(timeout 300 mpirun --oversubscribe)
 
 # the coupled quick case of test_restart.sh: level 3, eps 0.04, 4 points
 # across the interface, 20 steps: the surface held for 8, then moving with
-# the volume ramp (the example holds it until t = 1)
+# the volume ramp (the example holds it until t = 1).  Cells move between
+# the ranks at every chance (migrate_gap < 0), so that the comparisons
+# below also check that moves change no bit
 COUPLED=("$SRC/examples/coupled_n12.ini" --set cells.eps=0.04 --set cells.resolution=4
   --set surface.hold_time=0.04 --set time.t_end=0.1 --set surface.ramp_time=0.1 --set output.frame_interval=0.03
-  --set output.checkpoint_interval=0.05 --quiet)
+  --set output.checkpoint_interval=0.05 --set cells.migrate_gap=-1 --quiet)
 
 "$M" run "${COUPLED[@]}" --out "$T/serial" >/dev/null 2>&1 || bad "serial run failed"
 for np in 2 3 4; do # 4: a rank without a surface solve (helfrich.c, share_solves)
@@ -60,6 +64,10 @@ if [ "${n:-0}" -eq 1 ] && [ "${b:-0}" -gt 0 ]; then
 else
   bad "P = 3: summary.json lacks mpi_ranks / mpi_bytes_sent"
 fi
+for np in 2 3 4; do
+  mv=$(sed -n 's/.*"cell_moves": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
+  if [ "${mv:-0}" -gt 0 ]; then ok "P = $np: $mv cell moves, results bitwise the serial ones (above)"; else bad "P = $np: no cell moved (cell_moves '${mv}')"; fi
+done
 # summary.json's per-rank entries: one per rank, and every step's cells
 # solved once, whichever rank owned them (the same total for P = 2, 3, 4)
 solved() { sed -n 's/.*"solved_support_vertices": \([0-9.e+]*\).*/\1/p' "$1" | awk '{s += $1; n++} END {printf "%d %.0f", n, s}'; }
