@@ -1306,9 +1306,13 @@ static int balance(ms_cells *c, ms_err *err)
 static void migrate(ms_cells *c)
 {
     const int P = ms_par_size(), me = ms_par_rank();
-    double load[64];
-    if (P > 64)
-        return; /* the balance at the next checkpoint only */
+    double *load = malloc((size_t)P * sizeof(double));
+    long ok = load != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* no memory on one rank: no move on any */
+    if (!ok) {
+        free(load);
+        return;
+    }
     for (int i = 0; i < c->n; ++i) {
         ms_cell *cl = &c->cell[i];
         if (cl->t_step > 0)
@@ -1331,7 +1335,7 @@ static void migrate(ms_cells *c)
         const double gap = load[hi] - load[lo];
         const int always = c->p.migrate_gap < 0; /* tests: every chance, even one that widens it */
         if (!always && (!(gap > c->p.migrate_gap * mean) || !(gap > 0)))
-            return;
+            break;
         if (hi == lo)
             hi = (lo + 1) % P;
         int best = -1;
@@ -1344,7 +1348,7 @@ static void migrate(ms_cells *c)
                 best = i;
         }
         if (best < 0)
-            return;
+            break;
         ms_cell *cl = &c->cell[best];
         if (me == hi || me == lo) { /* nothing of the old owner's solver goes along */
             ms_mg_free(&cl->mg);
@@ -1358,6 +1362,7 @@ static void migrate(ms_cells *c)
         c->owner[best] = lo;
         c->n_moves++;
     }
+    free(load);
 }
 
 /* the doubles per cell after its phi and mu in the exchange: five solver
