@@ -303,3 +303,153 @@ void ms_geom_gyration(const ms_geom *g, const ms_mesh *m, double centre[3], doub
             centre[d] = c[d];
     ms_sym3_eigen(G, eval, evec);
 }
+
+/*
+ * Nearest points by a uniform grid over the points' bounding box, about
+ * np^(1/3) cells along its longest side, searched in rings of cells around
+ * the query's cell (its Chebyshev distance in cells).  After ring r every
+ * point not yet seen lies outside the box of the rings searched, so the
+ * search stops once the best squared distance is below the squared distance
+ * from the query to that box's open sides (shrunk by a relative 1e-12, so
+ * that rounding in the binning cannot end it early).  Distances and ties are
+ * those of the plain scan, which gives the same indices bit for bit.
+ */
+static void nearest_scan(int nq, const double *q, int np, const double *p, int *out)
+{
+    for (int i = 0; i < nq; ++i) {
+        const double *x = q + 3 * i;
+        int best = 0;
+        double bd = INFINITY;
+        for (int j = 0; j < np; ++j) {
+            const double *c = p + 3 * j;
+            double d = (x[0] - c[0]) * (x[0] - c[0]) + (x[1] - c[1]) * (x[1] - c[1]) +
+                       (x[2] - c[2]) * (x[2] - c[2]);
+            if (d < bd) {
+                bd = d;
+                best = j;
+            }
+        }
+        out[i] = best;
+    }
+}
+
+void ms_nearest_points(int nq, const double *q, int np, const double *p, int *out)
+{
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    int finite = 0;
+    for (int j = 0; j < np; ++j) {
+        const double *c = p + 3 * j;
+        if (!isfinite(c[0]) || !isfinite(c[1]) || !isfinite(c[2]))
+            continue;
+        finite++;
+        for (int d = 0; d < 3; ++d) {
+            lo[d] = fmin(lo[d], c[d]);
+            hi[d] = fmax(hi[d], c[d]);
+        }
+    }
+    double ext = 0;
+    for (int d = 0; finite && d < 3; ++d)
+        ext = fmax(ext, hi[d] - lo[d]);
+    const int G = (int)ceil(cbrt((double)(finite > 0 ? finite : 1)));
+    const double h = ext / G;
+    int dim[3] = {1, 1, 1};
+    long ncell = 1;
+    for (int d = 0; d < 3 && h > 0; ++d) {
+        dim[d] = (int)((hi[d] - lo[d]) / h) + 1;
+        ncell *= dim[d];
+    }
+    int *start = NULL, *item = NULL;
+    if (np > 32 && h > 0 && isfinite(h) && ncell < 8L * np + 64) {
+        start = calloc((size_t)ncell + 1, sizeof(int));
+        item = malloc((size_t)finite * sizeof(int));
+    }
+    if (!start || !item) { /* few points, or no memory: the scan itself */
+        free(start);
+        free(item);
+        nearest_scan(nq, q, np, p, out);
+        return;
+    }
+#define CELL_OF(x, d) ((int)fmin(fmax(floor(((x) - lo[d]) / h), 0), dim[d] - 1))
+    int *slot = malloc((size_t)np * sizeof(int));
+    if (!slot) {
+        free(start);
+        free(item);
+        nearest_scan(nq, q, np, p, out);
+        return;
+    }
+    for (int j = 0; j < np; ++j) {
+        const double *c = p + 3 * j;
+        slot[j] = -1;
+        if (!isfinite(c[0]) || !isfinite(c[1]) || !isfinite(c[2]))
+            continue;
+        slot[j] = (CELL_OF(c[2], 2) * dim[1] + CELL_OF(c[1], 1)) * dim[0] + CELL_OF(c[0], 0);
+        start[slot[j] + 1]++;
+    }
+    for (long k = 0; k < ncell; ++k)
+        start[k + 1] += start[k];
+    for (int j = 0; j < np; ++j) /* ascending within each cell */
+        if (slot[j] >= 0)
+            item[start[slot[j]]++] = j;
+    for (long k = ncell; k > 0; --k) /* start[] was advanced to the ends: shift back */
+        start[k] = start[k - 1];
+    start[0] = 0;
+    free(slot);
+    const double slack = 1e-12 * ext;
+    for (int i = 0; i < nq; ++i) {
+        const double *x = q + 3 * i;
+        if (!isfinite(x[0]) || !isfinite(x[1]) || !isfinite(x[2])) {
+            nearest_scan(1, x, np, p, out + i);
+            continue;
+        }
+        const int ic[3] = {CELL_OF(x[0], 0), CELL_OF(x[1], 1), CELL_OF(x[2], 2)};
+        int best = -1;
+        double bd = INFINITY;
+        for (int r = 0;; ++r) {
+            int b0[3], b1[3], whole = 1;
+            for (int d = 0; d < 3; ++d) {
+                b0[d] = ic[d] - r > 0 ? ic[d] - r : 0;
+                b1[d] = ic[d] + r < dim[d] - 1 ? ic[d] + r : dim[d] - 1;
+                whole &= b0[d] == 0 && b1[d] == dim[d] - 1;
+            }
+            for (int cz = b0[2]; cz <= b1[2]; ++cz)
+                for (int cy = b0[1]; cy <= b1[1]; ++cy)
+                    for (int cx = b0[0]; cx <= b1[0]; ++cx) {
+                        int ring = abs(cx - ic[0]);
+                        ring = abs(cy - ic[1]) > ring ? abs(cy - ic[1]) : ring;
+                        ring = abs(cz - ic[2]) > ring ? abs(cz - ic[2]) : ring;
+                        if (ring != r)
+                            continue;
+                        const long k = ((long)cz * dim[1] + cy) * dim[0] + cx;
+                        for (int s = start[k]; s < start[k + 1]; ++s) {
+                            const int j = item[s];
+                            const double *c = p + 3 * j;
+                            double d = (x[0] - c[0]) * (x[0] - c[0]) +
+                                       (x[1] - c[1]) * (x[1] - c[1]) +
+                                       (x[2] - c[2]) * (x[2] - c[2]);
+                            if (d < bd || (d == bd && j < best)) {
+                                bd = d;
+                                best = j;
+                            }
+                        }
+                    }
+            if (whole)
+                break;
+            /* the nearest point not yet seen is at least this far: the distance
+             * to the searched box's sides that do not lie on the grid's border */
+            double gap = INFINITY;
+            for (int d = 0; d < 3; ++d) {
+                if (b0[d] > 0)
+                    gap = fmin(gap, x[d] - (lo[d] + b0[d] * h));
+                if (b1[d] < dim[d] - 1)
+                    gap = fmin(gap, lo[d] + (b1[d] + 1) * h - x[d]);
+            }
+            gap -= slack;
+            if (best >= 0 && gap > 0 && bd < gap * gap)
+                break;
+        }
+        out[i] = best >= 0 ? best : 0;
+    }
+#undef CELL_OF
+    free(start);
+    free(item);
+}

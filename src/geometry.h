@@ -72,6 +72,13 @@ void ms_geom_gyration(const ms_geom *g, const ms_mesh *m, double centre[3], doub
  * row-major and is destroyed); eigenvalues ascending. */
 void ms_sym3_eigen(double a[9], double eval[3], double evec[9]);
 
+/* out[i] = the index of the point p[j] (np points, [np][3]) nearest to query
+ * point q[i] ([nq][3]): the first of the smallest (q - p).(q - p), as a scan
+ * of all points gives it, bit for bit (points with a non-finite coordinate
+ * are never nearest; 0 where no point is finite).  A uniform grid makes it
+ * O(nq + np) for points spread over a surface instead of O(nq np). */
+void ms_nearest_points(int nq, const double *q, int np, const double *p, int *out);
+
 /* V_r = 6 sqrt(pi) V / A^{3/2} */
 double ms_reduced_volume(double area, double volume);
 

@@ -255,6 +255,14 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
 void ms_model_nearest_cells(const ms_model *m, int *nearest)
 {
     const ms_helfrich *h = &m->surf;
+    double *com = malloc((size_t)(m->cells.n ? m->cells.n : 1) * 3 * sizeof(double));
+    if (com) { /* a grid search: O(nv + N) instead of O(nv N), the same cells */
+        for (int j = 0; j < m->cells.n; ++j)
+            memcpy(com + 3 * j, m->cells.cell[j].com, 3 * sizeof(double));
+        ms_nearest_points(h->mesh.nv, h->mesh.x, m->cells.n, com, nearest);
+        free(com);
+        return;
+    }
     for (int i = 0; i < h->mesh.nv; ++i) {
         const double *x = h->mesh.x + 3 * i;
         int best = 0;

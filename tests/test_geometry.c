@@ -7,6 +7,7 @@
  * accepts closed meshes and names the problem of broken ones.
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #ifdef _OPENMP
@@ -318,8 +319,80 @@ static void test_finemesh_geometry_from_macro(void)
     }
 }
 
+/* ms_nearest_points against the plain scan, index for index: cell-like
+ * points on a sphere (with exact duplicates, so ties, and a NaN point),
+ * queries on, inside and far outside it, and a handful of points (the scan
+ * itself). */
+static int scan_nearest(const double *x, int np, const double *p)
+{
+    int best = 0;
+    double bd = INFINITY;
+    for (int j = 0; j < np; ++j) {
+        double d = (x[0] - p[3 * j]) * (x[0] - p[3 * j]) +
+                   (x[1] - p[3 * j + 1]) * (x[1] - p[3 * j + 1]) +
+                   (x[2] - p[3 * j + 2]) * (x[2] - p[3 * j + 2]);
+        if (d < bd) {
+            bd = d;
+            best = j;
+        }
+    }
+    return best;
+}
+
+static void test_nearest_points(void)
+{
+    const int np = 700, nq = 6000;
+    double *p = malloc(3 * (size_t)np * sizeof(double)), *q = malloc(3 * (size_t)nq * sizeof(double));
+    int *out = malloc((size_t)nq * sizeof(int));
+    uint64_t s = 12345;
+    for (int j = 0; j < np; ++j) { /* LCG points on the unit sphere */
+        double u[3], l = 0;
+        for (int d = 0; d < 3; ++d) {
+            s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+            u[d] = (double)(s >> 11) / 9007199254740992.0 - 0.5; /* [-0.5, 0.5) */
+            l += u[d] * u[d];
+        }
+        for (int d = 0; d < 3; ++d)
+            p[3 * j + d] = u[d] / sqrt(l);
+    }
+    for (int j = 600; j < 640; ++j) /* exact duplicates of lower-index points: ties */
+        for (int d = 0; d < 3; ++d)
+            p[3 * j + d] = p[3 * (j - 600) * 7 + d];
+    p[3 * 650] = NAN; /* never nearest */
+    for (int i = 0; i < nq; ++i) {
+        double r = i % 10 == 0 ? 0.3 : i % 10 == 1 ? 3.0 : 1.02;
+        const double *b = p + 3 * (i % 600);
+        for (int d = 0; d < 3; ++d)
+            q[3 * i + d] = r * b[d] + 0.01 * sin(1.7 * i + d);
+    }
+    for (int d = 0; d < 3; ++d) /* a query exactly at a duplicated point */
+        q[d] = p[3 * 601 + d];
+    const int sizes[3] = {np, 20, 1};
+    for (int c = 0; c < 3; ++c) {
+        ms_nearest_points(nq, q, sizes[c], p, out);
+        int differ = 0, ties = 0;
+        for (int i = 0; i < nq; ++i) {
+            int ref = scan_nearest(q + 3 * i, sizes[c], p);
+            differ += out[i] != ref;
+            ties += c == 0 && ref % 7 == 0 && ref < 280; /* a point with a duplicate */
+        }
+        ms_test_note("%d points, %d queries: %d indices differ from the scan (%d nearest to a "
+                     "duplicated point)",
+                     sizes[c], nq, differ, ties);
+        CHECK_INT_EQ(differ, 0);
+        if (c == 0) {
+            CHECK(ties > 100);
+            CHECK_INT_EQ(out[0], 7); /* at p[601] = p[7]: the lower index */
+        }
+    }
+    free(p);
+    free(q);
+    free(out);
+}
+
 int main(void)
 {
+    RUN(test_nearest_points);
     RUN(test_icosphere_counts);
     RUN(test_convergence);
     RUN(test_vertex_sums_serial_order);
