@@ -177,8 +177,9 @@ typedef struct ms_cells {
     long step;
     ms_cells_timers timers;
     /* distributed runs (par.h): owner[i] is the rank that solves cell i;
-     * balanced by support size at the first step and after every
-     * ms_cells_reset_solvers (NULL / 0 before) */
+     * balanced by support size at the first step, by the measured costs
+     * after every ms_cells_reset_solvers, and changed by migrate in between
+     * (NULL / 0 before) */
     int *owner;
     int owner_n;
     long n_moves; /* cells moved to another rank to balance the load (cells.c, migrate) */

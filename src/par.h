@@ -8,15 +8,17 @@
  * call below is the serial identity (one rank).  Design (docs/performance.md,
  * "MPI"): replicated data, distributed cell solves.  Every rank holds the
  * whole surface, the fine mesh and every cell's support and fields, and does
- * the cheap parts of the step identically (interaction sums, neighbours,
- * supports, centres, directions with each cell's own random stream, the
- * surface step -- whose three linear solves are shared out over the ranks,
- * helfrich.c -- and kappa); each cell's linear solve -- the cost of a step --
+ * the cheap parts of the step identically (interaction sums, supports,
+ * the surface step -- whose three linear solves are shared out over the
+ * ranks, helfrich.c -- and kappa); each cell's linear solve -- the cost of a step --
  * runs only on the rank that owns the cell, which also keeps that cell's
  * factorisation.  After the solves the owners' new phi and mu go to every
- * rank (one allgatherv).  Ownership is balanced by support size and
- * changes only where every factorisation is dropped anyway (at the start
- * and after each checkpoint), so a cell's history -- and hence the whole
+ * rank (one allgatherv); the centres, directions and neighbour lists are
+ * computed by the owners and shared too.  Ownership is balanced by support
+ * size at the start and by the measured costs after each checkpoint, where
+ * every factorisation is dropped anyway, and a cell moves to a less loaded
+ * rank in between only at a step where its next solve keeps nothing of its
+ * owner's (cells.c, migrate), so a cell's history -- and hence the whole
  * run -- is bitwise the same for any number of ranks and threads.  Output
  * files are written by rank 0 only.
  */
