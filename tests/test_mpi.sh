@@ -86,9 +86,11 @@ else
   bad "mpirun -n 2 with 2 threads failed"
 fi
 
-# 2. stopped by P = 2, continued by P = 3
+# 2. stopped by P = 2, continued by P = 3 with the default load balance
+# (migrate_gap, which changes no result, may change on restart)
 "${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --set time.max_steps=10 --out "$T/part" >/dev/null 2>&1
-if "${MPI[@]}" -n 3 "$M" run --restart "$T/part" --set time.max_steps=1000000 --quiet >/dev/null 2>&1; then
+if "${MPI[@]}" -n 3 "$M" run --restart "$T/part" --set time.max_steps=1000000 \
+  --set cells.migrate_gap=0.03 --quiet >/dev/null 2>&1; then
   same "$T/serial" "$T/part" "P = 2 to step 10, then P = 3"
 else
   bad "restart under mpirun -n 3 failed"
