@@ -1283,6 +1283,17 @@ static int balance(ms_cells *c, ms_err *err)
     return MS_OK;
 }
 
+/* a cell without solver state: no multigrid levels, no factorisation */
+static void cell_reset_solver(ms_cell *cl)
+{
+    ms_lu_free(&cl->lu);
+    ms_mg_free(&cl->mg);
+    cl->lu.use_amd = 1;
+    cl->lu_age = 0;
+    cl->lu_cost = 0;
+    cl->lu_dt = 0;
+}
+
 /*
  * Load balance during a distributed run.  The cells' costs differ at equal
  * support size (at N = 92 the cells of one rank needed 10-20 % more solve
@@ -1350,14 +1361,8 @@ static void migrate(ms_cells *c)
         if (best < 0)
             break;
         ms_cell *cl = &c->cell[best];
-        if (me == hi || me == lo) { /* nothing of the old owner's solver goes along */
-            ms_mg_free(&cl->mg);
-            ms_lu_free(&cl->lu);
-            cl->lu.use_amd = 1;
-            cl->lu_age = 0;
-            cl->lu_cost = 0;
-            cl->lu_dt = 0;
-        }
+        if (me == hi || me == lo) /* nothing of the old owner's solver goes along */
+            cell_reset_solver(cl);
         cl->movable = 0;
         c->owner[best] = lo;
         c->n_moves++;
@@ -1972,16 +1977,8 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
 
 void ms_cells_reset_solvers(ms_cells *c)
 {
-    for (int i = 0; i < c->n; ++i) {
-        ms_cell *cl = &c->cell[i];
-        ms_lu_free(&cl->lu);
-        ms_mg_free(&cl->mg);
-        memset(&cl->lu, 0, sizeof cl->lu);
-        cl->lu.use_amd = 1;
-        cl->lu_age = 0;
-        cl->lu_cost = 0;
-        cl->lu_dt = 0;
-    }
+    for (int i = 0; i < c->n; ++i)
+        cell_reset_solver(&c->cell[i]);
     /* no factorisation is kept: cells may change owner without changing
      * their history (par.h) */
     c->owner_n = 0;

@@ -358,25 +358,20 @@ void ms_nearest_points(int nq, const double *q, int np, const double *p, int *ou
         dim[d] = (int)((hi[d] - lo[d]) / h) + 1;
         ncell *= dim[d];
     }
-    int *start = NULL, *item = NULL;
+    int *start = NULL, *item = NULL, *slot = NULL;
     if (np > 32 && h > 0 && isfinite(h) && ncell < 8L * np + 64) {
         start = calloc((size_t)ncell + 1, sizeof(int));
         item = malloc((size_t)finite * sizeof(int));
+        slot = malloc((size_t)np * sizeof(int));
     }
-    if (!start || !item) { /* few points, or no memory: the scan itself */
+    if (!start || !item || !slot) { /* few points, or no memory: the scan itself */
         free(start);
         free(item);
+        free(slot);
         nearest_scan(nq, q, np, p, out);
         return;
     }
 #define CELL_OF(x, d) ((int)fmin(fmax(floor(((x) - lo[d]) / h), 0), dim[d] - 1))
-    int *slot = malloc((size_t)np * sizeof(int));
-    if (!slot) {
-        free(start);
-        free(item);
-        nearest_scan(nq, q, np, p, out);
-        return;
-    }
     for (int j = 0; j < np; ++j) {
         const double *c = p + 3 * j;
         slot[j] = -1;

@@ -66,6 +66,7 @@ void ms_model_free(ms_model *m)
         return;
     free(m->kappa_raw);
     free(m->nearest);
+    free(m->com);
     free(m->fine_prev);
     free(m->fine_vel);
     ms_csr_free(&m->smooth);
@@ -223,7 +224,8 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     }
     for (int i = 0; i < m->cells.n; ++i)
         memcpy(m->prev_com + 3 * i, m->cells.cell[i].com, 3 * sizeof(double));
-    if (!(m->nearest = malloc((size_t)m->surf.mesh.nv * sizeof(int)))) {
+    m->com = malloc((size_t)(m->cells.n ? m->cells.n : 1) * 3 * sizeof(double));
+    if (!(m->nearest = malloc((size_t)m->surf.mesh.nv * sizeof(int))) || !m->com) {
         ms_model_free(m);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory");
     }
@@ -252,32 +254,12 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     return MS_OK;
 }
 
-void ms_model_nearest_cells(const ms_model *m, int *nearest)
+void ms_model_nearest_cells(ms_model *m, int *nearest)
 {
-    const ms_helfrich *h = &m->surf;
-    double *com = malloc((size_t)(m->cells.n ? m->cells.n : 1) * 3 * sizeof(double));
-    if (com) { /* a grid search: O(nv + N) instead of O(nv N), the same cells */
-        for (int j = 0; j < m->cells.n; ++j)
-            memcpy(com + 3 * j, m->cells.cell[j].com, 3 * sizeof(double));
-        ms_nearest_points(h->mesh.nv, h->mesh.x, m->cells.n, com, nearest);
-        free(com);
-        return;
-    }
-    for (int i = 0; i < h->mesh.nv; ++i) {
-        const double *x = h->mesh.x + 3 * i;
-        int best = 0;
-        double bd = INFINITY;
-        for (int j = 0; j < m->cells.n; ++j) {
-            const double *c = m->cells.cell[j].com;
-            double d = (x[0] - c[0]) * (x[0] - c[0]) + (x[1] - c[1]) * (x[1] - c[1]) +
-                       (x[2] - c[2]) * (x[2] - c[2]);
-            if (d < bd) {
-                bd = d;
-                best = j;
-            }
-        }
-        nearest[i] = best;
-    }
+    /* a grid search over the centres (ms_nearest_points): O(nv + N) */
+    for (int j = 0; j < m->cells.n; ++j)
+        memcpy(m->com + 3 * j, m->cells.cell[j].com, 3 * sizeof(double));
+    ms_nearest_points(m->surf.mesh.nv, m->surf.mesh.x, m->cells.n, m->com, nearest);
 }
 
 /* kappa on the surface vertices from the neighbour counts, smoothed */

@@ -33,6 +33,7 @@ typedef struct ms_model {
     double prev_t;
     /* coupling */
     int *nearest;          /* [nv_surface] cell whose centre of mass is nearest */
+    double *com;           /* [n][3] the cells' centres of mass, gathered for that search */
     double *kappa_raw;     /* [nv_surface] rigidity before smoothing */
     double *fine_prev;     /* [nv_fine][3] fine positions before the surface step */
     double *fine_vel;      /* [nv_fine][3] their velocity over the step */
@@ -145,6 +146,6 @@ int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err);
 int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err);
 
 /* nearest[i] = the cell whose centre of mass is nearest to surface vertex i. */
-void ms_model_nearest_cells(const ms_model *m, int *nearest);
+void ms_model_nearest_cells(ms_model *m, int *nearest);
 
 #endif
