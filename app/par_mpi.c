@@ -52,6 +52,14 @@ static void mpi_bcast(void *buf, size_t n, int root, void *ctx)
     MPI_Bcast(buf, (int)n, MPI_BYTE, root, MPI_COMM_WORLD);
 }
 
+static void mpi_alltoallv(const double *send, const int *scounts, const int *sdispls,
+                          double *recv, const int *rcounts, const int *rdispls, void *ctx)
+{
+    (void)ctx;
+    MPI_Alltoallv(send, scounts, sdispls, MPI_DOUBLE, recv, rcounts, rdispls, MPI_DOUBLE,
+                  MPI_COMM_WORLD);
+}
+
 int app_par_init(int *argc, char ***argv)
 {
     if (launched_size() <= 1)
@@ -69,6 +77,7 @@ int app_par_init(int *argc, char ***argv)
     o.allgatherv = mpi_allgatherv;
     o.allreduce = mpi_allreduce;
     o.bcast = mpi_bcast;
+    o.alltoallv = mpi_alltoallv;
     ms_par_set(&o);
     return 0;
 }

@@ -110,6 +110,8 @@
 
 #include <math.h>
 #include <stdlib.h>
+#include <limits.h>
+#include <stdio.h>
 #include <string.h>
 #include <time.h>
 
@@ -219,6 +221,9 @@ void ms_cells_free(ms_cells *c)
         scratch_free(&c->scr[t]);
     free(c->tri_geo);
     free(c->owner);
+    free(c->need);
+    free(c->holders_ptr);
+    free(c->holders);
     memset(c, 0, sizeof *c);
 }
 
@@ -304,60 +309,21 @@ static double core_level(const ms_cell *cl, int margin)
 }
 
 /*
- * (Re)build the support of a cell from the field values phi_all (global,
- * one per fine vertex, -1 outside; cand[0..ncand) lists the vertices where
- * phi_all may exceed -1 + level, or NULL for all of them, which costs a
- * scan of the whole mesh): core = {phi > -1 + level}, dilated by
- * margin hops; vertices outside are dropped (the caller restores the mass
- * they carried).  Builds local triangles, lumped mass, the matrix pattern
- * and slots.
+ * The arrays of a support whose vertices are sc->queue[0 .. n) (ascending),
+ * marked with stamp in sc->mark, with their hop distances in sc->loc:
+ * local triangles, lumped mass, the matrix pattern and slots; phi and mu
+ * from phi_all, mu_all (NULL: -1 and 0).  They replace the cell's arrays
+ * (and drop its solver state).
  */
-static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
-                         const double *phi_all, const double *mu_all, double level,
-                         const int *cand, int ncand, ms_err *err)
+static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, int stamp,
+                          int n, const double *phi_all, const double *mu_all, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
-    const ms_topo *tp = &fm->topo;
-    const int margin = c->p.margin;
     int rc = MS_OK;
     int *vid = NULL, *hop = NULL, *tri = NULL, *ltri = NULL, *rowcnt = NULL, *hasdiag = NULL;
     int *ptr = NULL, *col = NULL;
     double *phi = NULL, *mu = NULL, *mloc = NULL;
     int *pptr = NULL, *pcol = NULL;
-    int stamp = ++sc->stamp;
-    int nq = 0;
-    /* BFS from the core; sc->loc holds the hop distance while marked */
-    int nsrc = 0;
-    /* the core's vertices, from the candidates if given (the set, the hop
-     * distances and, after the sort, the support do not depend on the
-     * order in which the sources are found) */
-    const int nscan = cand ? ncand : fm->mesh.nv;
-    for (int s = 0; s < nscan; ++s) {
-        int v = cand ? cand[s] : s;
-        if (phi_all[v] > -1 + level && sc->mark[v] != stamp) {
-            sc->mark[v] = stamp;
-            sc->loc[v] = 0;
-            sc->queue[nq++] = v;
-            nsrc++;
-        }
-    }
-    if (nsrc == 0)
-        return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + %g", level);
-    for (int q = 0; q < nq; ++q) {
-        int v = sc->queue[q], d = sc->loc[v];
-        if (d >= margin)
-            continue;
-        for (int p = tp->adj_ptr[v]; p < tp->adj_ptr[v + 1]; ++p) {
-            int u = tp->adj[p];
-            if (sc->mark[u] != stamp) {
-                sc->mark[u] = stamp;
-                sc->loc[u] = d + 1;
-                sc->queue[nq++] = u;
-            }
-        }
-    }
-    ms_sort_ints(sc->queue, nq);
-    int n = nq;
     vid = malloc((size_t)n * sizeof(int));
     hop = malloc((size_t)n * sizeof(int));
     phi = malloc((size_t)n * sizeof(double));
@@ -369,7 +335,7 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
         int v = sc->queue[k];
         vid[k] = v;
         hop[k] = sc->loc[v];
-        phi[k] = phi_all[v] > -1 ? phi_all[v] : -1.0;
+        phi[k] = phi_all && phi_all[v] > -1 ? phi_all[v] : -1.0;
         mu[k] = mu_all ? mu_all[v] : 0.0;
         sc->loc[v] = k; /* from here on: local index */
     }
@@ -510,7 +476,8 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
                 ms_csr_free(&cl->A);
                 ms_lu_free(&cl->lu);
                 ms_mg_free(&cl->mg);
-                cl->n = n;
+                cl->n = cl->size = n;
+                cl->absent = 0;
                 cl->vid = vid;
                 cl->hop = hop;
                 cl->phi = phi;
@@ -561,9 +528,63 @@ done:
     return rc;
 }
 
+/*
+ * (Re)build the support of a cell from the field values phi_all (global,
+ * one per fine vertex, -1 outside; cand[0..ncand) lists the vertices where
+ * phi_all may exceed -1 + level, or NULL for all of them, which costs a
+ * scan of the whole mesh): core = {phi > -1 + level}, dilated by
+ * margin hops; vertices outside are dropped (the caller restores the mass
+ * they carried).  Builds local triangles, lumped mass, the matrix pattern
+ * and slots.
+ */
+static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
+                         const double *phi_all, const double *mu_all, double level,
+                         const int *cand, int ncand, ms_err *err)
+{
+    const ms_finemesh *fm = c->fm;
+    const ms_topo *tp = &fm->topo;
+    const int margin = c->p.margin;
+    int stamp = ++sc->stamp;
+    int nq = 0;
+    /* BFS from the core; sc->loc holds the hop distance while marked */
+    int nsrc = 0;
+    /* the core's vertices, from the candidates if given (the set, the hop
+     * distances and, after the sort, the support do not depend on the
+     * order in which the sources are found) */
+    const int nscan = cand ? ncand : fm->mesh.nv;
+    for (int s = 0; s < nscan; ++s) {
+        int v = cand ? cand[s] : s;
+        if (phi_all[v] > -1 + level && sc->mark[v] != stamp) {
+            sc->mark[v] = stamp;
+            sc->loc[v] = 0;
+            sc->queue[nq++] = v;
+            nsrc++;
+        }
+    }
+    if (nsrc == 0)
+        return ms_err_set(err, MS_ERR_ARG, "cell has no vertex with phi > -1 + %g", level);
+    for (int q = 0; q < nq; ++q) {
+        int v = sc->queue[q], d = sc->loc[v];
+        if (d >= margin)
+            continue;
+        for (int p = tp->adj_ptr[v]; p < tp->adj_ptr[v + 1]; ++p) {
+            int u = tp->adj[p];
+            if (sc->mark[u] != stamp) {
+                sc->mark[u] = stamp;
+                sc->loc[u] = d + 1;
+                sc->queue[nq++] = u;
+            }
+        }
+    }
+    ms_sort_ints(sc->queue, nq);
+    return support_arrays(c, sc, cl, stamp, nq, phi_all, mu_all, err);
+}
+
 /* lumped mass of the cell's support triangles (after the surface moved) */
 static void refresh_mass(const ms_cells *c, ms_cell *cl)
 {
+    if (cl->absent)
+        return;
     memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
     memset(cl->mloc, 0, (size_t)cl->n * sizeof(double));
     /* the support's triangles are sorted, so their macro triangle (whose
@@ -1226,26 +1247,72 @@ static int rebuild(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, ms_er
 }
 
 /*
- * Owners of the cells in a distributed run (par.h): by weight, largest
- * first (ties: lower index), each to the rank with the least load so far
- * (ties: lower rank).  The weight is the running mean of the cell's
- * measured solve seconds once every cell has one (migrate), else its
- * support size.  Every rank has the same weights, so all compute the same
- * table; and it is computed only where no cell keeps solver state (the
- * first step, after ms_cells_reset_solvers), so the results do not depend
- * on it.
+ * Owners of the cells in a distributed run (par.h): a recursive coordinate
+ * bisection of the cells' centres of mass, so that each rank's cells form
+ * a compact patch and its halo (the cells whose supports meet its own) is
+ * a thin rim around it.  The cells are split along the axis of the
+ * largest extent of their centres (ties of coordinates: lower index) at
+ * the point where the weight on each side is nearest its ranks' share,
+ * recursively down to one rank.  The weight is the running mean of the
+ * cell's measured solve seconds once every cell has one (migrate), else
+ * its support size.  Every rank has the same data, so all compute the
+ * same table; and it is computed only where no cell keeps solver state
+ * (the first step, after ms_cells_reset_solvers), so the results do not
+ * depend on it.
  */
 typedef struct weight_key {
-    double w;
+    double x; /* the coordinate of the split */
     int i;
 } weight_key;
 
-static int cmp_weight_desc(const void *a, const void *b)
+static int cmp_key(const void *a, const void *b)
 {
-    const weight_key *x = a, *y = b;
-    if (x->w != y->w)
-        return x->w < y->w ? 1 : -1;
-    return (x->i > y->i) - (x->i < y->i);
+    const weight_key *p = a, *q = b;
+    if (p->x != q->x)
+        return p->x < q->x ? -1 : 1;
+    return (p->i > q->i) - (p->i < q->i);
+}
+
+static void bisect(ms_cells *c, const double *w, int *idx, weight_key *key, int n, int r0, int np)
+{
+    if (np <= 1 || n <= 1) {
+        for (int q = 0; q < n; ++q)
+            c->owner[idx[q]] = r0;
+        return;
+    }
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int q = 0; q < n; ++q)
+        for (int d = 0; d < 3; ++d) {
+            lo[d] = fmin(lo[d], c->cell[idx[q]].com[d]);
+            hi[d] = fmax(hi[d], c->cell[idx[q]].com[d]);
+        }
+    int ax = 0;
+    for (int d = 1; d < 3; ++d)
+        if (hi[d] - lo[d] > hi[ax] - lo[ax])
+            ax = d;
+    double total = 0;
+    for (int q = 0; q < n; ++q) {
+        key[q].x = c->cell[idx[q]].com[ax];
+        key[q].i = idx[q];
+        total += w[idx[q]];
+    }
+    qsort(key, (size_t)n, sizeof *key, cmp_key);
+    for (int q = 0; q < n; ++q)
+        idx[q] = key[q].i;
+    const int nl = np / 2;
+    const double target = total * nl / np;
+    /* the prefix (at least one cell on each side) whose weight is nearest the target */
+    int cut = 1;
+    double acc = w[idx[0]], best = fabs(acc - target);
+    for (int q = 1; q < n - 1; ++q) {
+        acc += w[idx[q]];
+        if (fabs(acc - target) < best) {
+            best = fabs(acc - target);
+            cut = q + 1;
+        }
+    }
+    bisect(c, w, idx, key, cut, r0, nl);
+    bisect(c, w, idx + cut, key, n - cut, r0 + nl, np - nl);
 }
 
 static int balance(ms_cells *c, ms_err *err)
@@ -1254,10 +1321,12 @@ static int balance(ms_cells *c, ms_err *err)
     free(c->owner);
     c->owner = calloc((size_t)(c->n ? c->n : 1), sizeof(int));
     weight_key *key = malloc((size_t)(c->n ? c->n : 1) * sizeof *key);
-    double *load = calloc((size_t)P, sizeof(double));
-    if (!c->owner || !key || !load) {
+    double *w = malloc((size_t)(c->n ? c->n : 1) * sizeof(double));
+    int *idx = malloc((size_t)(c->n ? c->n : 1) * sizeof(int));
+    if (!c->owner || !key || !w || !idx) {
         free(key);
-        free(load);
+        free(w);
+        free(idx);
         c->owner_n = 0;
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell owners");
     }
@@ -1265,22 +1334,25 @@ static int balance(ms_cells *c, ms_err *err)
     for (int i = 0; i < c->n; ++i)
         measured &= c->cell[i].cost > 0;
     for (int i = 0; i < c->n; ++i) {
-        key[i].w = measured ? c->cell[i].cost : (double)c->cell[i].n;
-        key[i].i = i;
+        w[i] = measured ? c->cell[i].cost : (double)c->cell[i].size;
+        idx[i] = i;
     }
-    qsort(key, (size_t)c->n, sizeof *key, cmp_weight_desc);
-    for (int q = 0; q < c->n; ++q) {
-        int best = 0;
-        for (int r = 1; r < P; ++r)
-            if (load[r] < load[best])
-                best = r;
-        c->owner[key[q].i] = best;
-        load[best] += key[q].w;
-    }
+    bisect(c, w, idx, key, c->n, 0, P);
     c->owner_n = c->n;
     free(key);
-    free(load);
+    free(w);
+    free(idx);
     return MS_OK;
+}
+
+/* the balls of two cells' supports (halo) intersect */
+static int spheres_meet(const ms_cell *a, const ms_cell *b)
+{
+    double d2 = 0;
+    for (int k = 0; k < 3; ++k)
+        d2 += (a->sphere[k] - b->sphere[k]) * (a->sphere[k] - b->sphere[k]);
+    double r = (a->sphere[3] + b->sphere[3]) * (1 + 1e-9) + 1e-12;
+    return d2 <= r * r;
 }
 
 /* a cell without solver state: no multigrid levels, no factorisation */
@@ -1349,14 +1421,23 @@ static void migrate(ms_cells *c)
             break;
         if (hi == lo)
             hi = (lo + 1) % P;
-        int best = -1;
+        /* a cell on the rim of lo's patch (its ball meets one of lo's cells'),
+         * so that the patches stay compact; among those, the cost nearest
+         * half the gap */
+        int best = -1, best_rim = 0;
         for (int i = 0; i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
             if (c->owner[i] != hi || !cl->movable || !(always || (cl->cost > 0 && cl->cost < gap)))
                 continue;
-            if (best < 0 ||
-                fabs(cl->cost - 0.5 * gap) < fabs(c->cell[best].cost - 0.5 * gap))
+            int rim = 0;
+            for (int j = 0; j < c->n && !rim && c->spheres_valid; ++j)
+                rim = c->owner[j] == lo && spheres_meet(cl, &c->cell[j]);
+            if (best < 0 || rim > best_rim ||
+                (rim == best_rim &&
+                 fabs(cl->cost - 0.5 * gap) < fabs(c->cell[best].cost - 0.5 * gap))) {
                 best = i;
+                best_rim = rim;
+            }
         }
         if (best < 0)
             break;
@@ -1370,103 +1451,126 @@ static void migrate(ms_cells *c)
     free(load);
 }
 
-/* the doubles per cell after its phi and mu in the exchange: five solver
- * counters, the step's thread-seconds and the movable flag (migrate) */
-#define EXCHANGE_EXTRA 7
+/*
+ * The lowest failing cell over the ranks (bad < 0: none here) and its
+ * message, from its owner, which meets the failure too: every rank that
+ * holds a cell computes the same from the same data.  rc and err are the
+ * same on every rank afterwards.  One allreduce, and a broadcast only when
+ * some cell failed.
+ */
+static int agree_failure(const ms_cells *c, int bad, int rc, const char *msg, long *first_out,
+                         ms_err *err)
+{
+    long first = bad >= 0 ? bad : c->n;
+    ms_par_allreduce(&first, 1, MS_PAR_MIN);
+    *first_out = first;
+    if (first >= c->n)
+        return MS_OK;
+    struct {
+        int rc;
+        char msg[sizeof err->msg];
+    } f;
+    memset(&f, 0, sizeof f);
+    const int root = c->owner ? c->owner[first] : 0;
+    if (ms_par_rank() == root) {
+        f.rc = rc < 0 ? rc : MS_ERR_INTERNAL;
+        snprintf(f.msg, sizeof f.msg, "%s", bad == first && msg ? msg : "(no message)");
+    }
+    ms_par_bcast(&f, sizeof f, root);
+    return ms_err_set(err, f.rc, "%s", f.msg);
+}
+
+int ms_cells_agree_failure(const ms_cells *c, int bad, int rc, ms_err *err)
+{
+    if (ms_par_size() <= 1)
+        return bad >= 0 ? rc : MS_OK;
+    char msg[sizeof err->msg] = "";
+    if (err && bad >= 0)
+        memcpy(msg, err->msg, sizeof msg);
+    long first;
+    ms_err e;
+    int r = agree_failure(c, bad, rc, msg, &first, &e);
+    if (r < 0 && err)
+        *err = e;
+    return r;
+}
 
 /*
  * After the solves of a distributed step: every rank agrees on the first
- * failing cell (its owner's message), then the owners' new phi and mu and
- * solver counts go to every rank, which updates its copy of the other
- * cells as cell_solve did (phi_old, mold).
+ * failing cell (its owner's message), then each owner sends its cells' new
+ * phi and mu to the ranks that hold them (holders, "Halo" below; one
+ * alltoallv), which update their copies as cell_solve did (phi_old, mold).
  */
 static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t msg_len,
                     ms_err *err)
 {
     const int P = ms_par_size(), me = ms_par_rank();
-    long first = bad >= 0 ? bad : c->n;
-    ms_par_allreduce(&first, 1, MS_PAR_MIN);
-    if (first < c->n) {
-        struct {
-            int rc;
-            char msg[sizeof err->msg];
-        } f;
-        memset(&f, 0, sizeof f);
-        if (c->owner[first] == me) {
-            f.rc = rc;
-            memcpy(f.msg, msg, msg_len < sizeof f.msg ? msg_len : sizeof f.msg);
-            f.msg[sizeof f.msg - 1] = '\0';
-        }
-        ms_par_bcast(&f, sizeof f, c->owner[first]);
-        return ms_err_set(err, f.rc, "cell %ld, step %ld (t = %.6g): %s", first, c->step + 1,
-                          c->t + dt, f.msg);
+    (void)msg_len;
+    long first;
+    ms_err e;
+    int rf = agree_failure(c, bad, rc, msg, &first, &e);
+    if (rf < 0)
+        return ms_err_set(err, rf, "cell %ld, step %ld (t = %.6g): %s", first, c->step + 1,
+                          c->t + dt, e.msg);
+    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
+    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
+    int *at = calloc((size_t)P, sizeof(int));
+    long long ts = 0, tr = 0;
+    for (int j = 0; sc && rn && j < c->n; ++j) {
+        const ms_cell *cl = &c->cell[j];
+        if (c->owner[j] == me)
+            for (int q = c->holders_ptr[j]; q < c->holders_ptr[j + 1]; ++q)
+                sc[c->holders[q]] += 2 * cl->n;
+        else if (!cl->absent)
+            rn[c->owner[j]] += 2 * cl->n;
     }
-    int *counts = calloc((size_t)P, sizeof(int)), *displs = calloc((size_t)P, sizeof(int));
-    if (!counts || !displs) {
-        free(counts);
-        free(displs);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
+    for (int r = 0; sc && rn && r < P; ++r) {
+        sd[r] = (int)ts;
+        rd[r] = (int)tr;
+        ts += sc[r];
+        tr += rn[r];
     }
-    for (int i = 0; i < c->n; ++i)
-        counts[c->owner[i]] += 2 * c->cell[i].n + EXCHANGE_EXTRA;
-    long long total = 0;
-    for (int r = 0; r < P; ++r) {
-        displs[r] = (int)total;
-        total += counts[r];
-    }
-    double *buf = malloc((size_t)(total ? total : 1) * sizeof(double));
-    if (!buf || total > 2147483647LL) {
-        free(buf);
-        free(counts);
-        free(displs);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
-    }
-    double *q = buf + displs[me];
-    for (int i = 0; i < c->n; ++i) {
-        const ms_cell *cl = &c->cell[i];
-        if (c->owner[i] != me)
-            continue;
-        memcpy(q, cl->phi, (size_t)cl->n * sizeof(double));
-        memcpy(q + cl->n, cl->mu, (size_t)cl->n * sizeof(double));
-        q += 2 * cl->n;
-        *q++ = (double)cl->n_factor;
-        *q++ = (double)cl->n_solves;
-        *q++ = (double)cl->n_convex;
-        *q++ = (double)cl->n_mg_setup;
-        *q++ = (double)cl->n_mg_fallback;
-        *q++ = cl->t_step;
-        *q++ = (double)cl->movable;
-    }
-    ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
-    for (int r = 0; r < P; ++r) {
-        if (r == me)
-            continue;
-        const double *p = buf + displs[r];
-        for (int i = 0; i < c->n; ++i) {
-            ms_cell *cl = &c->cell[i];
-            if (c->owner[i] != r)
+    double *sb = malloc((size_t)(ts ? ts : 1) * sizeof(double));
+    double *rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
+    long ok = sc && sd && rn && rd && at && sb && rb && ts <= INT_MAX && tr <= INT_MAX;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (ok) {
+        memcpy(at, sd, (size_t)P * sizeof(int));
+        for (int j = 0; j < c->n; ++j) {
+            const ms_cell *cl = &c->cell[j];
+            if (c->owner[j] != me)
                 continue;
+            for (int q = c->holders_ptr[j]; q < c->holders_ptr[j + 1]; ++q) {
+                double *d = sb + at[c->holders[q]];
+                memcpy(d, cl->phi, (size_t)cl->n * sizeof(double));
+                memcpy(d + cl->n, cl->mu, (size_t)cl->n * sizeof(double));
+                at[c->holders[q]] += 2 * cl->n;
+            }
+        }
+        ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
+        memcpy(at, rd, (size_t)P * sizeof(int));
+        for (int j = 0; j < c->n; ++j) {
+            ms_cell *cl = &c->cell[j];
+            if (c->owner[j] == me || cl->absent)
+                continue;
+            const double *p = rb + at[c->owner[j]];
             memcpy(cl->phi_old, cl->phi, (size_t)cl->n * sizeof(double));
             memcpy(cl->mu_old, cl->mu, (size_t)cl->n * sizeof(double));
             cl->have_old = 1;
             memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
             memcpy(cl->phi, p, (size_t)cl->n * sizeof(double));
             memcpy(cl->mu, p + cl->n, (size_t)cl->n * sizeof(double));
-            p += 2 * cl->n;
-            cl->n_factor = (long)p[0];
-            cl->n_solves = (long)p[1];
-            cl->n_convex = (long)p[2];
-            cl->n_mg_setup = (long)p[3];
-            cl->n_mg_fallback = (long)p[4];
-            cl->t_step = p[5];
-            cl->movable = (int)p[6];
-            p += EXCHANGE_EXTRA;
+            at[c->owner[j]] += 2 * cl->n;
         }
     }
-    free(buf);
-    free(counts);
-    free(displs);
-    return MS_OK;
+    free(sc);
+    free(sd);
+    free(rn);
+    free(rd);
+    free(at);
+    free(sb);
+    free(rb);
+    return ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
 }
 
 /* Distributed runs with the owner table of the current cells (par.h): the
@@ -1523,9 +1627,11 @@ static int share_cell_data(const ms_cells *c, double *data, const long *off, ms_
     return MS_OK;
 }
 
-/* a cell's centre, direction and random stream as doubles (the stream's
- * 64-bit words as 32-bit halves, exact) */
-enum { CENTRE_DOUBLES = 18 };
+/* what the owner shares of a cell after the support updates: its centre,
+ * direction and random stream (the stream's 64-bit words as 32-bit halves,
+ * exact), its support's size and ball, the solver counters, the step's
+ * thread-seconds and whether it may move (migrate) */
+enum { CENTRE_DOUBLES = 31 };
 static void centre_pack(const ms_cell *cl, double *v)
 {
     v[0] = cl->mass;
@@ -1537,7 +1643,17 @@ static void centre_pack(const ms_cell *cl, double *v)
     for (int w = 0; w < 4; ++w) {
         v[10 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
         v[11 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
+        v[18 + w] = cl->sphere[w];
     }
+    v[22] = cl->size;
+    v[23] = (double)cl->n_factor;
+    v[24] = (double)cl->n_solves;
+    v[25] = (double)cl->n_convex;
+    v[26] = (double)cl->n_mg_setup;
+    v[27] = (double)cl->n_mg_fallback;
+    v[28] = cl->t_step;
+    v[29] = cl->movable;
+    v[30] = cl->support_updates;
 }
 
 static void centre_unpack(ms_cell *cl, const double *v)
@@ -1548,8 +1664,39 @@ static void centre_unpack(ms_cell *cl, const double *v)
         cl->centre[d] = v[4 + d];
         cl->e[d] = v[7 + d];
     }
-    for (int w = 0; w < 4; ++w)
+    for (int w = 0; w < 4; ++w) {
         cl->rng.s[w] = (uint64_t)v[10 + 2 * w] << 32 | (uint64_t)v[11 + 2 * w];
+        cl->sphere[w] = v[18 + w];
+    }
+    cl->size = (int)v[22];
+    cl->n_factor = (long)v[23];
+    cl->n_solves = (long)v[24];
+    cl->n_convex = (long)v[25];
+    cl->n_mg_setup = (long)v[26];
+    cl->n_mg_fallback = (long)v[27];
+    cl->t_step = v[28];
+    cl->movable = (int)v[29];
+    cl->support_updates = (int)v[30];
+}
+
+/* a ball around the vertices of the cell's support: their mean and the
+ * largest distance from it (halo) */
+static void support_sphere(const ms_cells *c, ms_cell *cl)
+{
+    const double *x = c->fm->mesh.x;
+    double m[3] = {0, 0, 0}, r2 = 0;
+    for (int k = 0; k < cl->n; ++k)
+        for (int d = 0; d < 3; ++d)
+            m[d] += x[3 * cl->vid[k] + d];
+    for (int d = 0; d < 3; ++d)
+        m[d] /= cl->n > 0 ? cl->n : 1;
+    for (int k = 0; k < cl->n; ++k) {
+        const double *p = x + 3 * cl->vid[k];
+        double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
+        r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
+    }
+    memcpy(cl->sphere, m, sizeof m);
+    cl->sphere[3] = sqrt(r2);
 }
 
 /* centres and directions, each cell from its own data and random stream
@@ -1564,6 +1711,8 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
         ms_cell *cl = &c->cell[i];
         double nrm[3];
         cell_centre(c, cl, nrm);
+        if (split)
+            support_sphere(c, cl);
         tangent_dir(cl->e, nrm);
         if (c->p.D_r > 0)
             rotate_about(cl->e, nrm, sqrt(2 * c->p.D_r * dt) * ms_rng_normal(&cl->rng));
@@ -1585,9 +1734,579 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
         for (int i = 0; i < c->n && rc >= 0; ++i)
             if (c->owner[i] != me)
                 centre_unpack(&c->cell[i], v + off[i]);
+        c->spheres_valid = rc >= 0;
     }
     free(v);
     free(off);
+    return rc;
+}
+
+/* ---- Halo ---------------------------------------------------------------
+ *
+ * A distributed run holds the support arrays and fields of a cell only
+ * where they are read.  Rank r holds its own cells and every cell whose
+ * support may meet one of theirs: their balls (sphere, computed by the
+ * owner after each support update and shared with the centres) intersect.
+ * Supports that meet have a common vertex, so their balls intersect; the
+ * test may take more cells than needed, never fewer.  That covers all a
+ * rank reads:
+ *  - the interaction sums S1, S2 at its own cells' vertices: every cell
+ *    with a support there is held, and the sums run over the held cells in
+ *    index order as the serial loop does, so they are the serial ones
+ *    bitwise there (elsewhere they are incomplete and never read);
+ *  - the support updates of the held cells, each from its own data;
+ *  - the neighbour lists of its own cells: a neighbour has phi > -0.5 at
+ *    one of their vertices, so its support meets theirs.
+ * After the solves each owner sends phi and mu to the ranks that hold the
+ * cell (exchange).  After the support updates and the moves (migrate) a
+ * rank receives the cells it newly needs whole from their previous owners
+ * (a pack: support, fields, per-cell values; the triangles and the matrix
+ * pattern are rebuilt from the support) and drops the ones it no longer
+ * needs.  Rank 0 receives every cell for the outputs that read all of
+ * them (ms_cells_gather_root); those extra cells are dropped at the next
+ * step.
+ */
+
+/* a cell as doubles: [index, n, have_old, support_updates, n_neigh, e,
+ * centre, com, mass, mass0, n_factor, n_solves, rng halves], then vid,
+ * hop, phi, mu, phi_old, mu_old, mloc, mold (phi and mu for the old
+ * values right after a rebuild, as in a checkpoint) */
+enum { PACK_HEAD = 26 };
+static long pack_doubles(int n) { return PACK_HEAD + 8L * n; }
+
+static void cell_pack(const ms_cell *cl, int index, double *v)
+{
+    const int n = cl->n;
+    v[0] = index;
+    v[1] = n;
+    v[2] = cl->have_old;
+    v[3] = cl->support_updates;
+    v[4] = cl->n_neigh;
+    for (int d = 0; d < 3; ++d) {
+        v[5 + d] = cl->e[d];
+        v[8 + d] = cl->centre[d];
+        v[11 + d] = cl->com[d];
+    }
+    v[14] = cl->mass;
+    v[15] = cl->mass0;
+    v[16] = (double)cl->n_factor;
+    v[17] = (double)cl->n_solves;
+    for (int w = 0; w < 4; ++w) {
+        v[18 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
+        v[19 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
+    }
+    double *q = v + PACK_HEAD;
+    for (int k = 0; k < n; ++k) {
+        q[k] = cl->vid[k];
+        q[n + k] = cl->hop[k];
+    }
+    memcpy(q + 2 * n, cl->phi, (size_t)n * sizeof(double));
+    memcpy(q + 3 * n, cl->mu, (size_t)n * sizeof(double));
+    memcpy(q + 4 * n, cl->have_old ? cl->phi_old : cl->phi, (size_t)n * sizeof(double));
+    memcpy(q + 5 * n, cl->have_old ? cl->mu_old : cl->mu, (size_t)n * sizeof(double));
+    memcpy(q + 6 * n, cl->mloc, (size_t)n * sizeof(double));
+    memcpy(q + 7 * n, cl->mold, (size_t)n * sizeof(double));
+}
+
+/* the fields of a pack into cl, whose arrays have n entries */
+static void unpack_fields(ms_cell *cl, const double *v)
+{
+    const int n = (int)v[1];
+    const double *q = v + PACK_HEAD;
+    memcpy(cl->phi, q + 2 * n, (size_t)n * sizeof(double));
+    memcpy(cl->mu, q + 3 * n, (size_t)n * sizeof(double));
+    memcpy(cl->phi_old, q + 4 * n, (size_t)n * sizeof(double));
+    memcpy(cl->mu_old, q + 5 * n, (size_t)n * sizeof(double));
+    memcpy(cl->mloc, q + 6 * n, (size_t)n * sizeof(double));
+    memcpy(cl->mold, q + 7 * n, (size_t)n * sizeof(double));
+    cl->have_old = (int)v[2];
+    cl->support_updates = (int)v[3];
+}
+
+/* A received cell, held from now on: its support arrays rebuilt from the
+ * support (the same as its owner's), its fields and old values as sent,
+ * no solver state (as the owner's, where it is solved next: migrate,
+ * balance after ms_cells_reset_solvers). */
+static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, const double *v,
+                       ms_err *err)
+{
+    const int n = (int)v[1];
+    const double *q = v + PACK_HEAD;
+    const int nv = c->fm->mesh.nv;
+    if (n <= 0 || n > nv)
+        return ms_err_set(err, MS_ERR_INTERNAL, "a received cell has %d support vertices", n);
+    int stamp = ++sc->stamp;
+    for (int k = 0; k < n; ++k) {
+        const int u = (int)q[k];
+        if (u < 0 || u >= nv || (k > 0 && u <= sc->queue[k - 1]))
+            return ms_err_set(err, MS_ERR_INTERNAL, "a received cell's support is not valid");
+        sc->mark[u] = stamp;
+        sc->loc[u] = (int)q[n + k];
+        sc->queue[k] = u;
+    }
+    MS_TRY(support_arrays(c, sc, cl, stamp, n, NULL, NULL, err));
+    unpack_fields(cl, v);
+    cell_reset_solver(cl);
+    return MS_OK;
+}
+
+/* a cell this rank no longer holds: its arrays go, its shared values stay */
+static void cell_drop(ms_cell *cl)
+{
+    free(cl->vid);
+    free(cl->tri);
+    free(cl->ltri);
+    free(cl->phi);
+    free(cl->mu);
+    free(cl->mloc);
+    free(cl->mold);
+    free(cl->phi_old);
+    free(cl->mu_old);
+    free(cl->hop);
+    free(cl->slot);
+    free(cl->dslot);
+    cl->vid = cl->tri = cl->ltri = cl->hop = cl->slot = cl->dslot = NULL;
+    cl->phi = cl->mu = cl->mloc = cl->mold = cl->phi_old = cl->mu_old = NULL;
+    ms_csr_free(&cl->A);
+    cell_reset_solver(cl);
+    cl->n = cl->nt = 0;
+    cl->have_old = 0;
+    cl->absent = 1;
+}
+
+
+/*
+ * Cells sent whole between the ranks: want[0 .. nwant) (ascending) are the
+ * cells this rank asks for, from src[j]; the other ranks' wishes arrive in
+ * an allgatherv.  Every pack says which cell it is and how long it is, so
+ * only the totals per rank travel ahead (an allreduce over the ranks'
+ * table of P x P counts for the few cells of a step, or the counts to rank
+ * 0 alone for the outputs).  Agreed on: a failure on any rank fails all.
+ */
+static int send_cells(ms_cells *c, const int *src, const int *want, int nwant, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank();
+    long *cnt = calloc((size_t)P, sizeof(long));
+    long ok = cnt != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        free(cnt);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory sending cells");
+    }
+    cnt[me] = nwant;
+    ms_par_allreduce(cnt, P, MS_PAR_SUM);
+    long total = 0;
+    for (int r = 0; r < P; ++r)
+        total += cnt[r];
+    int rc = MS_OK;
+    if (total == 0) {
+        free(cnt);
+        return MS_OK;
+    }
+    int *gc = malloc((size_t)P * sizeof(int)), *gd = malloc((size_t)P * sizeof(int));
+    double *wish = malloc((size_t)total * sizeof(double));
+    long *tab = calloc((size_t)P * P, sizeof(long)); /* tab[s * P + r]: doubles s sends r */
+    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
+    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
+    ok = gc && gd && wish && tab && sc && sd && rn && rd;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    double *sb = NULL, *rb = NULL;
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory sending cells");
+        goto done;
+    }
+    long off = 0;
+    for (int r = 0; r < P; ++r) {
+        gc[r] = (int)cnt[r];
+        gd[r] = (int)off;
+        off += cnt[r];
+    }
+    for (int q = 0; q < nwant; ++q)
+        wish[gd[me] + q] = want[q];
+    ms_par_allgatherv(wish + gd[me], gc[me], wish, gc, gd);
+    /* what this rank sends: the wished cells it is the source of */
+    for (int r = 0; r < P; ++r)
+        for (int q = gd[r]; q < gd[r] + gc[r]; ++q) {
+            const int j = (int)wish[q];
+            if (j >= 0 && j < c->n && src[j] == me && r != me)
+                tab[(size_t)me * P + r] += pack_doubles(c->cell[j].n);
+        }
+    ms_par_allreduce(tab, P * P, MS_PAR_SUM);
+    long ts = 0, tr = 0;
+    for (int r = 0; r < P; ++r) {
+        sd[r] = (int)ts;
+        rd[r] = (int)tr;
+        ts += sc[r] = (int)tab[(size_t)me * P + r];
+        tr += rn[r] = (int)tab[(size_t)r * P + me];
+    }
+    sb = malloc((size_t)(ts ? ts : 1) * sizeof(double));
+    rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
+    ok = sb && rb && ts <= INT_MAX && tr <= INT_MAX;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory sending cells");
+        goto done;
+    }
+    for (int r = 0; r < P; ++r) {
+        long at = sd[r];
+        for (int q = gd[r]; q < gd[r] + gc[r] && r != me; ++q) {
+            const int j = (int)wish[q];
+            if (j >= 0 && j < c->n && src[j] == me) {
+                cell_pack(&c->cell[j], j, sb + at);
+                at += pack_doubles(c->cell[j].n);
+            }
+        }
+    }
+    ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
+    /* unpack what arrived (in the scratch of the serial set-up) */
+    int bad = -1;
+    char msg[sizeof err->msg] = "";
+    if (!scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf)) {
+        bad = 0;
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory receiving cells");
+    }
+    for (long at = 0; bad < 0 && at < tr;) {
+        const int j = (int)rb[at];
+        ms_err e;
+        int r = j >= 0 && j < c->n && c->cell[j].absent
+                    ? unpack_cell(c, &c->scr[0], &c->cell[j], rb + at, &e)
+                    : ms_err_set(&e, MS_ERR_INTERNAL, "cell %d arrived unasked", j);
+        if (r < 0) {
+            bad = j >= 0 && j < c->n ? j : 0;
+            rc = r;
+            memcpy(msg, e.msg, sizeof msg);
+            break;
+        }
+        c->halo_cells_received++;
+        at += pack_doubles((int)rb[at + 1]);
+    }
+    for (int q = 0; q < nwant && bad < 0; ++q)
+        if (c->cell[want[q]].absent) {
+            bad = want[q];
+            rc = MS_ERR_INTERNAL;
+            snprintf(msg, sizeof msg, "cell %d did not arrive", want[q]);
+        }
+    /* a failure anywhere is a failure everywhere */
+    {
+        long f = bad >= 0;
+        ms_par_allreduce(&f, 1, MS_PAR_MAX);
+        if (f && bad < 0)
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "receiving cells failed on another rank");
+        else if (bad >= 0)
+            rc = ms_err_set(err, rc, "receiving cells: %s", msg);
+    }
+done:
+    free(cnt);
+    free(gc);
+    free(gd);
+    free(wish);
+    free(tab);
+    free(sc);
+    free(sd);
+    free(rn);
+    free(rd);
+    free(sb);
+    free(rb);
+    return rc;
+}
+
+/*
+ * The cells this rank needs after the owners changed or the supports
+ * moved: its own and those whose balls meet theirs; for its own cells the
+ * ranks that hold them.  The cells it lacks come from src (the owners
+ * that held them), the ones it no longer needs are dropped.  All of it
+ * from data every rank has, so the holders an owner computes are exactly
+ * the ranks that hold the cell.
+ */
+static int halo_update(ms_cells *c, const int *src, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank(), n = c->n;
+    unsigned char *need = calloc((size_t)(n ? n : 1), 1);
+    int *hp = calloc((size_t)n + 1, sizeof(int)), *mark = malloc((size_t)P * sizeof(int));
+    int *want = malloc((size_t)(n ? n : 1) * sizeof(int)), *hl = NULL;
+    long ok = need && hp && mark && want;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        free(need);
+        free(hp);
+        free(mark);
+        free(want);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+    }
+    for (int i = 0; i < n; ++i)
+        if (c->owner[i] == me) {
+            need[i] = 1;
+            for (int j = 0; j < n; ++j)
+                if (!need[j] && spheres_meet(&c->cell[i], &c->cell[j]))
+                    need[j] = 1;
+        }
+    for (int pass = 0; pass < 2; ++pass) {
+        for (int r = 0; r < P; ++r)
+            mark[r] = -1;
+        for (int j = 0; j < n; ++j) {
+            if (c->owner[j] != me)
+                continue;
+            int at = pass ? hp[j] : 0;
+            for (int i = 0; i < n; ++i) {
+                const int r = c->owner[i];
+                if (r == me || mark[r] == j || !spheres_meet(&c->cell[i], &c->cell[j]))
+                    continue;
+                mark[r] = j;
+                if (pass)
+                    hl[at++] = r;
+                else
+                    hp[j + 1]++;
+            }
+        }
+        if (pass == 0) {
+            for (int j = 0; j < n; ++j)
+                hp[j + 1] += hp[j];
+            hl = malloc((size_t)(hp[n] ? hp[n] : 1) * sizeof(int));
+            ok = hl != NULL;
+            ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+            if (!ok) {
+                free(need);
+                free(hp);
+                free(mark);
+                free(want);
+                free(hl);
+                return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+            }
+        }
+    }
+    /* the holders in rank order (the exchange packs them so) */
+    for (int j = 0; j < n; ++j)
+        ms_sort_ints(hl + hp[j], hp[j + 1] - hp[j]);
+    int nwant = 0;
+    for (int j = 0; j < n; ++j)
+        if (need[j] && c->cell[j].absent)
+            want[nwant++] = j;
+    long missing_src = nwant > 0 && !src;
+    ms_par_allreduce(&missing_src, 1, MS_PAR_MAX);
+    int rc = missing_src ? ms_err_set(err, MS_ERR_INTERNAL, "halo: cells wanted without a source")
+                         : send_cells(c, src, want, nwant, err);
+    if (rc >= 0) {
+        for (int j = 0; j < n; ++j)
+            if (!need[j] && !c->cell[j].absent)
+                cell_drop(&c->cell[j]);
+        free(c->need);
+        free(c->holders_ptr);
+        free(c->holders);
+        int held = 0;
+        for (int j = 0; j < n; ++j)
+            held += need[j];
+        c->held_last = held;
+        if (held > c->held_max)
+            c->held_max = held;
+        c->need = need;
+        c->holders_ptr = hp;
+        c->holders = hl;
+        need = NULL;
+        hp = hl = NULL;
+    }
+    free(need);
+    free(hp);
+    free(hl);
+    free(mark);
+    free(want);
+    return rc;
+}
+
+/* drop the cells held beyond the halo (rank 0's after ms_cells_gather_root) */
+static void halo_trim(ms_cells *c)
+{
+    if (!c->need)
+        return;
+    for (int j = 0; j < c->n; ++j)
+        if (!c->need[j] && !c->cell[j].absent)
+            cell_drop(&c->cell[j]);
+}
+
+int ms_cells_owns(const ms_cells *c, int i)
+{
+    return !owners_split(c) || c->owner[i] == ms_par_rank();
+}
+
+int ms_cells_gather_root(ms_cells *c, ms_err *err)
+{
+    if (ms_par_size() <= 1 || !c->need)
+        return MS_OK; /* every rank holds every cell */
+    int *want = malloc((size_t)(c->n ? c->n : 1) * sizeof(int)), nwant = 0;
+    long ok = want != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        free(want);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the cells");
+    }
+    for (int j = 0; ms_par_root() && j < c->n; ++j)
+        if (c->cell[j].absent)
+            want[nwant++] = j;
+    int rc = send_cells(c, c->owner, want, nwant, err);
+    free(want);
+    return rc;
+}
+
+int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err)
+{
+    long need = 0;
+    for (int i = 0; i < c->n; ++i)
+        if (ms_cells_owns(c, i))
+            need += pack_doubles(c->cell[i].n);
+    if ((size_t)need > r->cap) {
+        double *b = realloc(r->buf, (size_t)(need ? need : 1) * sizeof(double));
+        if (!b)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory recording the cells");
+        r->buf = b;
+        r->cap = (size_t)need;
+    }
+    size_t at = 0;
+    for (int i = 0; i < c->n; ++i)
+        if (ms_cells_owns(c, i)) {
+            cell_pack(&c->cell[i], i, r->buf + at);
+            at += (size_t)pack_doubles(c->cell[i].n);
+        }
+    r->len = at;
+    r->t = c->t;
+    r->step = c->step;
+    return MS_OK;
+}
+
+void ms_cells_record_free(ms_cells_record *r)
+{
+    if (r)
+        free(r->buf);
+    if (r)
+        memset(r, 0, sizeof *r);
+}
+
+/* a recorded cell with its arrays and per-cell values only */
+static int unpack_record(ms_cell *cl, const double *v)
+{
+    const int n = (int)v[1];
+    const double *q = v + PACK_HEAD;
+    memset(cl, 0, sizeof *cl);
+    cl->n = cl->size = n;
+    cl->vid = malloc((size_t)(n ? n : 1) * sizeof(int));
+    cl->hop = malloc((size_t)(n ? n : 1) * sizeof(int));
+    double **f[6] = {&cl->phi, &cl->mu, &cl->phi_old, &cl->mu_old, &cl->mloc, &cl->mold};
+    int ok = cl->vid && cl->hop;
+    for (int a = 0; a < 6; ++a)
+        ok &= (*f[a] = malloc((size_t)(n ? n : 1) * sizeof(double))) != NULL;
+    if (!ok)
+        return 0;
+    for (int k = 0; k < n; ++k) {
+        cl->vid[k] = (int)q[k];
+        cl->hop[k] = (int)q[n + k];
+    }
+    unpack_fields(cl, v);
+    cl->n_neigh = (int)v[4];
+    for (int d = 0; d < 3; ++d) {
+        cl->e[d] = v[5 + d];
+        cl->centre[d] = v[8 + d];
+        cl->com[d] = v[11 + d];
+    }
+    cl->mass = v[14];
+    cl->mass0 = v[15];
+    cl->n_factor = (long)v[16];
+    cl->n_solves = (long)v[17];
+    for (int w = 0; w < 4; ++w)
+        cl->rng.s[w] = (uint64_t)v[18 + 2 * w] << 32 | (uint64_t)v[19 + 2 * w];
+    return 1;
+}
+
+int ms_cells_record_gather(const ms_cells *c, const ms_cells_record *r, ms_cells *out,
+                           ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank();
+    memset(out, 0, sizeof *out);
+    long *cnt = calloc((size_t)P, sizeof(long));
+    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
+    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
+    long ok = cnt && sc && sd && rn && rd && r->len <= INT_MAX;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    double *rb = NULL;
+    int rc = MS_OK;
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
+        goto done;
+    }
+    cnt[me] = (long)r->len;
+    ms_par_allreduce(cnt, P, MS_PAR_SUM);
+    long tr = 0;
+    for (int q = 0; q < P; ++q) {
+        rd[q] = (int)tr;
+        rn[q] = me == 0 ? (int)cnt[q] : 0;
+        tr += rn[q];
+    }
+    sc[0] = (int)r->len;
+    rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
+    if (me == 0) {
+        out->cell = calloc((size_t)(c->n ? c->n : 1), sizeof(ms_cell));
+        out->n = out->cap = c->n;
+    }
+    ok = rb && (me != 0 || out->cell) && tr <= INT_MAX;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
+        goto done;
+    }
+    ms_par_alltoallv(r->buf ? r->buf : rb, sc, sd, rb, rn, rd);
+    if (me == 0) {
+        out->p = c->p;
+        out->fm = c->fm;
+        out->t = r->t;
+        out->step = r->step;
+        int got = 0;
+        for (long at = 0; at < tr && rc >= 0;) {
+            const int j = (int)rb[at];
+            if (j < 0 || j >= c->n || out->cell[j].vid)
+                rc = ms_err_set(err, MS_ERR_INTERNAL, "recorded cell %d twice or out of range", j);
+            else if (!unpack_record(&out->cell[j], rb + at))
+                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
+            got++;
+            at += pack_doubles((int)rb[at + 1]);
+        }
+        if (rc >= 0 && got != c->n)
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "%d of %d cells were recorded", got, c->n);
+    }
+done:
+    free(cnt);
+    free(sc);
+    free(sd);
+    free(rn);
+    free(rd);
+    free(rb);
+    if (rc < 0)
+        ms_cells_free(out);
+    return rc;
+}
+
+/*
+ * A new owner table (balance) and, in a distributed run, the cells each
+ * rank needs under it, received from the previous owners.  At the first
+ * step (and after a restart) every rank holds every cell and computes the
+ * balls itself.
+ */
+static int new_owners(ms_cells *c, ms_err *err)
+{
+    int *prev = c->owner;
+    c->owner = NULL;
+    int rc = balance(c, err);
+    if (rc >= 0 && ms_par_size() > 1) {
+        if (!c->spheres_valid) {
+            int all = 1;
+            for (int i = 0; i < c->n; ++i)
+                all &= !c->cell[i].absent;
+            if (!all)
+                rc = ms_err_set(err, MS_ERR_INTERNAL, "halo: the balls of absent cells are unknown");
+            for (int i = 0; i < c->n && all; ++i)
+                support_sphere(c, &c->cell[i]);
+            c->spheres_valid = all;
+        }
+        if (rc >= 0)
+            rc = halo_update(c, prev, err);
+    }
+    free(prev);
     return rc;
 }
 
@@ -1624,7 +2343,9 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     char msg[sizeof err->msg] = "";
     int bad = -1;
     if (!c->owner || c->owner_n != c->n)
-        MS_TRY(balance(c, err));
+        MS_TRY(new_owners(c, err));
+    else
+        halo_trim(c);
     const int me = ms_par_rank();
 #pragma omp parallel
     {
@@ -1733,6 +2454,15 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             note_failure(i, r, &e, &bad, &rc, msg, sizeof msg);
     }
     free(todo);
+    if (owners_split(c)) { /* every holder of a cell meets its failure: agree on the first */
+        long first;
+        ms_err e;
+        if (agree_failure(c, bad, rc, msg, &first, &e) < 0) {
+            bad = (int)first;
+            rc = e.code;
+            memcpy(msg, e.msg, sizeof msg);
+        }
+    }
     if (bad >= 0) {
         /* during a run a support that cannot be rebuilt is a numerical
          * failure (a cell that vanished), not bad input */
@@ -1744,8 +2474,21 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     double t3 = now();
     c->timers.support += t3 - t2;
     MS_TRY(centres_and_directions(c, dt, err));
-    if (owners_split(c))
+    if (owners_split(c)) { /* moves, then the cells each rank now needs */
+        int *prev = malloc((size_t)c->n * sizeof(int));
+        long ok = prev != NULL;
+        ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+        if (!ok) {
+            free(prev);
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+        }
+        memcpy(prev, c->owner, (size_t)c->n * sizeof(int));
         migrate(c);
+        rc = halo_update(c, prev, err);
+        free(prev);
+        if (rc < 0)
+            return rc;
+    }
     c->timers.centres += now() - t3;
     c->t += dt;
     c->step++;

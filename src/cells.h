@@ -114,6 +114,14 @@ typedef struct ms_cell {
     long n_convex;      /* steps redone with the convex splitting (cells.c) */
     double bad_value;   /* the out-of-range value of the last rejected solve, and where */
     int bad_vertex;
+    /* distributed runs (cells.c, "Halo"): a rank holds the support arrays
+     * and fields only of its own cells and of the cells whose supports may
+     * meet theirs; for the others absent = 1 and n = nt = 0.  size and
+     * sphere (a ball around the support's vertices: centre, radius) are
+     * shared by the owner with every rank. */
+    int absent;
+    int size;
+    double sphere[4];
 } ms_cell;
 
 /* |phi| beyond this is a failed step (cells.c) */
@@ -183,6 +191,15 @@ typedef struct ms_cells {
     int *owner;
     int owner_n;
     long n_moves; /* cells moved to another rank to balance the load (cells.c, migrate) */
+    /* distributed runs (cells.c, "Halo"): need[i] = 1 for the cells this
+     * rank holds after the last halo update; for its own cells, the other
+     * ranks that hold them (CSR over the cells, empty for the others) */
+    unsigned char *need;
+    int *holders_ptr, *holders;
+    int spheres_valid; /* every cell's size and sphere are current */
+    long long halo_cells_received; /* cells received whole from other ranks (halo updates,
+                                      rank 0's gathers) */
+    int held_last, held_max; /* cells this rank held after the last halo update, at most */
 } ms_cells;
 
 int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, ms_err *err);
@@ -218,6 +235,38 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int);
  * checkpoints: a restarted run cannot have the old factorisation, so the
  * continuing run drops it too and both stay bitwise identical. */
 void ms_cells_reset_solvers(ms_cells *c);
+
+/* Distributed runs (collective; no-ops on one rank): rank 0 receives every
+ * cell it does not hold, so that the outputs that read all fields (frames,
+ * checkpoints, energies, the summary) run there unchanged.  The extra
+ * cells are dropped at the start of the next step. */
+int ms_cells_gather_root(ms_cells *c, ms_err *err);
+
+/* The record of the last good state in a distributed run: each rank keeps
+ * a copy of its own cells (ms_cells_record_take, before the step), and
+ * after a failure ms_cells_record_gather (collective) rebuilds them all on
+ * rank 0 as a set of cells with their fields and per-cell values only (no
+ * triangles, no solver; for ms_checkpoint_snap_image_cells), c->t and
+ * c->step of the recorded state included.  out is freed with
+ * ms_cells_free. */
+typedef struct ms_cells_record {
+    double *buf;
+    size_t len, cap;
+    double t;
+    long step;
+} ms_cells_record;
+int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err);
+int ms_cells_record_gather(const ms_cells *c, const ms_cells_record *r, ms_cells *out,
+                           ms_err *err);
+void ms_cells_record_free(ms_cells_record *r);
+
+/* Distributed runs (collective): the failure of the lowest cell index over
+ * the ranks (bad: the first failing cell here, < 0 for none; rc and err its
+ * status and message), in err on every rank; MS_OK when no cell failed. */
+int ms_cells_agree_failure(const ms_cells *c, int bad, int rc, ms_err *err);
+
+/* 1 when this rank solves cell i (always on one rank) */
+int ms_cells_owns(const ms_cells *c, int i);
 
 /* phi of cell i at fine vertex v (-1 outside its support). */
 double ms_cell_phi_at(const ms_cell *cl, int v);

@@ -59,6 +59,8 @@ struct ms_checkpoint_snap {
     char *data;
     size_t len, dcap;
     int bad; /* out of memory while recording: no state kept */
+    int cells_at; /* recorded without the cells (distributed runs): the entry they go
+                     before in the image (ms_checkpoint_snap_image_cells); -1: with them */
 };
 
 typedef struct wctx {
@@ -66,6 +68,7 @@ typedef struct wctx {
     char what[96];      /* the first object that failed */
     ms_checkpoint_snap *rec; /* recording instead of writing (loc ids are then group ordinals) */
     hid_t dcpl, gcpl;    /* dataset and group creation properties: no time stamps */
+    int without_cells;   /* record the body without the /cells group (cells_at) */
 } wctx;
 
 static void w_fail(wctx *w, const char *name)
@@ -355,9 +358,8 @@ static void write_surface(wctx *w, hid_t f, const ms_model *m)
     w_close_group(w, g);
 }
 
-static int write_cells(wctx *w, hid_t f, const ms_model *m, ms_err *err)
+static int write_cells(wctx *w, hid_t f, const ms_cells *c, ms_err *err)
 {
-    const ms_cells *c = &m->cells;
     const int n = c->n;
     long total = 0;
     for (int i = 0; i < n; ++i)
@@ -510,17 +512,23 @@ static int emit(wctx *w, hid_t f, const ms_config *cfg, const char *kind, double
     return body(w, f, arg, err);
 }
 
-/* Replay a recording into the open file f (group ordinals to group ids). */
-static void replay(wctx *w, hid_t f, const ms_checkpoint_snap *s)
+/* Replay a recording into the open file f (group ordinals to group ids),
+ * with the /cells group of cells where the recording left it out. */
+static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, const ms_cells *cells,
+                  ms_err *err)
 {
     hid_t *grp = malloc(((size_t)s->ngroups + 1) * sizeof *grp);
     if (!grp) {
         w_fail(w, "(the recording)");
-        return;
+        return MS_OK;
     }
-    int ng = 0;
+    int ng = 0, rc = MS_OK;
     grp[0] = f;
-    for (int k = 0; k < s->n && !w->bad; ++k) {
+    for (int k = 0; k <= s->n && !w->bad && rc >= 0; ++k) {
+        if (k == s->cells_at && cells)
+            rc = write_cells(w, f, cells, err);
+        if (k == s->n || rc < 0)
+            break;
         const rec_entry *e = &s->e[k];
         const void *d = s->data + e->off;
         hid_t loc = e->parent >= 0 && e->parent <= ng ? grp[e->parent] : -1;
@@ -545,13 +553,14 @@ static void replay(wctx *w, hid_t f, const ms_checkpoint_snap *s)
     for (int k = 1; k <= ng; ++k)
         w_close_group(w, grp[k]);
     free(grp);
+    return rc;
 }
 
 /* Build a checkpoint image in memory: emit(...) into a file of the core
  * driver, or the replay of a recording (s != NULL). */
 static int build_image(const ms_config *cfg, const char *kind, double t, long step, body_fn body,
-                       const void *arg, const ms_checkpoint_snap *s, void **buf, size_t *len,
-                       ms_err *err)
+                       const void *arg, const ms_checkpoint_snap *s, const ms_cells *cells,
+                       void **buf, size_t *len, ms_err *err)
 {
     *buf = NULL;
     *len = 0;
@@ -569,9 +578,10 @@ static int build_image(const ms_config *cfg, const char *kind, double t, long st
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot create an HDF5 image in memory");
         goto done;
     }
-    if (s)
-        replay(&w, f, s);
-    else if ((rc = emit(&w, f, cfg, kind, t, step, body, arg, err)) < 0)
+    if (s) {
+        if ((rc = replay(&w, f, s, cells, err)) < 0)
+            goto done;
+    } else if ((rc = emit(&w, f, cfg, kind, t, step, body, arg, err)) < 0)
         goto done;
     if (w.bad) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot write %s into the HDF5 image",
@@ -607,7 +617,10 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 {
     const ms_model *m = arg;
     write_surface(w, f, m);
-    MS_TRY(write_cells(w, f, m, err));
+    if (w->rec && w->without_cells)
+        w->rec->cells_at = w->rec->n;
+    else
+        MS_TRY(write_cells(w, f, &m->cells, err));
     write_model(w, f, m);
     return MS_OK;
 }
@@ -615,10 +628,11 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
 {
     return build_image(&m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, NULL,
-                       buf, len, err);
+                       NULL, buf, len, err);
 }
 
-int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err *err)
+static int snap_take(const ms_model *m, ms_checkpoint_snap **snap, int without_cells,
+                     ms_err *err)
 {
     ms_checkpoint_snap *s = *snap;
     if (!s && !(s = *snap = calloc(1, sizeof *s)))
@@ -626,8 +640,10 @@ int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err
     s->n = s->ngroups = 0;
     s->len = 0;
     s->bad = 1; /* until the recording is complete */
+    s->cells_at = -1;
     wctx w = {0};
     w.rec = s;
+    w.without_cells = without_cells;
     MS_TRY(emit(&w, 0, &m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, err));
     if (w.bad)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory recording the last good state (%s)",
@@ -636,14 +652,34 @@ int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err
     return MS_OK;
 }
 
+int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err *err)
+{
+    return snap_take(m, snap, 0, err);
+}
+
+int ms_checkpoint_snap_take_without_cells(const ms_model *m, ms_checkpoint_snap **snap,
+                                          ms_err *err)
+{
+    return snap_take(m, snap, 1, err);
+}
+
+int ms_checkpoint_snap_image_cells(const ms_checkpoint_snap *s, const ms_cells *cells, void **buf,
+                                   size_t *len, ms_err *err)
+{
+    *buf = NULL;
+    *len = 0;
+    if (!s || s->bad)
+        return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded");
+    if ((s->cells_at >= 0) != (cells != NULL))
+        return ms_err_set(err, MS_ERR_ARG, s->cells_at >= 0
+                                               ? "the last good state was recorded without its cells"
+                                               : "the last good state has its cells already");
+    return build_image(NULL, NULL, 0, 0, NULL, NULL, s, cells, buf, len, err);
+}
+
 int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err)
 {
-    if (!s || s->bad) {
-        *buf = NULL;
-        *len = 0;
-        return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded");
-    }
-    return build_image(NULL, NULL, 0, 0, NULL, NULL, s, buf, len, err);
+    return ms_checkpoint_snap_image_cells(s, NULL, buf, len, err);
 }
 
 size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s)
@@ -694,7 +730,7 @@ int ms_checkpoint_surface_image(const ms_helfrich *h, const ms_relax_state *st,
                                 const ms_config *c, void **buf, size_t *len, ms_err *err)
 {
     surface_arg a = {h, st};
-    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, NULL, buf,
+    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, NULL, NULL, buf,
                        len, err);
 }
 

@@ -74,6 +74,13 @@ typedef struct ms_checkpoint_snap ms_checkpoint_snap;
 int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err *err);
 /* The HDF5 image of the recorded state (malloc'ed; the caller frees *buf). */
 int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err);
+/* Distributed runs: the same without the cells (each rank records its own,
+ * ms_cells_record_take), and the image with the cells put back in their
+ * place (those of ms_cells_record_gather, on rank 0). */
+int ms_checkpoint_snap_take_without_cells(const ms_model *m, ms_checkpoint_snap **snap,
+                                          ms_err *err);
+int ms_checkpoint_snap_image_cells(const ms_checkpoint_snap *s, const ms_cells *cells, void **buf,
+                                   size_t *len, ms_err *err);
 /* Bytes held by the recording. */
 size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s);
 void ms_checkpoint_snap_free(ms_checkpoint_snap *s);

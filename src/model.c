@@ -685,8 +685,9 @@ static int chosen_frame_due(const ms_config_output *o, double t0, double t1)
 /* a checkpoint of the current state, then the solver reset (checkpoint.h) */
 static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells, ms_err *err)
 {
-    int rc = MS_OK;
-    if (ms_par_root()) { /* distributed runs: rank 0 writes (par.h) */
+    /* distributed runs: rank 0 receives every cell, then writes (par.h) */
+    int rc = ms_cells_gather_root(&m->cells, err);
+    if (rc >= 0 && ms_par_root()) {
         rc = sync_csv(series, dir, "series.csv", &m->series_bytes, err);
         if (rc >= 0)
             rc = sync_csv(cells, dir, "cells.csv", &m->cells_bytes, err);
@@ -718,6 +719,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     FILE *series = NULL, *cells = NULL;
     ms_pvd pvd = {0}, spvd = {0};
     ms_checkpoint_snap *good = NULL; /* the state of the last completed step */
+    /* distributed runs: the cells of that state, each rank its own
+     * (cells.h); rank 0's recording then leaves the cells out */
+    const int dist = ms_par_size() > 1;
+    ms_cells_record crec = {0};
+    int rec_ok = 0; /* this rank's part of the record is the last step's */
     /* distributed runs (par.h): every rank steps, rank 0 alone writes; the
      * ranks agree on the status after every output and on stop requests */
     const int io = ms_par_root();
@@ -747,6 +753,9 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         }
     } else {
         m->frames = 0;
+        int rg = ms_cells_gather_root(&m->cells, err); /* the outputs read every cell */
+        if (rc >= 0)
+            rc = rg;
         if (rc >= 0 && io)
             rc = series_row(m, series, err);
         if (rc >= 0 && io)
@@ -773,7 +782,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
          * leaves no last good state to write) */
         int rc_rec = MS_OK;
         ms_err err_rec = {0};
-        if (io) {
+        double tg0 = wall();
+        if (dist)
+            rc_rec = ms_cells_record_take(&m->cells, &crec, &err_rec);
+        m->last_good_seconds += wall() - tg0;
+        if (io && rc_rec >= 0) {
             struct stat st1, st2; /* the record keeps the csv lengths of this state */
             if (fflush(series) == 0 && fflush(cells) == 0 && fstat(fileno(series), &st1) == 0 &&
                 fstat(fileno(cells), &st2) == 0) {
@@ -781,9 +794,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 m->cells_bytes = (long)st2.st_size;
             }
             double tg = wall();
-            rc_rec = ms_checkpoint_snap_take(m, &good, &err_rec);
+            rc_rec = dist ? ms_checkpoint_snap_take_without_cells(m, &good, &err_rec)
+                          : ms_checkpoint_snap_take(m, &good, &err_rec);
             m->last_good_seconds += wall() - tg;
         }
+        rec_ok = rc_rec >= 0;
         double step_dt = fmin(dt, c->time.t_end - m->t), t_prev = m->t, tw0 = wall();
         rc = ms_model_step(m, step_dt, err);
         if (rc < 0)
@@ -795,13 +810,20 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             if (err)
                 *err = err_rec;
         }
-        if (o->series_interval <= 0 || m->t >= m->next_row - 1e-12) {
+        const int row_due = o->series_interval <= 0 || m->t >= m->next_row - 1e-12;
+        const int interval_due = o->frame_interval > 0 && m->t >= m->next_frame - 1e-12;
+        const int frame_due = interval_due || chosen_frame_due(o, t_prev, m->t);
+        if (row_due || frame_due) { /* on every rank alike: rank 0 gets every cell */
+            int rg = ms_cells_gather_root(&m->cells, err);
+            if (rc >= 0)
+                rc = rg;
+        }
+        if (row_due) {
             if (io && rc >= 0)
                 rc = series_row(m, series, err);
             m->next_row += o->series_interval;
         }
-        const int interval_due = o->frame_interval > 0 && m->t >= m->next_frame - 1e-12;
-        if (rc >= 0 && (interval_due || chosen_frame_due(o, t_prev, m->t))) {
+        if (rc >= 0 && frame_due) {
             if (io)
                 rc = frame(m, dir, &pvd, &spvd, err);
             else
@@ -859,18 +881,32 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         fprintf(stderr, "\n"); /* end the updating line */
     m->interrupted = rc >= 0 && stop_now && MS_RUN_GOES_ON;
 #undef MS_RUN_GOES_ON
-    if (rc < 0 && (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE) && io) {
-        /* the state before the failing step, and the failed state itself */
+    if (rc < 0 && (rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE)) {
+        /* the state before the failing step, and the failed state itself
+         * (distributed runs: every rank is here, the failure was agreed on;
+         * rank 0 receives the recorded cells, then the current ones) */
         ms_err e2;
         void *img = NULL;
         size_t len = 0;
-        if (good && ms_checkpoint_snap_image(good, &img, &len, &e2) == MS_OK)
+        if (dist) {
+            ms_cells rec_cells;
+            long have = rec_ok && (!io || good);
+            ms_par_allreduce(&have, 1, MS_PAR_MIN);
+            if (have && ms_cells_record_gather(&m->cells, &crec, &rec_cells, &e2) == MS_OK) {
+                if (io && ms_checkpoint_snap_image_cells(good, &rec_cells, &img, &len, &e2) == MS_OK)
+                    ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
+                ms_cells_free(&rec_cells);
+            }
+        } else if (good && ms_checkpoint_snap_image(good, &img, &len, &e2) == MS_OK) {
             ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
+        }
         free(img);
-        if (join(p, sizeof p, dir, "cells_failed.vtp", &e2) == MS_OK)
+        if (ms_cells_gather_root(&m->cells, &e2) == MS_OK && io &&
+            join(p, sizeof p, dir, "cells_failed.vtp", &e2) == MS_OK)
             ms_model_write_cells_vtp(m, p, &e2);
     }
     ms_checkpoint_snap_free(good);
+    ms_cells_record_free(&crec);
     /* the checkpoint at the end comes before the end frame, which is not on
      * the frame schedule: a continuation overwrites it and so writes the
      * same frames as the uninterrupted run */
@@ -894,6 +930,10 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     ms_pvd_free(&pvd);
     ms_pvd_free(&spvd);
     rc = ms_par_agree(rc, err);
+    /* rank 0 ends with every cell, for the caller's summary */
+    int rg = ms_cells_gather_root(&m->cells, err);
+    if (rc >= 0)
+        rc = rg;
     m->wall_seconds = wall() - t0;
     return rc;
 }

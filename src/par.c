@@ -8,12 +8,12 @@
 
 #include "status.h"
 
-static ms_par_ops ops = {0, 1, NULL, NULL, NULL, NULL};
+static ms_par_ops ops = {0, 1, NULL, NULL, NULL, NULL, NULL};
 static long long bytes_sent;
 
 void ms_par_set(const ms_par_ops *o)
 {
-    static const ms_par_ops serial = {0, 1, NULL, NULL, NULL, NULL};
+    static const ms_par_ops serial = {0, 1, NULL, NULL, NULL, NULL, NULL};
     ops = o && o->size > 1 ? *o : serial;
 }
 
@@ -51,6 +51,21 @@ void ms_par_bcast(void *buf, size_t n, int root)
     if (ops.rank == root)
         bytes_sent += (long long)n;
     ops.bcast(buf, n, root, ops.ctx);
+}
+
+void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls, double *recv,
+                      const int *rcounts, const int *rdispls)
+{
+    if (ops.size <= 1 || !ops.alltoallv) {
+        if (scounts[0] > 0 && rcounts[0] > 0)
+            memmove(recv + rdispls[0], send + sdispls[0],
+                    (size_t)(scounts[0] < rcounts[0] ? scounts[0] : rcounts[0]) * sizeof(double));
+        return;
+    }
+    for (int r = 0; r < ops.size; ++r)
+        if (r != ops.rank)
+            bytes_sent += (long long)scounts[r] * (long long)sizeof(double);
+    ops.alltoallv(send, scounts, sdispls, recv, rcounts, rdispls, ops.ctx);
 }
 
 int ms_par_agree(int rc, ms_err *err)

@@ -42,6 +42,10 @@ typedef struct ms_par_ops {
     void (*allreduce)(long *v, int n, ms_par_op op, void *ctx);
     /* n bytes from rank root to every rank */
     void (*bcast)(void *buf, size_t n, int root, void *ctx);
+    /* personalised exchange: scounts[r] doubles at send + sdispls[r] go to
+     * rank r, rcounts[r] doubles from rank r arrive at recv + rdispls[r] */
+    void (*alltoallv)(const double *send, const int *scounts, const int *sdispls, double *recv,
+                      const int *rcounts, const int *rdispls, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -58,13 +62,18 @@ void ms_par_allgatherv(const double *send, int count, double *recv, const int *c
                        const int *displs);
 void ms_par_allreduce(long *v, int n, ms_par_op op);
 void ms_par_bcast(void *buf, size_t n, int root);
+/* each rank's blocks to the ranks that need them (counts may be 0; the
+ * serial identity copies block 0) */
+void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls, double *recv,
+                      const int *rcounts, const int *rdispls);
 
 /* Agree on a status: every rank passes its own rc (and err); the result is
  * the first failing rank's rc with its message on every rank, or MS_OK.
  * One reduction, plus a broadcast only when some rank failed. */
 int ms_par_agree(int rc, ms_err *err);
 
-/* Bytes sent by this rank through ms_par_allgatherv and ms_par_bcast so far
+/* Bytes sent by this rank through ms_par_allgatherv, ms_par_alltoallv (to
+ * the other ranks) and ms_par_bcast so far
  * (for the communication volume of docs/performance.md). */
 long long ms_par_bytes_sent(void);
 

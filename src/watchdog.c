@@ -45,6 +45,7 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "par.h"
 #include "status.h"
 
 void ms_watchdog_opts_default(ms_watchdog_opts *o)
@@ -76,6 +77,8 @@ double ms_watchdog_expected_support(const ms_cells *c, const ms_cell *cl)
 
 static const char *nonfinite(double v) { return isnan(v) ? "NaN" : "Inf"; }
 
+static int check_cell(const ms_cells *c, int i, const ms_watchdog_opts *o, ms_err *err);
+
 int ms_watchdog_cells(const ms_cells *c, const ms_watchdog_opts *o, ms_err *err)
 {
     ms_watchdog_opts def;
@@ -83,8 +86,22 @@ int ms_watchdog_cells(const ms_cells *c, const ms_watchdog_opts *o, ms_err *err)
         ms_watchdog_opts_default(&def);
         o = &def;
     }
+    /* a distributed run checks each cell on its owner, and all ranks agree
+     * on the lowest failing cell (cells.h) */
+    int bad = -1, rc = MS_OK;
+    for (int i = 0; i < c->n && bad < 0; ++i) {
+        if (!ms_cells_owns(c, i))
+            continue;
+        if ((rc = check_cell(c, i, o, err)) < 0)
+            bad = i;
+    }
+    return ms_par_size() > 1 ? ms_cells_agree_failure(c, bad, rc, err) : rc;
+}
+
+static int check_cell(const ms_cells *c, int i, const ms_watchdog_opts *o, ms_err *err)
+{
     const int nv = c->fm->mesh.nv;
-    for (int i = 0; i < c->n; ++i) {
+    {
         const ms_cell *cl = &c->cell[i];
         /* 1, 2: finite fields, phi in range */
         for (int k = 0; k < cl->n; ++k) {

@@ -14,7 +14,9 @@
 #     checkpoint; the rows before the stop are the serial run's, and the
 #     continuation under mpirun completes the series (final energy 1e-6);
 #  4. refusals under mpirun, with every rank exiting (no hang): existing
-#     results without --force (exit 2), a run without cells (exit 2).
+#     results without --force (exit 2), a run without cells (exit 2);
+#  5. a blow-up: the serial diagnosis, and last_good.h5 assembled from the
+#     cells every rank recorded equals the serial one.
 # Exit 77 (skipped) where mpirun is not installed.
 #   usage: test_mpi.sh MORPHOSURF SOURCE_DIR
 set -u
@@ -144,6 +146,24 @@ else
   bad "SIGUSR1 to mpirun: exit $rc"
   tail -n 5 "$T/sig.log" | sed 's/^/     /'
 fi
+
+# 5. a blow-up under mpirun (the later failure of test_watchdogs_cli.sh:
+# V_r 0.6 within t = 1 at dt = 0.1): every rank stops at the same step with
+# the serial diagnosis, and rank 0 writes the last good state from the
+# cells each rank recorded (docs/robustness.md): the datasets and
+# attributes of the serial last_good.h5
+FAIL=(--set cells.n=4 --set cells.eps=0.1 --set surface.level=1 --set surface.evolve=true
+  --set surface.perturbation=0.05 --set surface.reduced_volume=0.6 --set surface.ramp_time=1
+  --set time.dt=0.1 --set time.t_end=3 --set output.checkpoint_interval=0.5 --quiet)
+s1=$("$M" run - "${FAIL[@]}" --out "$T/fail1" </dev/null 2>&1 | head -n 1)
+s2=$("${MPI[@]}" -n 2 "$M" run - "${FAIL[@]}" --out "$T/fail2" </dev/null 2>&1 | grep -m1 '^morphosurf:')
+if [ -n "$s1" ] && [ "$s1" = "$s2" ]; then ok "blow-up: the serial diagnosis ($(cut -c1-60 <<<"$s1")...)"; else bad "blow-up: '$s2' against '$s1'"; fi
+if [ -s "$T/fail2/last_good.h5" ] && h5diff --exclude-path /config_ini "$T/fail1/last_good.h5" "$T/fail2/last_good.h5" >/dev/null 2>&1; then
+  ok "blow-up: last_good.h5 equal to the serial one (h5diff)"
+else
+  bad "blow-up: last_good.h5 differs from the serial one or is missing"
+fi
+if [ -s "$T/fail2/cells_failed.vtp" ]; then ok "blow-up: cells_failed.vtp"; else bad "blow-up: no cells_failed.vtp"; fi
 
 # 4. refusals: every rank exits with the same code, no hang
 out=$("${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --out "$T/serial" 2>&1)
