@@ -27,6 +27,9 @@
  * configuration file); exit 3 stays for the outputs that cannot be written.
  */
 #include <math.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -131,13 +134,29 @@ static long mpi_bytes_sent;
 /* distributed runs: every rank's own timers (run_cells, before the summary),
  * RANK_FIELDS doubles per rank in rank order, for the load balance */
 enum { RANK_VERTICES, RANK_SOLVE, RANK_THREAD, RANK_EXCHANGE, RANK_SURFACE, RANK_OUTPUT,
-       RANK_HELD, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_FIELDS };
+       RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_RSS_MB, RANK_FIELDS };
 
 /* the peak resident memory of this process in MB (0 where unknown) */
 static double peak_rss_mb(void)
 {
     struct rusage ru;
     return getrusage(RUSAGE_SELF, &ru) == 0 ? (double)ru.ru_maxrss / 1024.0 : 0.0;
+}
+
+/* the resident memory of this process now in MB (Linux; 0 where unknown),
+ * after handing the free heap back to the system (glibc) */
+static double rss_mb(void)
+{
+#ifdef __GLIBC__
+    malloc_trim(0);
+#endif
+    FILE *fp = fopen("/proc/self/statm", "r");
+    long pages = 0, res = 0;
+    int ok = fp && fscanf(fp, "%ld %ld", &pages, &res) == 2;
+    if (fp)
+        fclose(fp);
+    long psz = sysconf(_SC_PAGESIZE);
+    return ok && psz > 0 ? (double)res * (double)psz / (1024.0 * 1024.0) : 0.0;
 }
 static double *rank_timers;
 
@@ -157,9 +176,11 @@ static void gather_rank_timers(const ms_model *m)
         [RANK_SURFACE] = m->surf.timers.solve + m->surf.timers.prefactor,
         [RANK_OUTPUT] = m->io_seconds,
         [RANK_HELD] = m->cells.held_last,
+        [RANK_HELD_MIN] = m->cells.held_min,
         [RANK_HELD_MAX] = m->cells.held_max,
         [RANK_RECEIVED] = (double)m->cells.halo_cells_received,
-        [RANK_PEAK_MB] = peak_rss_mb()};
+        [RANK_PEAK_MB] = peak_rss_mb(),
+        [RANK_RSS_MB] = rss_mb()};
     double *all = malloc((size_t)P * RANK_FIELDS * sizeof(double));
     int *counts = malloc((size_t)P * sizeof(int)), *displs = malloc((size_t)P * sizeof(int));
     long ok = all && counts && displs;
@@ -296,9 +317,11 @@ static int model_summary(const ms_model *m, ms_err *err)
             ms_json_num(&j, "surface_solve", v[RANK_SURFACE]);
             ms_json_num(&j, "output", v[RANK_OUTPUT]);
             ms_json_int(&j, "cells_held", (long)v[RANK_HELD]);
+            ms_json_int(&j, "cells_held_min", (long)v[RANK_HELD_MIN]);
             ms_json_int(&j, "cells_held_max", (long)v[RANK_HELD_MAX]);
             ms_json_int(&j, "cells_received", (long)v[RANK_RECEIVED]);
             ms_json_num(&j, "peak_rss_mb", v[RANK_PEAK_MB]);
+            ms_json_num(&j, "rss_mb", v[RANK_RSS_MB]);
             ms_json_end(&j, 0);
         }
         ms_json_end(&j, 1);

@@ -100,7 +100,9 @@
  * parallel over cells (OpenMP) and its result does not depend on the number
  * of threads: the solves (one thread may first run the model's side job,
  * the surface's next factorisation), the support rebuilds (one scratch per
- * thread), the centres and the neighbour lists.
+ * thread), the centres and the neighbour lists.  A distributed run (par.h)
+ * splits them over ranks, each holding only its own cells and their halo
+ * (section "Halo" below).
  */
 #include "cells.h"
 
@@ -2098,6 +2100,8 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
         c->held_last = held;
         if (held > c->held_max)
             c->held_max = held;
+        if (c->held_min == 0 || held < c->held_min)
+            c->held_min = held;
         c->need = need;
         c->holders_ptr = hp;
         c->holders = hl;

@@ -199,7 +199,8 @@ typedef struct ms_cells {
     int spheres_valid; /* every cell's size and sphere are current */
     long long halo_cells_received; /* cells received whole from other ranks (halo updates,
                                       rank 0's gathers) */
-    int held_last, held_max; /* cells this rank held after the last halo update, at most */
+    int held_last, held_min, held_max; /* cells this rank held after the last halo update,
+                                          at least, at most */
 } ms_cells;
 
 int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, ms_err *err);

@@ -6,21 +6,23 @@
  * (the `morphosurf` program does, app/par_mpi.c, when built with OpenMPI)
  * installs the collective operations with ms_par_set(); without that every
  * call below is the serial identity (one rank).  Design (docs/performance.md,
- * "MPI"): replicated data, distributed cell solves.  Every rank holds the
- * whole surface, the fine mesh and every cell's support and fields, and does
- * the cheap parts of the step identically (interaction sums, supports,
- * the surface step -- whose three linear solves are shared out over the
- * ranks, helfrich.c -- and kappa); each cell's linear solve -- the cost of a step --
- * runs only on the rank that owns the cell, which also keeps that cell's
- * factorisation.  After the solves the owners' new phi and mu go to every
- * rank (one allgatherv); the centres, directions and neighbour lists are
- * computed by the owners and shared too.  Ownership is balanced by support
- * size at the start and by the measured costs after each checkpoint, where
- * every factorisation is dropped anyway, and a cell moves to a less loaded
- * rank in between only at a step where its next solve keeps nothing of its
- * owner's (cells.c, migrate), so a cell's history -- and hence the whole
- * run -- is bitwise the same for any number of ranks and threads.  Output
- * files are written by rank 0 only.
+ * "MPI"): a replicated surface and fine mesh, distributed cells.  Every rank
+ * holds the whole surface and the fine mesh and does the surface step (whose
+ * three linear solves are shared out over the ranks, helfrich.c) and kappa
+ * identically.  The cells are split into compact patches, one per rank
+ * (recursive coordinate bisection of their centres, balanced by support
+ * size, later by measured cost); a rank solves its own cells and holds the
+ * fields only of those and of the cells whose supports may meet them (its
+ * halo, cells.c "Halo"), on which it does the interaction sums and support
+ * updates.  After the solves each owner sends its cells' new phi and mu to
+ * the ranks that hold them (one alltoallv); the centres, directions and
+ * neighbour lists are computed by the owners and shared with every rank.
+ * A cell moves to a less loaded rank only at a step where its next solve
+ * keeps nothing of its owner's (cells.c, migrate), so a cell's history --
+ * and hence the whole run -- is bitwise the same for any number of ranks
+ * and threads.  Output files are written by rank 0, which receives every
+ * cell for the outputs that read them all; the last good state is recorded
+ * by each cell's owner.
  */
 #ifndef MS_PAR_H
 #define MS_PAR_H
