@@ -402,6 +402,8 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
         }
         (void)region;
         rc = ms_cells_add_from(c, phi, touched, nt, err);
+        if (rc >= 0) /* distributed runs: set aside until ms_cells_distribute */
+            rc = ms_cells_stash(c, c->n - 1, err);
         for (int j = 0; j < nt; ++j) {
             phi[touched[j]] = -1;
             sd[touched[j]] = NAN;

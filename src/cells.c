@@ -206,6 +206,8 @@ static int scratch_init(ms_support_scratch *s, int nv, int nf)
     return 1;
 }
 
+static void stash_free(ms_cells *c);
+
 void ms_cells_free(ms_cells *c)
 {
     if (!c)
@@ -226,6 +228,7 @@ void ms_cells_free(ms_cells *c)
     free(c->need);
     free(c->holders_ptr);
     free(c->holders);
+    stash_free(c);
     memset(c, 0, sizeof *c);
 }
 
@@ -1770,10 +1773,11 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
  */
 
 /* a cell as doubles: [index, n, have_old, support_updates, n_neigh, e,
- * centre, com, mass, mass0, n_factor, n_solves, rng halves], then vid,
+ * centre, com, mass, mass0, n_factor, n_solves, rng halves, the LU
+ * ordering flag], then vid,
  * hop, phi, mu, phi_old, mu_old, mloc, mold (phi and mu for the old
  * values right after a rebuild, as in a checkpoint) */
-enum { PACK_HEAD = 26 };
+enum { PACK_HEAD = 27 };
 static long pack_doubles(int n) { return PACK_HEAD + 8L * n; }
 
 static void cell_pack(const ms_cell *cl, int index, double *v)
@@ -1797,6 +1801,7 @@ static void cell_pack(const ms_cell *cl, int index, double *v)
         v[18 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
         v[19 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
     }
+    v[26] = cl->lu.use_amd;
     double *q = v + PACK_HEAD;
     for (int k = 0; k < n; ++k) {
         q[k] = cl->vid[k];
@@ -1825,10 +1830,10 @@ static void unpack_fields(ms_cell *cl, const double *v)
     cl->support_updates = (int)v[3];
 }
 
-/* A received cell, held from now on: its support arrays rebuilt from the
- * support (the same as its owner's), its fields and old values as sent,
- * no solver state (as the owner's, where it is solved next: migrate,
- * balance after ms_cells_reset_solvers). */
+/* A received (or stashed) cell, held from now on: its support arrays
+ * rebuilt from the support (the same as its owner's), its fields and old
+ * values as sent, no solver state (as the owner's, where it is solved
+ * next: migrate, balance after ms_cells_reset_solvers, the first step). */
 static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, const double *v,
                        ms_err *err)
 {
@@ -1849,6 +1854,7 @@ static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, c
     MS_TRY(support_arrays(c, sc, cl, stamp, n, NULL, NULL, err));
     unpack_fields(cl, v);
     cell_reset_solver(cl);
+    cl->lu.use_amd = (int)v[26]; /* as the sender had it (a fresh build: 0) */
     return MS_OK;
 }
 
@@ -1876,6 +1882,54 @@ static void cell_drop(ms_cell *cl)
     cl->absent = 1;
 }
 
+
+static void stash_free(ms_cells *c)
+{
+    if (!c->stash)
+        return;
+    for (int i = 0; i < c->n; ++i)
+        free(c->stash[i]);
+    free(c->stash);
+    c->stash = NULL;
+}
+
+int ms_cells_stash(ms_cells *c, int i, ms_err *err)
+{
+    if (ms_par_size() <= 1 || i < 0 || i >= c->n || c->cell[i].absent)
+        return MS_OK;
+    if (!c->stash || c->stash_n < c->n) {
+        double **s = realloc(c->stash, (size_t)c->cap * sizeof *s);
+        if (!s)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory setting cells aside");
+        for (int k = c->stash ? c->stash_n : 0; k < c->cap; ++k)
+            s[k] = NULL;
+        c->stash = s;
+        c->stash_n = c->cap;
+    }
+    ms_cell *cl = &c->cell[i];
+    double *v = malloc((size_t)pack_doubles(cl->n) * sizeof(double));
+    if (!v)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory setting cells aside");
+    support_sphere(c, cl);
+    cell_pack(cl, i, v);
+    free(c->stash[i]);
+    c->stash[i] = v;
+    cell_drop(cl);
+    return MS_OK;
+}
+
+static int new_owners(ms_cells *c, ms_err *err);
+
+int ms_cells_distribute(ms_cells *c, ms_err *err)
+{
+    if (ms_par_size() <= 1)
+        return MS_OK;
+    for (int i = 0; i < c->n; ++i) /* the stashed ones have theirs */
+        if (!c->cell[i].absent)
+            support_sphere(c, &c->cell[i]);
+    c->spheres_valid = 1;
+    return new_owners(c, err);
+}
 
 /*
  * Cells sent whole between the ranks: want[0 .. nwant) (ascending) are the
@@ -2079,7 +2133,24 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
     /* the holders in rank order (the exchange packs them so) */
     for (int j = 0; j < n; ++j)
         ms_sort_ints(hl + hp[j], hp[j + 1] - hp[j]);
-    int nwant = 0;
+    /* the cells set aside at the start (ms_cells_stash) first, then the
+     * others from their sources */
+    int nwant = 0, rs = MS_OK;
+    if (c->stash && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
+        rs = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+    for (int j = 0; j < n && rs >= 0; ++j)
+        if (need[j] && c->cell[j].absent && c->stash && c->stash[j])
+            rs = unpack_cell(c, &c->scr[0], &c->cell[j], c->stash[j], err);
+    long sok = rs >= 0;
+    ms_par_allreduce(&sok, 1, MS_PAR_MIN);
+    if (!sok) {
+        free(need);
+        free(hp);
+        free(mark);
+        free(want);
+        free(hl);
+        return rs < 0 ? rs : ms_err_set(err, MS_ERR_INTERNAL, "the halo failed on another rank");
+    }
     for (int j = 0; j < n; ++j)
         if (need[j] && c->cell[j].absent)
             want[nwant++] = j;
@@ -2091,6 +2162,7 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
         for (int j = 0; j < n; ++j)
             if (!need[j] && !c->cell[j].absent)
                 cell_drop(&c->cell[j]);
+        stash_free(c);
         free(c->need);
         free(c->holders_ptr);
         free(c->holders);

@@ -136,7 +136,7 @@ typedef struct ms_cells_timers {
     double assemble, solve, interaction, neighbours, support;
     double factor, gmres;
     double centres;  /* the cells' centres and directions after the support updates */
-    double exchange; /* distributed runs: agreeing on failures and the allgatherv of phi, mu */
+    double exchange; /* distributed runs: agreeing on failures and sending phi, mu to the holders */
     long long solved_vertices; /* support vertices of the cells this rank solved, summed over
                                   the steps (the load balance of docs/performance.md) */
 } ms_cells_timers;
@@ -199,6 +199,8 @@ typedef struct ms_cells {
     int spheres_valid; /* every cell's size and sphere are current */
     long long halo_cells_received; /* cells received whole from other ranks (halo updates,
                                       rank 0's gathers) */
+    double **stash; /* [stash_n] cells set aside as packs before the first distribution */
+    int stash_n;
     int held_last, held_min, held_max; /* cells this rank held after the last halo update,
                                           at least, at most */
 } ms_cells;
@@ -260,6 +262,15 @@ int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err);
 int ms_cells_record_gather(const ms_cells *c, const ms_cells_record *r, ms_cells *out,
                            ms_err *err);
 void ms_cells_record_free(ms_cells_record *r);
+
+/* Distributed runs: set cell i aside as a compact copy of its support
+ * and fields (about 8 doubles per support vertex instead of the whole
+ * built cell) until ms_cells_distribute, which gives every rank its cells
+ * and their halo and rebuilds only those (collective).  The set-up and the
+ * restart do this cell by cell, so that no rank builds every cell at
+ * once.  No-ops on one rank. */
+int ms_cells_stash(ms_cells *c, int i, ms_err *err);
+int ms_cells_distribute(ms_cells *c, ms_err *err);
 
 /* Distributed runs (collective): the failure of the lowest cell index over
  * the ranks (bad: the first failing cell here, < 0 for none; rc and err its

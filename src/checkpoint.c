@@ -29,6 +29,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "par.h"
 #include "status.h"
 
 /* ---- writing ------------------------------------------------------------- */
@@ -1330,9 +1331,15 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
         memcpy(cl->rng.s, a->rng + 4 * i, 4 * sizeof(uint64_t));
         cl->n_factor = (long)a->n_factor[i];
         cl->n_solves = (long)a->n_solves[i];
+        /* distributed runs: set aside until every cell is read */
+        if (ms_cells_stash(&m->cells, i, &e) < 0)
+            rc = ms_err_set(r->err, e.code, "%s: %s", r->path, e.msg);
     }
     m->cells.p.margin = p.margin;
     free(phi_all);
+    rc = ms_par_agree(rc, r->err); /* distributed runs: all ranks go on, or none */
+    if (rc >= 0 && ms_cells_distribute(&m->cells, &e) < 0)
+        rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
     if (rc < 0)
         return rc;
     m->cells.t = ct;

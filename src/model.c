@@ -214,6 +214,9 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         rc = ms_cells_seed_voronoi(&m->cells, x, cc->n, area_each, err);
     }
     free(x);
+    rc = ms_par_agree(rc, err); /* distributed runs: all ranks go on, or none */
+    if (rc >= 0) /* each rank keeps its cells and their halo (cells.h) */
+        rc = ms_cells_distribute(&m->cells, err);
     if (rc >= 0)
         rc = ms_cells_neighbours(&m->cells, err);
     if (rc >= 0 && !(m->prev_com = malloc((size_t)m->cells.n * 3 * sizeof(double))))
