@@ -2200,7 +2200,9 @@ static void halo_trim(ms_cells *c)
 
 int ms_cells_owns(const ms_cells *c, int i)
 {
-    return !owners_split(c) || c->owner[i] == ms_par_rank();
+    /* the table stays valid after ms_cells_reset_solvers (owner_n = 0 only
+     * asks for a new one at the next step): the owners still hold their cells */
+    return ms_par_size() <= 1 || !c->owner || c->owner[i] == ms_par_rank();
 }
 
 int ms_cells_gather_root(ms_cells *c, ms_err *err)

@@ -150,13 +150,14 @@ else
 fi
 
 # 5. a blow-up under mpirun (the later failure of test_watchdogs_cli.sh:
-# V_r 0.6 within t = 1 at dt = 0.1): every rank stops at the same step with
-# the serial diagnosis, and rank 0 writes the last good state from the
-# cells each rank recorded (docs/robustness.md): the datasets and
-# attributes of the serial last_good.h5
+# V_r 0.6 within t = 1 at dt = 0.1), in the step right after a checkpoint
+# (t = 1.7), where the owners are to be balanced again: every rank stops at
+# the same step with the serial diagnosis, and rank 0 writes the last good
+# state from the cells each rank recorded (docs/robustness.md): the
+# datasets and attributes of the serial last_good.h5
 FAIL=(--set cells.n=4 --set cells.eps=0.1 --set surface.level=1 --set surface.evolve=true
   --set surface.perturbation=0.05 --set surface.reduced_volume=0.6 --set surface.ramp_time=1
-  --set time.dt=0.1 --set time.t_end=3 --set output.checkpoint_interval=0.5 --quiet)
+  --set time.dt=0.1 --set time.t_end=3 --set output.checkpoint_interval=1.7 --quiet)
 s1=$("$M" run - "${FAIL[@]}" --out "$T/fail1" </dev/null 2>&1 | head -n 1)
 s2=$("${MPI[@]}" -n 2 "$M" run - "${FAIL[@]}" --out "$T/fail2" </dev/null 2>&1 | grep -m1 '^morphosurf:')
 if [ -n "$s1" ] && [ "$s1" = "$s2" ]; then ok "blow-up: the serial diagnosis ($(cut -c1-60 <<<"$s1")...)"; else bad "blow-up: '$s2' against '$s1'"; fi
