@@ -149,21 +149,23 @@ void ms_cell_params_default(ms_cell_params *p)
     p->migrate_gap = 0.03;
 }
 
+/* the support arrays, fields and matrix of a cell (NULL afterwards) */
+static void cell_arrays_free(ms_cell *cl)
+{
+    int **ia[6] = {&cl->vid, &cl->tri, &cl->ltri, &cl->hop, &cl->slot, &cl->dslot};
+    double **da[6] = {&cl->phi, &cl->mu, &cl->mloc, &cl->mold, &cl->phi_old, &cl->mu_old};
+    for (int k = 0; k < 6; ++k) {
+        free(*ia[k]);
+        *ia[k] = NULL;
+        free(*da[k]);
+        *da[k] = NULL;
+    }
+    ms_csr_free(&cl->A);
+}
+
 static void cell_free(ms_cell *cl)
 {
-    free(cl->vid);
-    free(cl->tri);
-    free(cl->ltri);
-    free(cl->phi);
-    free(cl->mu);
-    free(cl->mloc);
-    free(cl->mold);
-    free(cl->phi_old);
-    free(cl->mu_old);
-    free(cl->hop);
-    free(cl->slot);
-    free(cl->dslot);
-    ms_csr_free(&cl->A);
+    cell_arrays_free(cl);
     ms_mg_free(&cl->mg);
     ms_lu_free(&cl->lu);
     memset(cl, 0, sizeof *cl);
@@ -1861,21 +1863,7 @@ static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, c
 /* a cell this rank no longer holds: its arrays go, its shared values stay */
 static void cell_drop(ms_cell *cl)
 {
-    free(cl->vid);
-    free(cl->tri);
-    free(cl->ltri);
-    free(cl->phi);
-    free(cl->mu);
-    free(cl->mloc);
-    free(cl->mold);
-    free(cl->phi_old);
-    free(cl->mu_old);
-    free(cl->hop);
-    free(cl->slot);
-    free(cl->dslot);
-    cl->vid = cl->tri = cl->ltri = cl->hop = cl->slot = cl->dslot = NULL;
-    cl->phi = cl->mu = cl->mloc = cl->mold = cl->phi_old = cl->mu_old = NULL;
-    ms_csr_free(&cl->A);
+    cell_arrays_free(cl);
     cell_reset_solver(cl);
     cl->n = cl->nt = 0;
     cl->have_old = 0;
@@ -2080,14 +2068,12 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
     unsigned char *need = calloc((size_t)(n ? n : 1), 1);
     int *hp = calloc((size_t)n + 1, sizeof(int)), *mark = malloc((size_t)P * sizeof(int));
     int *want = malloc((size_t)(n ? n : 1) * sizeof(int)), *hl = NULL;
+    int rc = MS_OK;
     long ok = need && hp && mark && want;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok) {
-        free(need);
-        free(hp);
-        free(mark);
-        free(want);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+        goto done;
     }
     for (int i = 0; i < n; ++i)
         if (c->owner[i] == me) {
@@ -2096,7 +2082,7 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
                 if (!need[j] && spheres_meet(&c->cell[i], &c->cell[j]))
                     need[j] = 1;
         }
-    for (int pass = 0; pass < 2; ++pass) {
+    for (int pass = 0; pass < 2; ++pass) { /* count, then list the holders */
         for (int r = 0; r < P; ++r)
             mark[r] = -1;
         for (int j = 0; j < n; ++j) {
@@ -2121,12 +2107,8 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
             ok = hl != NULL;
             ms_par_allreduce(&ok, 1, MS_PAR_MIN);
             if (!ok) {
-                free(need);
-                free(hp);
-                free(mark);
-                free(want);
-                free(hl);
-                return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+                goto done;
             }
         }
     }
@@ -2135,37 +2117,31 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
         ms_sort_ints(hl + hp[j], hp[j + 1] - hp[j]);
     /* the cells set aside at the start (ms_cells_stash) first, then the
      * others from their sources */
-    int nwant = 0, rs = MS_OK;
     if (c->stash && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
-        rs = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
-    for (int j = 0; j < n && rs >= 0; ++j)
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
+    for (int j = 0; j < n && rc >= 0; ++j)
         if (need[j] && c->cell[j].absent && c->stash && c->stash[j])
-            rs = unpack_cell(c, &c->scr[0], &c->cell[j], c->stash[j], err);
-    long sok = rs >= 0;
-    ms_par_allreduce(&sok, 1, MS_PAR_MIN);
-    if (!sok) {
-        free(need);
-        free(hp);
-        free(mark);
-        free(want);
-        free(hl);
-        return rs < 0 ? rs : ms_err_set(err, MS_ERR_INTERNAL, "the halo failed on another rank");
+            rc = unpack_cell(c, &c->scr[0], &c->cell[j], c->stash[j], err);
+    ok = rc >= 0;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        if (rc >= 0)
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "the halo failed on another rank");
+        goto done;
     }
+    int nwant = 0;
     for (int j = 0; j < n; ++j)
         if (need[j] && c->cell[j].absent)
             want[nwant++] = j;
     long missing_src = nwant > 0 && !src;
     ms_par_allreduce(&missing_src, 1, MS_PAR_MAX);
-    int rc = missing_src ? ms_err_set(err, MS_ERR_INTERNAL, "halo: cells wanted without a source")
-                         : send_cells(c, src, want, nwant, err);
+    rc = missing_src ? ms_err_set(err, MS_ERR_INTERNAL, "halo: cells wanted without a source")
+                     : send_cells(c, src, want, nwant, err);
     if (rc >= 0) {
         for (int j = 0; j < n; ++j)
             if (!need[j] && !c->cell[j].absent)
                 cell_drop(&c->cell[j]);
         stash_free(c);
-        free(c->need);
-        free(c->holders_ptr);
-        free(c->holders);
         int held = 0;
         for (int j = 0; j < n; ++j)
             held += need[j];
@@ -2174,12 +2150,16 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
             c->held_max = held;
         if (c->held_min == 0 || held < c->held_min)
             c->held_min = held;
+        free(c->need);
+        free(c->holders_ptr);
+        free(c->holders);
         c->need = need;
         c->holders_ptr = hp;
         c->holders = hl;
         need = NULL;
         hp = hl = NULL;
     }
+done:
     free(need);
     free(hp);
     free(hl);
@@ -2388,6 +2368,31 @@ static int new_owners(ms_cells *c, ms_err *err)
     return rc;
 }
 
+/*
+ * Tests (tests/test_mpi.sh): with MORPHOSURF_TEST_COSTS=seed in the
+ * environment, each cell's measured seconds of a step are replaced by a
+ * pseudo-random number in [0.01, 1.01) drawn from (seed, step, cell), the
+ * same whichever rank owns the cell.  The balance after a checkpoint and
+ * the moves then change the owners far more than the timing noise does,
+ * and the results must not change.
+ */
+static unsigned long long test_costs_seed(void)
+{
+    const char *v = getenv("MORPHOSURF_TEST_COSTS");
+    return v && *v ? strtoull(v, NULL, 10) + 1 : 0;
+}
+
+static double test_cost(unsigned long long seed, long step, int i)
+{
+    unsigned long long h = seed * 6364136223846793005ULL +
+                           ((unsigned long long)step * 1000003ULL + (unsigned long long)i) *
+                               1442695040888963407ULL;
+    h ^= h >> 29;
+    h *= 0xbf58476d1ce4e5b9ULL;
+    h ^= h >> 32;
+    return 0.01 + (double)(h % 1000) / 1000.0;
+}
+
 /* In a parallel loop over the cells: keep the failure of the lowest cell
  * index, the one a serial loop would meet first, so that the message does
  * not depend on the thread count. */
@@ -2407,6 +2412,12 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
         return ms_err_set(err, MS_ERR_ARG, "time step %g must be positive", dt);
+    /* the owners (and in a distributed run the cells each rank holds)
+     * first: the interaction sums need every cell that meets a rank's own */
+    if (!c->owner || c->owner_n != c->n)
+        MS_TRY(new_owners(c, err));
+    else
+        halo_trim(c);
     double t0 = now();
     accumulate(c);
     if (c->mesh_velocity || c->p.v0 != 0)
@@ -2420,10 +2431,6 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     int rc = MS_OK;
     char msg[sizeof err->msg] = "";
     int bad = -1;
-    if (!c->owner || c->owner_n != c->n)
-        MS_TRY(new_owners(c, err));
-    else
-        halo_trim(c);
     const int me = ms_par_rank();
 #pragma omp parallel
     {
@@ -2468,6 +2475,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     }
     double t2 = now();
     c->timers.solve += t2 - t1;
+    const unsigned long long test_seed = test_costs_seed();
     for (int i = 0; i < c->n; ++i) { /* thread-seconds, summed over the cells */
         ms_cell *cl = &c->cell[i];
         c->timers.assemble += cl->t_assemble;
@@ -2477,6 +2485,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             /* a step with a whole new hierarchy (after a restart, a checkpoint,
              * a support rebuild or a move) is not typical: not counted */
             cl->t_step = cl->full_setup ? -1 : cl->t_assemble + cl->t_factor + cl->t_gmres;
+            if (test_seed && cl->t_step > 0)
+                cl->t_step = test_cost(test_seed, c->step, i);
             cl->full_setup = 0;
             cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
                           !cl->lu.numeric && !cl->lu.symbolic;

@@ -17,8 +17,9 @@
 #     results without --force (exit 2), a run without cells (exit 2);
 #  5. a blow-up: the serial diagnosis, and last_good.h5 assembled from the
 #     cells every rank recorded equals the serial one;
-#  6. the halo: 48 cells over 3 ranks, each holding some of them only and
-#     receiving others whole during the run, bitwise the serial results.
+#  6. the halo: 48 cells over 4 ranks, each holding some of them only and
+#     receiving others whole during the run, owners changed a lot by
+#     pseudo-random cell costs, bitwise the serial results.
 # Exit 77 (skipped) where mpirun is not installed.
 #   usage: test_mpi.sh MORPHOSURF SOURCE_DIR
 set -u
@@ -168,23 +169,26 @@ else
 fi
 if [ -s "$T/fail2/cells_failed.vtp" ]; then ok "blow-up: cells_failed.vtp"; else bad "blow-up: no cells_failed.vtp"; fi
 
-# 6. the halo (cells.c): 48 cells over 3 ranks, where a rank holds only
+# 6. the halo (cells.c): 48 cells over 4 ranks, where a rank holds only
 # some of them and receives the others whole when their supports come near
-# its own (and where the moves change the owners): the serial results
-# bitwise, every rank received cells, and some rank held fewer than all
+# its own.  The measured seconds of the cells are replaced by pseudo-random
+# ones (MORPHOSURF_TEST_COSTS), so that the balance after each checkpoint
+# and the moves change the owners a lot: the serial results bitwise, every
+# rank received cells, and some rank held fewer than all.  (Seed 3 catches
+# interaction sums taken before the owners change: 4 comparisons fail.)
 HALO=("$SRC/examples/coupled_n12.ini" --set cells.n=48 --set cells.eps=0.03 --set cells.resolution=4
   --set cells.placement=random --set surface.hold_time=0.02 --set time.t_end=0.06
   --set surface.ramp_time=0.06 --set output.frame_interval=0.02 --set output.checkpoint_interval=0.03
   --set cells.migrate_gap=-1 --quiet)
 "$M" run "${HALO[@]}" --out "$T/halo1" >/dev/null 2>&1 || bad "serial halo run failed"
-if "${MPI[@]}" -n 3 "$M" run "${HALO[@]}" --out "$T/halo3" >/dev/null 2>&1; then
-  same "$T/halo1" "$T/halo3" "halo, P = 3"
+if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "${HALO[@]}" --out "$T/halo3" >/dev/null 2>&1; then
+  same "$T/halo1" "$T/halo3" "halo, P = 4"
   rec=$(sed -n 's/.*"cells_received": \([0-9]*\).*/\1/p' "$T/halo3/summary.json" | tr '\n' ' ')
   hmin=$(sed -n 's/.*"cells_held_min": \([0-9]*\).*/\1/p' "$T/halo3/summary.json" | sort -n | head -n 1)
   if [ -n "$rec" ] && ! grep -qw 0 <<<"$rec"; then ok "halo: cells received by each rank: $rec"; else bad "halo: cells received '$rec'"; fi
   if [ "${hmin:-48}" -lt 48 ]; then ok "halo: a rank held $hmin of 48 cells"; else bad "halo: every rank held every cell ('$hmin')"; fi
 else
-  bad "halo: mpirun -n 3 failed"
+  bad "halo: mpirun -n 4 failed"
 fi
 
 # 4. refusals: every rank exits with the same code, no hang
