@@ -1870,15 +1870,15 @@ static void cell_drop(ms_cell *cl)
     cl->absent = 1;
 }
 
-
 static void stash_free(ms_cells *c)
 {
     if (!c->stash)
         return;
-    for (int i = 0; i < c->n; ++i)
+    for (int i = 0; i < c->stash_n; ++i)
         free(c->stash[i]);
     free(c->stash);
     c->stash = NULL;
+    c->stash_n = 0;
 }
 
 int ms_cells_stash(ms_cells *c, int i, ms_err *err)
@@ -1923,9 +1923,8 @@ int ms_cells_distribute(ms_cells *c, ms_err *err)
  * Cells sent whole between the ranks: want[0 .. nwant) (ascending) are the
  * cells this rank asks for, from src[j]; the other ranks' wishes arrive in
  * an allgatherv.  Every pack says which cell it is and how long it is, so
- * only the totals per rank travel ahead (an allreduce over the ranks'
- * table of P x P counts for the few cells of a step, or the counts to rank
- * 0 alone for the outputs).  Agreed on: a failure on any rank fails all.
+ * only the totals travel ahead (one count from each rank to each, an
+ * alltoallv).  Agreed on: a failure on any rank fails all.
  */
 static int send_cells(ms_cells *c, const int *src, const int *want, int nwant, ms_err *err)
 {
@@ -1949,10 +1948,11 @@ static int send_cells(ms_cells *c, const int *src, const int *want, int nwant, m
     }
     int *gc = malloc((size_t)P * sizeof(int)), *gd = malloc((size_t)P * sizeof(int));
     double *wish = malloc((size_t)total * sizeof(double));
-    long *tab = calloc((size_t)P * P, sizeof(long)); /* tab[s * P + r]: doubles s sends r */
+    /* the doubles this rank sends to each rank, and receives from each */
+    double *tos = calloc((size_t)P, sizeof(double)), *froms = calloc((size_t)P, sizeof(double));
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
     int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
-    ok = gc && gd && wish && tab && sc && sd && rn && rd;
+    ok = gc && gd && wish && tos && froms && sc && sd && rn && rd;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     double *sb = NULL, *rb = NULL;
     if (!ok) {
@@ -1973,15 +1973,19 @@ static int send_cells(ms_cells *c, const int *src, const int *want, int nwant, m
         for (int q = gd[r]; q < gd[r] + gc[r]; ++q) {
             const int j = (int)wish[q];
             if (j >= 0 && j < c->n && src[j] == me && r != me)
-                tab[(size_t)me * P + r] += pack_doubles(c->cell[j].n);
+                tos[r] += (double)pack_doubles(c->cell[j].n);
         }
-    ms_par_allreduce(tab, P * P, MS_PAR_SUM);
+    for (int r = 0; r < P; ++r) { /* one count to each rank */
+        sc[r] = rn[r] = 1;
+        sd[r] = rd[r] = r;
+    }
+    ms_par_alltoallv(tos, sc, sd, froms, rn, rd);
     long ts = 0, tr = 0;
     for (int r = 0; r < P; ++r) {
         sd[r] = (int)ts;
         rd[r] = (int)tr;
-        ts += sc[r] = (int)tab[(size_t)me * P + r];
-        tr += rn[r] = (int)tab[(size_t)r * P + me];
+        ts += sc[r] = (int)tos[r];
+        tr += rn[r] = (int)froms[r];
     }
     sb = malloc((size_t)(ts ? ts : 1) * sizeof(double));
     rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
@@ -2044,7 +2048,8 @@ done:
     free(gc);
     free(gd);
     free(wish);
-    free(tab);
+    free(tos);
+    free(froms);
     free(sc);
     free(sd);
     free(rn);

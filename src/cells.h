@@ -162,11 +162,11 @@ typedef struct ms_cells {
     double *S1;     /* [nv_fine] sum_j (phi_j + 1)^2 */
     double *S2;     /* [nv_fine] sum_j (phi_j^2 - 1)^2 */
     int *nb_ptr, *nb; /* neighbour lists (CSR over cells), from ms_cells_neighbours */
-    const double *mesh_velocity; /* [nv_fine][3] (X^{n+1} - X^n)/tau of the fine vertices
-                                    for the coming step, NULL on a fixed surface (borrowed).
-                                    It must be linear on every macro triangle, as the fine
-                                    mesh's own motion is (ms_finemesh_update): the transport
-                                    reads it at the macro vertices only (cells.c) */
+    const double *mesh_velocity; /* [nv_macro][3] (X^{n+1} - X^n)/tau of the macro vertices
+                                    (the first fine vertex ids) for the coming step, NULL on
+                                    a fixed surface (borrowed).  The transport takes it
+                                    linear on every macro triangle, as the fine mesh's own
+                                    motion is (ms_finemesh_update; cells.c) */
     int *vf_ptr, *vf; /* fine vertex -> incident triangles */
     /* scratch of the support builds, one per thread that rebuilds supports
      * (scr[0] also for the serial set-up); allocated on first use */

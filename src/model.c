@@ -233,10 +233,11 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory");
     }
     if (c->surface.evolve) {
-        const int nvs = m->surf.mesh.nv, nvf = m->fm.mesh.nv;
+        const int nvs = m->surf.mesh.nv, nvm = m->fm.nv_level[0];
+        const size_t nvel = (size_t)(nvm > nvs ? nvm : nvs) * 3; /* also update_kappa's scratch */
         m->kappa_raw = malloc((size_t)nvs * sizeof(double));
-        m->fine_prev = malloc((size_t)nvf * 3 * sizeof(double));
-        m->fine_vel = malloc((size_t)nvf * 3 * sizeof(double));
+        m->fine_prev = malloc(nvel * sizeof(double));
+        m->fine_vel = malloc(nvel * sizeof(double));
         if (!m->kappa_raw || !m->fine_prev || !m->fine_vel)
             rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the coupling");
         if (rc >= 0)
@@ -321,7 +322,6 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
         MS_TRY(update_kappa(m, err));
         m->cells.mesh_velocity = NULL;
     } else if (m->cfg.surface.evolve) {
-        const int nvf = m->fm.mesh.nv;
         double t0 = wall();
         MS_TRY(update_kappa(m, err));
         double t1 = wall();
@@ -334,12 +334,14 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
             *surface_failed = rc == MS_ERR_NUMERIC || rc == MS_ERR_SOLVE;
             return rc;
         }
-        memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvf * 3 * sizeof(double));
+        /* the mesh velocity at the macro vertices (the first fine ids), the
+         * only ones the transport reads (cells.h, mesh_velocity) */
+        const int nvm = m->fm.nv_level[0];
+        memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvm * 3 * sizeof(double));
         rc = ms_finemesh_update(&m->fm, &m->surf.mesh, err);
         if (rc < 0)
             return rc;
-#pragma omp parallel for schedule(static) if (nvf > 20000)
-        for (int k = 0; k < 3 * nvf; ++k)
+        for (int k = 0; k < 3 * nvm; ++k)
             m->fine_vel[k] = (m->fm.mesh.x[k] - m->fine_prev[k]) / dt;
         m->cells.mesh_velocity = m->fine_vel;
         ms_cells_geometry_changed(&m->cells);

@@ -35,8 +35,9 @@ typedef struct ms_model {
     int *nearest;          /* [nv_surface] cell whose centre of mass is nearest */
     double *com;           /* [n][3] the cells' centres of mass, gathered for that search */
     double *kappa_raw;     /* [nv_surface] rigidity before smoothing */
-    double *fine_prev;     /* [nv_fine][3] fine positions before the surface step */
-    double *fine_vel;      /* [nv_fine][3] their velocity over the step */
+    double *fine_prev;     /* [nv_macro][3] the macro vertices' positions before the surface
+                              step (the first fine vertex ids) */
+    double *fine_vel;      /* [nv_macro][3] their velocity over the step */
     ms_csr smooth;         /* M + s S on the surface pattern */
     int *smooth_slots;
     ms_lu smooth_lu;
