@@ -19,7 +19,8 @@
 #     cells every rank recorded equals the serial one;
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
-#     pseudo-random cell costs, bitwise the serial results.
+#     pseudo-random cell costs, bitwise the serial results;
+#  7. more ranks than cells (ranks without cells), bitwise the serial results.
 # Exit 77 (skipped) where mpirun is not installed.
 #   usage: test_mpi.sh MORPHOSURF SOURCE_DIR
 set -u
@@ -189,6 +190,19 @@ if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "$
   if [ "${hmin:-48}" -lt 48 ]; then ok "halo: a rank held $hmin of 48 cells"; else bad "halo: every rank held every cell ('$hmin')"; fi
 else
   bad "halo: mpirun -n 4 failed"
+fi
+
+# 7. more ranks than cells: 4 cells over 6 ranks, two of which own none
+# (and hold none): the serial results bitwise
+FEW=(--set cells.n=4 --set cells.eps=0.1 --set surface.level=1 --set surface.evolve=true
+  --set surface.perturbation=0.05 --set surface.reduced_volume=0.9 --set surface.ramp_time=1
+  --set time.dt=0.05 --set time.t_end=0.3 --set output.checkpoint_interval=0.1
+  --set output.frame_interval=0.1 --set cells.migrate_gap=-1 --quiet)
+"$M" run - "${FEW[@]}" --out "$T/few1" </dev/null >/dev/null 2>&1 || bad "serial run with 4 cells failed"
+if "${MPI[@]}" -n 6 "$M" run - "${FEW[@]}" --out "$T/few6" </dev/null >/dev/null 2>&1; then
+  same "$T/few1" "$T/few6" "4 cells, P = 6"
+else
+  bad "4 cells under mpirun -n 6 failed"
 fi
 
 # 4. refusals: every rank exits with the same code, no hang
