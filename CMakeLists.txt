@@ -156,6 +156,11 @@ foreach(src ${MS_SHELL_TESTS})
            WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT ${MS_TEST_TIMEOUT} SKIP_RETURN_CODE 77)
 endforeach()
+if(MS_SANITIZE)
+  # the distributed runs under the sanitizers too (the halo's bugs showed only
+  # there), without LeakSanitizer: Open MPI keeps allocations until exit
+  set_tests_properties(test_mpi PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+endif()
 
 # --- benchmarks (built, not run by ctest) -----------------------------------
 file(GLOB MS_BENCHES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/bench_*.c)

@@ -63,11 +63,11 @@ check: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 	@$(MAKE) --no-print-directory check-sanitize-quick
 
-SANITIZE_SLOW = test_cells|test_flow|test_coupled|test_restart$$|test_examples|test_mpi
+SANITIZE_SLOW = test_cells|test_flow|test_coupled|test_restart$$|test_examples
 
 sanitize-build: deps
 	@cmake -S . -B $(BUILD)-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_C_FLAGS_DEBUG="-O1 -g" \
-	  -DMS_SANITIZE=ON -DMS_MPI=OFF >/dev/null
+	  -DMS_SANITIZE=ON -DMS_MPI=ON >/dev/null
 	@cmake --build $(BUILD)-sanitize -j $(JOBS)
 
 check-sanitize-quick: sanitize-build
