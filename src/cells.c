@@ -2755,21 +2755,55 @@ double ms_cells_energy(const ms_cells *c)
     return a + b;
 }
 
-void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
+/*
+ * The energies cell by cell: ch[i] the Cahn-Hilliard part of cell i (its
+ * triangles), in[i] the interaction at the fine vertices whose lowest
+ * covering cell is i (nodal quadrature of the sum over ordered pairs), for
+ * the held cells (own_only: this rank's own).  The sums at a vertex run
+ * over the held cells in index order; a rank holds every cell that meets
+ * its own, so at its own cells' vertices they and the lowest covering cell
+ * are the serial ones, and the parts are the serial parts bitwise.  The
+ * totals are then summed in cell order (ms_cells_energy_parts,
+ * ms_cells_energy_parts_all), the same with any number of ranks.
+ */
+static int energy_cells(const ms_cells *c, int own_only, double *ch, double *in)
 {
     const ms_cell_params *p = &c->p;
     const ms_finemesh *fm = c->fm;
-    double F = 0;
-    for (int i = 0; i < c->n; ++i) {
+    const int nv = fm->mesh.nv;
+    double *s1 = calloc((size_t)nv, sizeof(double)), *s1q = calloc((size_t)nv, sizeof(double));
+    double *sw = calloc((size_t)nv, sizeof(double)), *swq = calloc((size_t)nv, sizeof(double));
+    int *low = malloc((size_t)nv * sizeof(int));
+    int ok = s1 && s1q && sw && swq && low;
+    for (int v = 0; ok && v < nv; ++v)
+        low[v] = -1;
+    for (int i = 0; ok && i < c->n; ++i) {
         const ms_cell *cl = &c->cell[i];
+        for (int k = 0; k < cl->n; ++k) {
+            const int v = cl->vid[k];
+            double f = cl->phi[k], a = (f + 1) * (f + 1), w = 0.25 * (1 - f * f) * (1 - f * f);
+            s1[v] += a;
+            s1q[v] += a * a;
+            sw[v] += w;
+            swq[v] += w * w;
+            if (low[v] < 0)
+                low[v] = i;
+        }
+    }
+    for (int i = 0; ok && i < c->n; ++i) {
+        const ms_cell *cl = &c->cell[i];
+        ch[i] = in[i] = 0;
+        if (cl->absent || (own_only && !ms_cells_owns(c, i)))
+            continue;
+        double F = 0;
         for (int t = 0; t < cl->nt; ++t) {
             int tt = cl->tri[t];
             const int *lq = cl->ltri + 3 * t;
             double u3[3] = {cl->phi[lq[0]], cl->phi[lq[1]], cl->phi[lq[2]]}, gr[3];
             tri_grad(fm, tt, u3, gr);
             double bT = 0, pot = 0;
-            for (int a = 0; a < 3; ++a) {
-                double b, db, f = u3[a];
+            for (int q = 0; q < 3; ++q) {
+                double b, db, f = u3[q];
                 degennes(f, p->delta, &b, &db);
                 bT += b / 3;
                 pot += b * 0.25 * (1 - f * f) * (1 - f * f) / p->eps / 3;
@@ -2778,37 +2812,92 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
             F += area * (bT * 0.5 * p->eps * (gr[0] * gr[0] + gr[1] * gr[1] + gr[2] * gr[2]) + pot) /
                  p->Ca;
         }
-    }
-    if (F_ch)
-        *F_ch = F;
-    F = 0;
-    /* interaction: sum over ordered pairs i != j, nodal quadrature */
-    const int nv = fm->mesh.nv;
-    double *s1 = calloc((size_t)nv, sizeof(double)), *s1q = calloc((size_t)nv, sizeof(double));
-    double *sw = calloc((size_t)nv, sizeof(double)), *swq = calloc((size_t)nv, sizeof(double));
-    if (s1 && s1q && sw && swq) {
-        for (int i = 0; i < c->n; ++i) {
-            const ms_cell *cl = &c->cell[i];
-            for (int k = 0; k < cl->n; ++k) {
-                double f = cl->phi[k], a = (f + 1) * (f + 1), w = 0.25 * (1 - f * f) * (1 - f * f);
-                s1[cl->vid[k]] += a;
-                s1q[cl->vid[k]] += a * a;
-                sw[cl->vid[k]] += w;
-                swq[cl->vid[k]] += w * w;
-            }
+        ch[i] = F;
+        F = 0;
+        for (int k = 0; k < cl->n; ++k) {
+            const int v = cl->vid[k];
+            if (low[v] == i)
+                F += fm->geom.mass[v] *
+                     (p->a_rep * (s1[v] * s1[v] - s1q[v]) - p->a_att * (sw[v] * sw[v] - swq[v])) /
+                     p->In;
         }
-        for (int v = 0; v < nv; ++v)
-            F += fm->geom.mass[v] *
-                 (p->a_rep * (s1[v] * s1[v] - s1q[v]) - p->a_att * (sw[v] * sw[v] - swq[v])) / p->In;
-    } else {
-        F = NAN;
+        in[i] = F;
     }
     free(s1);
     free(s1q);
     free(sw);
     free(swq);
+    free(low);
+    return ok;
+}
+
+static void energy_totals(const ms_cells *c, const double *ch, const double *in, double *F_ch,
+                          double *F_int)
+{
+    double a = 0, b = 0;
+    for (int i = 0; i < c->n; ++i) {
+        a += ch[i];
+        b += in[i];
+    }
+    if (F_ch)
+        *F_ch = a;
     if (F_int)
-        *F_int = F;
+        *F_int = b;
+}
+
+void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int)
+{
+    double *ch = malloc((size_t)(c->n ? c->n : 1) * sizeof(double));
+    double *in = malloc((size_t)(c->n ? c->n : 1) * sizeof(double));
+    int all = 1; /* a rank that lacks cells cannot sum them (ms_cells_energy_parts_all) */
+    for (int i = 0; i < c->n; ++i)
+        all &= !c->cell[i].absent;
+    if (all && ch && in && energy_cells(c, 0, ch, in)) {
+        energy_totals(c, ch, in, F_ch, F_int);
+    } else {
+        if (F_ch)
+            *F_ch = NAN;
+        if (F_int)
+            *F_int = NAN;
+    }
+    free(ch);
+    free(in);
+}
+
+int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms_err *err)
+{
+    if (ms_par_size() <= 1 || !c->need || !c->owner) {
+        ms_cells_energy_parts(c, F_ch, F_int);
+        return MS_OK;
+    }
+    const int n = c->n;
+    double *v = malloc((size_t)(n ? n : 1) * 2 * sizeof(double));
+    double *ch = malloc((size_t)(n ? n : 1) * sizeof(double));
+    double *in = malloc((size_t)(n ? n : 1) * sizeof(double));
+    long *off = malloc(((size_t)n + 1) * sizeof(long));
+    long ok = v && ch && in && off && energy_cells(c, 1, ch, in);
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell energies");
+    if (ok) { /* the owners' parts on every rank, then the same sums */
+        for (int i = 0; i <= n; ++i)
+            off[i] = 2L * i;
+        for (int i = 0; i < n; ++i) {
+            v[2 * i] = ch[i];
+            v[2 * i + 1] = in[i];
+        }
+        rc = share_cell_data(c, v, off, err);
+        for (int i = 0; i < n && rc >= 0; ++i) {
+            ch[i] = v[2 * i];
+            in[i] = v[2 * i + 1];
+        }
+        if (rc >= 0)
+            energy_totals(c, ch, in, F_ch, F_int);
+    }
+    free(v);
+    free(ch);
+    free(in);
+    free(off);
+    return rc;
 }
 
 void ms_cells_reset_solvers(ms_cells *c)

@@ -232,6 +232,10 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err);
  * separately through ms_cells_energy_parts (either pointer may be NULL). */
 double ms_cells_energy(const ms_cells *c);
 void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int);
+/* The same in a distributed run, from each rank's own cells (collective;
+ * the parts are summed per cell, then in cell order, so the result is the
+ * serial one bitwise); without MPI, ms_cells_energy_parts. */
+int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms_err *err);
 
 /* Forget every cell's stored factorisation (the GMRES preconditioner kept
  * from an earlier step), so that the next step factorises afresh.  Used at
@@ -241,7 +245,7 @@ void ms_cells_reset_solvers(ms_cells *c);
 
 /* Distributed runs (collective; no-ops on one rank): rank 0 receives every
  * cell it does not hold, so that the outputs that read all fields (frames,
- * checkpoints, energies, the summary) run there unchanged.  The extra
+ * checkpoints, the summary) run there unchanged.  The extra
  * cells are dropped at the start of the next step. */
 int ms_cells_gather_root(ms_cells *c, ms_err *err);
 

@@ -554,13 +554,13 @@ static int join(char *buf, size_t n, const char *dir, const char *file, ms_err *
     return MS_OK;
 }
 
-static int series_row(ms_model *m, FILE *fp, ms_err *err)
+/* a row of series.csv (rank 0), with the cell energies of every rank
+ * (ms_cells_energy_parts_all, before) */
+static int series_row(ms_model *m, FILE *fp, double Fch, double Fint, ms_err *err)
 {
     double Lnorm = ms_model_angular_momentum(m);
     int hist[32];
     ms_model_neighbour_histogram(m, hist);
-    double Fch, Fint;
-    ms_cells_energy_parts(&m->cells, &Fch, &Fint);
     double amin = INFINITY, amax = 0;
     for (int i = 0; i < m->cells.n; ++i) {
         amin = fmin(amin, m->cells.cell[i].mass);
@@ -761,8 +761,12 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         int rg = ms_cells_gather_root(&m->cells, err); /* the outputs read every cell */
         if (rc >= 0)
             rc = rg;
+        double fch = 0, fint = 0;
+        rg = ms_cells_energy_parts_all(&m->cells, &fch, &fint, err);
+        if (rc >= 0)
+            rc = rg;
         if (rc >= 0 && io)
-            rc = series_row(m, series, err);
+            rc = series_row(m, series, fch, fint, err);
         if (rc >= 0 && io)
             rc = cells_rows(m, cells, err);
         if (rc >= 0 && io)
@@ -818,15 +822,19 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         const int row_due = o->series_interval <= 0 || m->t >= m->next_row - 1e-12;
         const int interval_due = o->frame_interval > 0 && m->t >= m->next_frame - 1e-12;
         const int frame_due = interval_due || chosen_frame_due(o, t_prev, m->t);
-        if (row_due || frame_due) { /* on every rank alike: rank 0 gets every cell */
+        if (row_due) { /* the cell energies from every rank's own cells, then the row */
+            double fch = 0, fint = 0;
+            int re = ms_cells_energy_parts_all(&m->cells, &fch, &fint, err);
+            if (rc >= 0)
+                rc = re;
+            if (io && rc >= 0)
+                rc = series_row(m, series, fch, fint, err);
+            m->next_row += o->series_interval;
+        }
+        if (frame_due) { /* on every rank alike: rank 0 gets every cell */
             int rg = ms_cells_gather_root(&m->cells, err);
             if (rc >= 0)
                 rc = rg;
-        }
-        if (row_due) {
-            if (io && rc >= 0)
-                rc = series_row(m, series, err);
-            m->next_row += o->series_interval;
         }
         if (rc >= 0 && frame_due) {
             if (io)
