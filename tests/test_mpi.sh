@@ -174,13 +174,14 @@ if [ -s "$T/fail2/cells_failed.vtp" ]; then ok "blow-up: cells_failed.vtp"; else
 # some of them and receives the others whole when their supports come near
 # its own.  The measured seconds of the cells are replaced by pseudo-random
 # ones (MORPHOSURF_TEST_COSTS), so that the balance after each checkpoint
-# and the moves change the owners a lot: the serial results bitwise, every
+# and the moves change the owners a lot; a series row every step (the cell
+# energies from the owners' parts): the serial results bitwise, every
 # rank received cells, and some rank held fewer than all.  (Seed 3 catches
 # interaction sums taken before the owners change: 4 comparisons fail.)
 HALO=("$SRC/examples/coupled_n12.ini" --set cells.n=48 --set cells.eps=0.03 --set cells.resolution=4
   --set cells.placement=random --set surface.hold_time=0.02 --set time.t_end=0.06
   --set surface.ramp_time=0.06 --set output.frame_interval=0.02 --set output.checkpoint_interval=0.03
-  --set cells.migrate_gap=-1 --quiet)
+  --set output.series_interval=0 --set cells.migrate_gap=-1 --quiet)
 "$M" run "${HALO[@]}" --out "$T/halo1" >/dev/null 2>&1 || bad "serial halo run failed"
 if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "${HALO[@]}" --out "$T/halo3" >/dev/null 2>&1; then
   same "$T/halo1" "$T/halo3" "halo, P = 4"
