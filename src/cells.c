@@ -1386,10 +1386,11 @@ static void cell_reset_solver(ms_cell *cl)
  * most MIGRATE_MAX per step; with migrate_gap < 0, for the tests, a cell
  * moves at every chance).  A cell is movable when its next solve
  * starts from nothing its owner keeps: fresh multigrid levels (rebuilt
- * from its support, which every rank has) and no LU.  Its old owner drops
- * its solver state, and the new owner's first solve is the one the old
- * owner would have done, so a move changes no bit of the results.  All
- * ranks compute the same moves from the same numbers.
+ * from its support, which the new owner holds or receives, "Halo") and no
+ * LU.  Its old owner drops its solver state, and the new owner's first
+ * solve is the one the old owner would have done, so a move changes no bit
+ * of the results.  All ranks compute the same moves from the same numbers;
+ * the move goes preferably to a cell on the rim of the receiving patch.
  */
 #define MIGRATE_MAX 8
 
@@ -2598,8 +2599,9 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
      * its own with a per-thread marker, the lists sorted ascending (as the
      * relation is symmetric, j is in i's list iff i is in j's).  In a
      * distributed run each rank does the passes for the cells it owns and
-     * the lists are then shared (owners_split); every rank has every
-     * cell's phi, so the vertex table is built on each. */
+     * the lists are then shared (owners_split); the vertex table comes
+     * from the held cells, which include every cell with phi > -0.5 at an
+     * own cell's vertex ("Halo"). */
     const int split = owners_split(c), me = ms_par_rank();
     int *cnt = calloc((size_t)nv + 1, sizeof(int));
     int *deg = calloc((size_t)n + 1, sizeof(int));
