@@ -1509,11 +1509,9 @@ int ms_cells_agree_failure(const ms_cells *c, int bad, int rc, ms_err *err)
  * phi and mu to the ranks that hold them (holders, "Halo" below; one
  * alltoallv), which update their copies as cell_solve did (phi_old, mold).
  */
-static int exchange(ms_cells *c, double dt, int rc, int bad, char *msg, size_t msg_len,
-                    ms_err *err)
+static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms_err *err)
 {
     const int P = ms_par_size(), me = ms_par_rank();
-    (void)msg_len;
     long first;
     ms_err e;
     int rf = agree_failure(c, bad, rc, msg, &first, &e);
@@ -1636,10 +1634,26 @@ static int share_cell_data(const ms_cells *c, double *data, const long *off, ms_
 }
 
 /* what the owner shares of a cell after the support updates: its centre,
- * direction and random stream (the stream's 64-bit words as 32-bit halves,
- * exact), its support's size and ball, the solver counters, the step's
- * thread-seconds and whether it may move (migrate) */
+ * direction and random stream (rng_pack), its support's size and ball,
+ * the solver counters, the step's thread-seconds and whether it may move
+ * (migrate) */
 enum { CENTRE_DOUBLES = 31 };
+
+/* a random stream as 8 doubles: its 64-bit words as 32-bit halves, exact */
+static void rng_pack(const ms_rng *r, double *v)
+{
+    for (int w = 0; w < 4; ++w) {
+        v[2 * w] = (double)(uint32_t)(r->s[w] >> 32);
+        v[2 * w + 1] = (double)(uint32_t)r->s[w];
+    }
+}
+
+static void rng_unpack(ms_rng *r, const double *v)
+{
+    for (int w = 0; w < 4; ++w)
+        r->s[w] = (uint64_t)v[2 * w] << 32 | (uint64_t)v[2 * w + 1];
+}
+
 static void centre_pack(const ms_cell *cl, double *v)
 {
     v[0] = cl->mass;
@@ -1648,11 +1662,9 @@ static void centre_pack(const ms_cell *cl, double *v)
         v[4 + d] = cl->centre[d];
         v[7 + d] = cl->e[d];
     }
-    for (int w = 0; w < 4; ++w) {
-        v[10 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
-        v[11 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
+    rng_pack(&cl->rng, v + 10);
+    for (int w = 0; w < 4; ++w)
         v[18 + w] = cl->sphere[w];
-    }
     v[22] = cl->size;
     v[23] = (double)cl->n_factor;
     v[24] = (double)cl->n_solves;
@@ -1672,10 +1684,9 @@ static void centre_unpack(ms_cell *cl, const double *v)
         cl->centre[d] = v[4 + d];
         cl->e[d] = v[7 + d];
     }
-    for (int w = 0; w < 4; ++w) {
-        cl->rng.s[w] = (uint64_t)v[10 + 2 * w] << 32 | (uint64_t)v[11 + 2 * w];
+    rng_unpack(&cl->rng, v + 10);
+    for (int w = 0; w < 4; ++w)
         cl->sphere[w] = v[18 + w];
-    }
     cl->size = (int)v[22];
     cl->n_factor = (long)v[23];
     cl->n_solves = (long)v[24];
@@ -1800,10 +1811,7 @@ static void cell_pack(const ms_cell *cl, int index, double *v)
     v[15] = cl->mass0;
     v[16] = (double)cl->n_factor;
     v[17] = (double)cl->n_solves;
-    for (int w = 0; w < 4; ++w) {
-        v[18 + 2 * w] = (double)(uint32_t)(cl->rng.s[w] >> 32);
-        v[19 + 2 * w] = (double)(uint32_t)cl->rng.s[w];
-    }
+    rng_pack(&cl->rng, v + 18);
     v[26] = cl->lu.use_amd;
     double *q = v + PACK_HEAD;
     for (int k = 0; k < n; ++k) {
@@ -2237,10 +2245,10 @@ int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err)
 
 void ms_cells_record_free(ms_cells_record *r)
 {
-    if (r)
-        free(r->buf);
-    if (r)
-        memset(r, 0, sizeof *r);
+    if (!r)
+        return;
+    free(r->buf);
+    memset(r, 0, sizeof *r);
 }
 
 /* a recorded cell with its arrays and per-cell values only */
@@ -2273,8 +2281,7 @@ static int unpack_record(ms_cell *cl, const double *v)
     cl->mass0 = v[15];
     cl->n_factor = (long)v[16];
     cl->n_solves = (long)v[17];
-    for (int w = 0; w < 4; ++w)
-        cl->rng.s[w] = (uint64_t)v[18 + 2 * w] << 32 | (uint64_t)v[19 + 2 * w];
+    rng_unpack(&cl->rng, v + 18);
     return 1;
 }
 
@@ -2501,7 +2508,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     }
     if (ms_par_size() > 1) {
         double tx = now();
-        rc = exchange(c, dt, rc, bad, msg, sizeof msg, err);
+        rc = exchange(c, dt, rc, bad, msg, err);
         t2 = now();
         c->timers.exchange += t2 - tx;
         if (rc < 0)
