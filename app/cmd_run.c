@@ -199,8 +199,9 @@ static void gather_rank_timers(const ms_model *m)
     free(displs);
 }
 
-/* summary.json of a run with cells */
-static int model_summary(const ms_model *m, ms_err *err)
+/* summary.json of a run with cells (rank 0), with the cells' energies
+ * F_CH and F_INT from every rank (ms_cells_energy_parts_all) */
+static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err)
 {
     char p[4200];
     snprintf(p, sizeof p, "%s/summary.json", m->cfg.output.dir);
@@ -236,8 +237,6 @@ static int model_summary(const ms_model *m, ms_err *err)
     for (int i = 0; i < m->cells.n; ++i)
         ms_json_num(&j, NULL, m->cells.cell[i].mass);
     ms_json_end(&j, 1);
-    double Fch, Fint;
-    ms_cells_energy_parts(&m->cells, &Fch, &Fint);
     ms_json_num(&j, "cell_energy_ch", Fch);
     ms_json_num(&j, "cell_energy_int", Fint);
     ms_json_begin(&j, "fine_mesh", 0);
@@ -249,7 +248,7 @@ static int model_summary(const ms_model *m, ms_err *err)
     ms_json_end(&j, 0);
     long total = 0, convex = 0, nfac = 0, nsol = 0, nmg = 0, nfall = 0;
     for (int i = 0; i < m->cells.n; ++i) {
-        total += m->cells.cell[i].n;
+        total += m->cells.cell[i].size; /* n, and known for the cells of other ranks */
         convex += m->cells.cell[i].n_convex;
         nfac += m->cells.cell[i].n_factor;
         nsol += m->cells.cell[i].n_solves;
@@ -446,14 +445,16 @@ static int run_cells(const ms_config *c, const char *restart, int quiet, int ver
     mpi_bytes_sent = (long)ms_par_bytes_sent();
     ms_par_allreduce(&mpi_bytes_sent, 1, MS_PAR_SUM);
     gather_rank_timers(&m);
-    if (ms_par_root()) {
+    double fch = 0, fint = 0;
+    rc = ms_cells_energy_parts_all(&m.cells, &fch, &fint, &err);
+    if (rc >= 0 && ms_par_root()) {
         printf("cells = %d  t = %.4g  steps = %ld  seconds = %.2f  neighbours:", m.cells.n, m.t,
                m.step, m.wall_seconds);
         for (int q = 0; q < 32; ++q)
             if (hist[q])
                 printf(" %d:%d", q, hist[q]);
         printf("\n");
-        rc = model_summary(&m, &err);
+        rc = model_summary(&m, fch, fint, &err);
     }
     rc = ms_par_agree(rc, &err);
     int interrupted = m.interrupted;

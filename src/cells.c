@@ -2909,6 +2909,149 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
     return rc;
 }
 
+/*
+ * The frame fields: the two largest phi_i at every fine vertex and their
+ * cells (-1 and cell -1 where there are none).  The comparisons run over
+ * the held cells in index order, strictly greater first, so the first
+ * cell wins a tie.  In a distributed run each vertex is reported by the
+ * owner of its lowest covering cell.  That rank holds every cell covering
+ * the vertex (their supports meet its cell's there), so its values are the
+ * serial ones.  Rank 0 receives 5 doubles per reported vertex instead of
+ * the cells themselves; the other ranks' arrays are left partial.  Where
+ * rank 0 holds every cell (a small run, or after ms_cells_gather_root, as
+ * for the failed state, whose halo copies are not the owners') it computes
+ * them alone.
+ */
+static void top2_held(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, int *low)
+{
+    const int nv = c->fm->mesh.nv;
+    for (int v = 0; v < nv; ++v) {
+        c1[v] = c2[v] = -1;
+        p1[v] = p2[v] = -1;
+        if (low)
+            low[v] = -1;
+    }
+    for (int i = 0; i < c->n; ++i) { /* an absent cell has no support here (n = 0) */
+        const ms_cell *cl = &c->cell[i];
+        for (int k = 0; k < cl->n; ++k) {
+            const int v = cl->vid[k];
+            const double f = cl->phi[k];
+            if (low && low[v] < 0)
+                low[v] = i;
+            if (f > p1[v]) {
+                p2[v] = p1[v];
+                c2[v] = c1[v];
+                p1[v] = f;
+                c1[v] = i;
+            } else if (f > p2[v]) {
+                p2[v] = f;
+                c2[v] = i;
+            }
+        }
+    }
+}
+
+int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err)
+{
+    if (ms_par_size() <= 1 || !c->need) {
+        top2_held(c, p1, c1, p2, c2, NULL);
+        return MS_OK;
+    }
+    /* rank 0 holding every cell (a small run, or after ms_cells_gather_root)
+     * needs no reports */
+    long full = ms_par_root();
+    for (int i = 0; full && i < c->n; ++i)
+        full = !c->cell[i].absent;
+    ms_par_allreduce(&full, 1, MS_PAR_MAX);
+    if (full) {
+        if (ms_par_root())
+            top2_held(c, p1, c1, p2, c2, NULL);
+        return MS_OK;
+    }
+    const int P = ms_par_size(), me = ms_par_rank(), nv = c->fm->mesh.nv;
+    int *low = malloc((size_t)nv * sizeof(int));
+    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
+    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
+    double *cnt = calloc((size_t)P, sizeof(double)), *sb = NULL, *rb = NULL;
+    long mine = 0, ok = low && sc && sd && rn && rd && cnt;
+    if (ok) {
+        top2_held(c, p1, c1, p2, c2, low);
+        for (int v = 0; v < nv; ++v)
+            mine += low[v] >= 0 && ms_cells_owns(c, low[v]);
+    }
+    /* the counts of every rank (one double each), then the reports to rank 0 */
+    int *ones = calloc((size_t)P, sizeof(int)), *at = calloc((size_t)P, sizeof(int));
+    ok = ok && ones && at;
+    long total = 0;
+    if (ok) {
+        for (int r = 0; r < P; ++r) {
+            ones[r] = 1;
+            at[r] = r;
+        }
+        cnt[me] = (double)mine;
+        ms_par_allgatherv(cnt + me, 1, cnt, ones, at);
+        for (int r = 0; r < P; ++r)
+            total += (long)cnt[r];
+    }
+    const int root = ms_par_root();
+    ok = ok && 5 * total < 2147483647L;
+    if (ok && !root && mine > 0)
+        ok = (sb = malloc((size_t)mine * 5 * sizeof(double))) != NULL;
+    if (ok && root)
+        ok = (rb = malloc((size_t)(total > 0 ? total : 1) * 5 * sizeof(double))) != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame fields");
+    if (ok) {
+        long q = 0;
+        for (int v = 0; sb && v < nv; ++v)
+            if (low[v] >= 0 && ms_cells_owns(c, low[v])) {
+                double *e = sb + 5 * q++;
+                e[0] = v;
+                e[1] = p1[v];
+                e[2] = c1[v];
+                e[3] = p2[v];
+                e[4] = c2[v];
+            }
+        sc[0] = root ? 0 : (int)(5 * mine);
+        for (int r = 0; root && r < P; ++r) {
+            rn[r] = r == me ? 0 : (int)(5 * (long)cnt[r]);
+            rd[r] = r > 0 ? rd[r - 1] + rn[r - 1] : 0;
+        }
+        ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
+        if (root) { /* keep the own reports, reset the partial ones, add the received */
+            for (int v = 0; v < nv; ++v)
+                if (low[v] >= 0 && !ms_cells_owns(c, low[v])) {
+                    c1[v] = c2[v] = -1;
+                    p1[v] = p2[v] = -1;
+                }
+            long nrecv = rd[P - 1] + rn[P - 1];
+            for (long k = 0; k < nrecv; k += 5) {
+                const double *e = rb + k;
+                const int v = (int)e[0];
+                if (v < 0 || v >= nv) {
+                    rc = ms_err_set(err, MS_ERR_INTERNAL, "frame fields: bad vertex %d", v);
+                    break;
+                }
+                p1[v] = e[1];
+                c1[v] = (int)e[2];
+                p2[v] = e[3];
+                c2[v] = (int)e[4];
+            }
+        }
+    }
+    free(low);
+    free(sc);
+    free(sd);
+    free(rn);
+    free(rd);
+    free(cnt);
+    free(ones);
+    free(at);
+    free(sb);
+    free(rb);
+    return rc;
+}
+
 void ms_cells_reset_solvers(ms_cells *c)
 {
     for (int i = 0; i < c->n; ++i)

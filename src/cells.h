@@ -237,6 +237,14 @@ void ms_cells_energy_parts(const ms_cells *c, double *F_ch, double *F_int);
  * serial one bitwise); without MPI, ms_cells_energy_parts. */
 int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms_err *err);
 
+/* The fields of a frame: at every fine vertex the largest and the second
+ * largest phi_i (p1, p2; -1 where there are none) and their cells (c1, c2;
+ * -1), over the cells in index order, the first cell winning a tie.  In a
+ * distributed run (collective) the arrays are complete on rank 0 only: each
+ * vertex comes from the owner of its lowest covering cell, the serial
+ * values bitwise, without moving any cell. */
+int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err);
+
 /* Forget every cell's stored factorisation (the GMRES preconditioner kept
  * from an earlier step), so that the next step factorises afresh.  Used at
  * checkpoints: a restarted run cannot have the old factorisation, so the

@@ -430,59 +430,71 @@ void ms_model_neighbour_histogram(const ms_model *m, int hist[32])
 
 void ms_model_phi_top2(const ms_model *m, double *p1, int *c1, double *p2, int *c2)
 {
-    const int nv = m->fm.mesh.nv;
-    for (int v = 0; v < nv; ++v) {
-        c1[v] = c2[v] = -1;
-        p1[v] = p2[v] = -1;
-    }
-    /* the largest and the second largest phi_i at every vertex, and their cells */
-    for (int i = 0; i < m->cells.n; ++i) {
-        const ms_cell *cl = &m->cells.cell[i];
-        for (int k = 0; k < cl->n; ++k) {
-            int v = cl->vid[k];
-            double f = cl->phi[k];
-            if (f > p1[v]) {
-                p2[v] = p1[v];
-                c2[v] = c1[v];
-                p1[v] = f;
-                c1[v] = i;
-            } else if (f > p2[v]) {
-                p2[v] = f;
-                c2[v] = i;
-            }
-        }
-    }
+    ms_cells_phi_top2(&m->cells, p1, c1, p2, c2, NULL); /* one rank: cannot fail */
+}
+
+/* The frame fields at every fine vertex (ms_cells_phi_top2), complete on
+ * rank 0.  Collective in a distributed run: the allocation is agreed on
+ * before any exchange. */
+typedef struct {
+    double *p1, *p2;
+    int *c1, *c2;
+} top2_fields;
+
+static void top2_free(top2_fields *f)
+{
+    free(f->p1);
+    free(f->p2);
+    free(f->c1);
+    free(f->c2);
+    memset(f, 0, sizeof *f);
+}
+
+static int top2_compute(const ms_model *m, top2_fields *f, ms_err *err)
+{
+    const size_t nv = (size_t)m->fm.mesh.nv;
+    f->p1 = malloc(nv * sizeof(double));
+    f->p2 = malloc(nv * sizeof(double));
+    f->c1 = malloc(nv * sizeof(int));
+    f->c2 = malloc(nv * sizeof(int));
+    long ok = f->p1 && f->p2 && f->c1 && f->c2;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    int rc = ok ? ms_cells_phi_top2(&m->cells, f->p1, f->c1, f->p2, f->c2, err)
+                : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cells' fields");
+    if (rc < 0)
+        top2_free(f);
+    return rc;
 }
 
 int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
 {
-    const int nv = m->fm.mesh.nv;
-    int *cell = malloc((size_t)nv * sizeof(int)), *nn = malloc((size_t)nv * sizeof(int));
-    int *c1 = malloc((size_t)nv * sizeof(int)), *c2 = malloc((size_t)nv * sizeof(int));
-    double *p1 = malloc((size_t)nv * sizeof(double)), *p2 = malloc((size_t)nv * sizeof(double));
+    top2_fields f = {0};
+    MS_TRY(top2_compute(m, &f, err));
     int rc = MS_OK;
-    if (!cell || !nn || !c1 || !c2 || !p1 || !p2) {
+    const int nv = m->fm.mesh.nv;
+    int *cell = NULL, *nn = NULL;
+    if (!ms_par_root())
+        goto done;
+    cell = malloc((size_t)nv * sizeof(int));
+    nn = malloc((size_t)nv * sizeof(int));
+    if (!cell || !nn) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
         goto done;
     }
-    ms_model_phi_top2(m, p1, c1, p2, c2);
     for (int v = 0; v < nv; ++v)
         cell[v] = nn[v] = -1;
     for (int v = 0; v < nv; ++v)
-        if (p1[v] > 0) {
-            cell[v] = c1[v];
-            nn[v] = m->cells.cell[c1[v]].n_neigh;
+        if (f.p1[v] > 0) {
+            cell[v] = f.c1[v];
+            nn[v] = m->cells.cell[f.c1[v]].n_neigh;
         }
-    ms_field pf[2] = {{"phi_max", 1, p1}, {"phi_second", 1, p2}};
-    ms_ifield pif[4] = {{"cell", cell}, {"n_neigh", nn}, {"cell_max", c1}, {"cell_second", c2}};
+    ms_field pf[2] = {{"phi_max", 1, f.p1}, {"phi_second", 1, f.p2}};
+    ms_ifield pif[4] = {{"cell", cell}, {"n_neigh", nn}, {"cell_max", f.c1}, {"cell_second", f.c2}};
     rc = ms_vtp_write(path, &m->fm.mesh, pf, 2, pif, 4, NULL, 0, NULL, 0, err);
 done:
     free(cell);
     free(nn);
-    free(c1);
-    free(c2);
-    free(p1);
-    free(p2);
+    top2_free(&f);
     return rc;
 }
 
@@ -509,25 +521,18 @@ int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err)
 
 int ms_model_write_png(const ms_model *m, const char *path, ms_err *err)
 {
+    top2_fields f = {0};
+    MS_TRY(top2_compute(m, &f, err));
     const int nv = m->fm.mesh.nv;
-    double *id = malloc((size_t)nv * sizeof(double)), *pmax = malloc((size_t)nv * sizeof(double));
-    if (!id || !pmax) {
-        free(id);
-        free(pmax);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the picture");
+    double *id = ms_par_root() ? malloc((size_t)nv * sizeof(double)) : NULL;
+    if (!id) {
+        top2_free(&f);
+        return ms_par_root() ? ms_err_set(err, MS_ERR_NOMEM, "out of memory for the picture")
+                             : MS_OK;
     }
-    for (int v = 0; v < nv; ++v) {
-        id[v] = -1;
-        pmax[v] = -1;
-    }
-    for (int i = 0; i < m->cells.n; ++i) {
-        const ms_cell *cl = &m->cells.cell[i];
-        for (int k = 0; k < cl->n; ++k)
-            if (cl->phi[k] > pmax[cl->vid[k]]) {
-                pmax[cl->vid[k]] = cl->phi[k];
-                id[cl->vid[k]] = cl->phi[k] > 0 ? i : -1;
-            }
-    }
+    for (int v = 0; v < nv; ++v) /* the cell with the largest phi, where it is positive */
+        id[v] = f.p1[v] > 0 ? f.c1[v] : -1;
+    top2_free(&f);
     int hist[32];
     ms_model_neighbour_histogram(m, hist);
     char title[160];
@@ -542,7 +547,6 @@ int ms_model_write_png(const ms_model *m, const char *path, ms_err *err)
     ro.title = title;
     int rc = ms_render_png(path, &m->fm.mesh, id, NULL, &ro, err);
     free(id);
-    free(pmax);
     return rc;
 }
 
@@ -600,26 +604,32 @@ static int cells_rows(const ms_model *m, FILE *fp, ms_err *err)
     return MS_OK;
 }
 
+/* A frame: the cells' and the surface's .vtp and their .pvd entries.  On
+ * every rank of a distributed run (the cells' fields come from their owners,
+ * ms_cells_phi_top2); rank 0 writes. */
 static int frame(ms_model *m, const char *dir, ms_pvd *pvd, ms_pvd *spvd, ms_err *err)
 {
     char name[64], p[4200];
-    if (m->frames == m->frame_cap) {
-        int cap = m->frame_cap ? 2 * m->frame_cap : 16;
-        double *q = realloc(m->frame_t, (size_t)cap * sizeof(double));
-        if (!q)
-            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame list");
-        m->frame_t = q;
-        m->frame_cap = cap;
-    }
     snprintf(name, sizeof name, "cells_%06d.vtp", m->frames);
     MS_TRY(join(p, sizeof p, dir, name, err));
     MS_TRY(ms_model_write_cells_vtp(m, p, err));
-    MS_TRY(ms_pvd_add(pvd, m->t, name, err));
-    snprintf(name, sizeof name, "surface_%06d.vtp", m->frames);
-    MS_TRY(join(p, sizeof p, dir, name, err));
-    MS_TRY(ms_model_write_surface_vtp(m, p, err));
-    MS_TRY(ms_pvd_add(spvd, m->t, name, err));
-    m->frame_t[m->frames++] = m->t;
+    if (ms_par_root()) {
+        if (m->frames == m->frame_cap) {
+            int cap = m->frame_cap ? 2 * m->frame_cap : 16;
+            double *q = realloc(m->frame_t, (size_t)cap * sizeof(double));
+            if (!q)
+                return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame list");
+            m->frame_t = q;
+            m->frame_cap = cap;
+        }
+        MS_TRY(ms_pvd_add(pvd, m->t, name, err));
+        snprintf(name, sizeof name, "surface_%06d.vtp", m->frames);
+        MS_TRY(join(p, sizeof p, dir, name, err));
+        MS_TRY(ms_model_write_surface_vtp(m, p, err));
+        MS_TRY(ms_pvd_add(spvd, m->t, name, err));
+        m->frame_t[m->frames] = m->t;
+    }
+    m->frames++;
     return MS_OK;
 }
 
@@ -758,21 +768,17 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         }
     } else {
         m->frames = 0;
-        int rg = ms_cells_gather_root(&m->cells, err); /* the outputs read every cell */
-        if (rc >= 0)
-            rc = rg;
         double fch = 0, fint = 0;
-        rg = ms_cells_energy_parts_all(&m->cells, &fch, &fint, err);
+        int rg = ms_cells_energy_parts_all(&m->cells, &fch, &fint, err);
         if (rc >= 0)
             rc = rg;
         if (rc >= 0 && io)
             rc = series_row(m, series, fch, fint, err);
         if (rc >= 0 && io)
             rc = cells_rows(m, cells, err);
-        if (rc >= 0 && io)
+        rc = ms_par_agree(rc, err); /* the frame is collective */
+        if (rc >= 0)
             rc = frame(m, dir, &pvd, &spvd, err);
-        else if (rc >= 0)
-            m->frames = 1;
         m->last_frame_t = m->t;
         m->next_frame = m->t + o->frame_interval;
         m->next_row = m->t + o->series_interval;
@@ -831,16 +837,10 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
                 rc = series_row(m, series, fch, fint, err);
             m->next_row += o->series_interval;
         }
-        if (frame_due) { /* on every rank alike: rank 0 gets every cell */
-            int rg = ms_cells_gather_root(&m->cells, err);
-            if (rc >= 0)
-                rc = rg;
-        }
+        if (frame_due) /* on every rank alike (the frame is collective) */
+            rc = ms_par_agree(rc, err);
         if (rc >= 0 && frame_due) {
-            if (io)
-                rc = frame(m, dir, &pvd, &spvd, err);
-            else
-                m->frames++;
+            rc = frame(m, dir, &pvd, &spvd, err);
             m->last_frame_t = m->t;
             if (rc >= 0 && io)
                 rc = cells_rows(m, cells, err);
@@ -914,7 +914,8 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
         }
         free(img);
-        if (ms_cells_gather_root(&m->cells, &e2) == MS_OK && io &&
+        /* the owners' cells: the halo copies are not the failed step's */
+        if (ms_par_agree(ms_cells_gather_root(&m->cells, &e2), &e2) == MS_OK &&
             join(p, sizeof p, dir, "cells_failed.vtp", &e2) == MS_OK)
             ms_model_write_cells_vtp(m, p, &e2);
     }
@@ -926,15 +927,14 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     if (rc >= 0)
         rc = checkpoint(m, dir, series, cells, err);
     if (rc >= 0 && m->t > m->last_frame_t) { /* the final state is always a frame */
-        if (io)
-            rc = frame(m, dir, &pvd, &spvd, err);
-        else
-            m->frames++;
+        rc = frame(m, dir, &pvd, &spvd, err);
         m->last_frame_t = m->t;
         if (rc >= 0 && io)
             rc = cells_rows(m, cells, err);
     }
-    if (rc >= 0 && io && (rc = join(p, sizeof p, dir, "final.png", err)) >= 0)
+    if (rc >= 0) /* the picture is collective */
+        rc = ms_par_agree(rc, err);
+    if (rc >= 0 && (rc = join(p, sizeof p, dir, "final.png", err)) >= 0)
         rc = ms_model_write_png(m, p, err);
     if (series && fclose(series) != 0 && rc >= 0)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s/series.csv: %s", dir, strerror(errno));
@@ -943,10 +943,6 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     ms_pvd_free(&pvd);
     ms_pvd_free(&spvd);
     rc = ms_par_agree(rc, err);
-    /* rank 0 ends with every cell, for the caller's summary */
-    int rg = ms_cells_gather_root(&m->cells, err);
-    if (rc >= 0)
-        rc = rg;
     m->wall_seconds = wall() - t0;
     return rc;
 }
