@@ -2251,105 +2251,35 @@ void ms_cells_record_free(ms_cells_record *r)
     memset(r, 0, sizeof *r);
 }
 
-/* a recorded cell with its arrays and per-cell values only */
-static int unpack_record(ms_cell *cl, const double *v)
+int ms_cells_record_next(const double *buf, size_t len, size_t *at, ms_cell_packed *v)
 {
-    const int n = (int)v[1];
-    const double *q = v + PACK_HEAD;
-    memset(cl, 0, sizeof *cl);
-    cl->n = cl->size = n;
-    cl->vid = malloc((size_t)(n ? n : 1) * sizeof(int));
-    cl->hop = malloc((size_t)(n ? n : 1) * sizeof(int));
-    double **f[6] = {&cl->phi, &cl->mu, &cl->phi_old, &cl->mu_old, &cl->mloc, &cl->mold};
-    int ok = cl->vid && cl->hop;
-    for (int a = 0; a < 6; ++a)
-        ok &= (*f[a] = malloc((size_t)(n ? n : 1) * sizeof(double))) != NULL;
-    if (!ok)
+    if (*at >= len)
         return 0;
-    for (int k = 0; k < n; ++k) {
-        cl->vid[k] = (int)q[k];
-        cl->hop[k] = (int)q[n + k];
-    }
-    unpack_fields(cl, v);
-    cl->n_neigh = (int)v[4];
+    const double *q = buf + *at;
+    const int n = len - *at >= PACK_HEAD ? (int)q[1] : -1;
+    if (n < 0 || (size_t)pack_doubles(n) > len - *at)
+        return -1;
+    v->index = (int)q[0];
+    v->n = n;
+    v->have_old = (int)q[2];
+    v->support_updates = (int)q[3];
+    v->n_neigh = (int)q[4];
     for (int d = 0; d < 3; ++d) {
-        cl->e[d] = v[5 + d];
-        cl->centre[d] = v[8 + d];
-        cl->com[d] = v[11 + d];
+        v->e[d] = q[5 + d];
+        v->centre[d] = q[8 + d];
+        v->com[d] = q[11 + d];
     }
-    cl->mass = v[14];
-    cl->mass0 = v[15];
-    cl->n_factor = (long)v[16];
-    cl->n_solves = (long)v[17];
-    rng_unpack(&cl->rng, v + 18);
+    v->mass = q[14];
+    v->mass0 = q[15];
+    v->n_factor = (long)q[16];
+    v->n_solves = (long)q[17];
+    ms_rng r;
+    rng_unpack(&r, q + 18);
+    memcpy(v->rng, r.s, sizeof v->rng);
+    for (int a = 0; a < 8; ++a) /* vid, hop, phi, mu, phi_old, mu_old, mloc, mold */
+        v->vertex[a] = q + PACK_HEAD + (size_t)a * (size_t)n;
+    *at += (size_t)pack_doubles(n);
     return 1;
-}
-
-int ms_cells_record_gather(const ms_cells *c, const ms_cells_record *r, ms_cells *out,
-                           ms_err *err)
-{
-    const int P = ms_par_size(), me = ms_par_rank();
-    memset(out, 0, sizeof *out);
-    long *cnt = calloc((size_t)P, sizeof(long));
-    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
-    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
-    long ok = cnt && sc && sd && rn && rd && r->len <= INT_MAX;
-    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-    double *rb = NULL;
-    int rc = MS_OK;
-    if (!ok) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
-        goto done;
-    }
-    cnt[me] = (long)r->len;
-    ms_par_allreduce(cnt, P, MS_PAR_SUM);
-    long tr = 0;
-    for (int q = 0; q < P; ++q) {
-        rd[q] = (int)tr;
-        rn[q] = me == 0 ? (int)cnt[q] : 0;
-        tr += rn[q];
-    }
-    sc[0] = (int)r->len;
-    rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
-    if (me == 0) {
-        out->cell = calloc((size_t)(c->n ? c->n : 1), sizeof(ms_cell));
-        out->n = out->cap = c->n;
-    }
-    ok = rb && (me != 0 || out->cell) && tr <= INT_MAX;
-    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-    if (!ok) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
-        goto done;
-    }
-    ms_par_alltoallv(r->buf ? r->buf : rb, sc, sd, rb, rn, rd);
-    if (me == 0) {
-        out->p = c->p;
-        out->fm = c->fm;
-        out->t = r->t;
-        out->step = r->step;
-        int got = 0;
-        for (long at = 0; at < tr && rc >= 0;) {
-            const int j = (int)rb[at];
-            if (j < 0 || j >= c->n || out->cell[j].vid)
-                rc = ms_err_set(err, MS_ERR_INTERNAL, "recorded cell %d twice or out of range", j);
-            else if (!unpack_record(&out->cell[j], rb + at))
-                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the recorded cells");
-            got++;
-            at += pack_doubles((int)rb[at + 1]);
-        }
-        if (rc >= 0 && got != c->n)
-            rc = ms_err_set(err, MS_ERR_INTERNAL, "%d of %d cells were recorded", got, c->n);
-    }
-done:
-    free(cnt);
-    free(sc);
-    free(sd);
-    free(rn);
-    free(rd);
-    free(rb);
-    if (rc < 0)
-        ms_cells_free(out);
-    return rc;
 }
 
 /*

@@ -258,12 +258,10 @@ void ms_cells_reset_solvers(ms_cells *c);
 int ms_cells_gather_root(ms_cells *c, ms_err *err);
 
 /* The record of the last good state in a distributed run: each rank keeps
- * a copy of its own cells (ms_cells_record_take, before the step), and
- * after a failure ms_cells_record_gather (collective) rebuilds them all on
- * rank 0 as a set of cells with their fields and per-cell values only (no
- * triangles, no solver; for ms_checkpoint_snap_image_cells), c->t and
- * c->step of the recorded state included.  out is freed with
- * ms_cells_free. */
+ * a copy of its own cells (ms_cells_record_take, before the step), c->t and
+ * c->step of the recorded state included: a pack per cell, read with
+ * ms_cells_record_next.  Checkpoints stream such records to rank 0
+ * (checkpoint.c), the last good state after a failure too. */
 typedef struct ms_cells_record {
     double *buf;
     size_t len, cap;
@@ -271,8 +269,19 @@ typedef struct ms_cells_record {
     long step;
 } ms_cells_record;
 int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err);
-int ms_cells_record_gather(const ms_cells *c, const ms_cells_record *r, ms_cells *out,
-                           ms_err *err);
+/* One cell of a record: its per-cell values and its per-vertex arrays as
+ * doubles, n each: vid, hop, phi, mu, phi_old, mu_old (phi and mu where
+ * have_old is 0), mloc, mold -- the checkpoint's /cells arrays. */
+typedef struct ms_cell_packed {
+    int index, n, have_old, support_updates, n_neigh;
+    double e[3], centre[3], com[3], mass, mass0;
+    long n_factor, n_solves;
+    uint64_t rng[4];
+    const double *vertex[8];
+} ms_cell_packed;
+/* The cell at buf[*at] of a record of len doubles into *v, *at moved past
+ * it: 1, or 0 at the end, -1 for a truncated pack. */
+int ms_cells_record_next(const double *buf, size_t len, size_t *at, ms_cell_packed *v);
 void ms_cells_record_free(ms_cells_record *r);
 
 /* Distributed runs: set cell i aside as a compact copy of its support

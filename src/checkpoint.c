@@ -513,10 +513,10 @@ static int emit(wctx *w, hid_t f, const ms_config *cfg, const char *kind, double
     return body(w, f, arg, err);
 }
 
-/* Replay a recording into the open file f (group ordinals to group ids),
- * with the /cells group of cells where the recording left it out. */
-static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, const ms_cells *cells,
-                  ms_err *err)
+/* Replay a recording into the open file f (group ordinals to group ids).
+ * A recording without the cells leaves them out (they are streamed,
+ * stream_cells). */
+static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, ms_err *err)
 {
     hid_t *grp = malloc(((size_t)s->ngroups + 1) * sizeof *grp);
     if (!grp) {
@@ -525,11 +525,8 @@ static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, const ms_cells 
     }
     int ng = 0, rc = MS_OK;
     grp[0] = f;
-    for (int k = 0; k <= s->n && !w->bad && rc >= 0; ++k) {
-        if (k == s->cells_at && cells)
-            rc = write_cells(w, f, cells, err);
-        if (k == s->n || rc < 0)
-            break;
+    (void)err;
+    for (int k = 0; k < s->n && !w->bad && rc >= 0; ++k) {
         const rec_entry *e = &s->e[k];
         const void *d = s->data + e->off;
         hid_t loc = e->parent >= 0 && e->parent <= ng ? grp[e->parent] : -1;
@@ -560,8 +557,8 @@ static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, const ms_cells 
 /* Build a checkpoint image in memory: emit(...) into a file of the core
  * driver, or the replay of a recording (s != NULL). */
 static int build_image(const ms_config *cfg, const char *kind, double t, long step, body_fn body,
-                       const void *arg, const ms_checkpoint_snap *s, const ms_cells *cells,
-                       void **buf, size_t *len, ms_err *err)
+                       const void *arg, const ms_checkpoint_snap *s, void **buf, size_t *len,
+                       ms_err *err)
 {
     *buf = NULL;
     *len = 0;
@@ -580,7 +577,7 @@ static int build_image(const ms_config *cfg, const char *kind, double t, long st
         goto done;
     }
     if (s) {
-        if ((rc = replay(&w, f, s, cells, err)) < 0)
+        if ((rc = replay(&w, f, s, err)) < 0)
             goto done;
     } else if ((rc = emit(&w, f, cfg, kind, t, step, body, arg, err)) < 0)
         goto done;
@@ -618,10 +615,12 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 {
     const ms_model *m = arg;
     write_surface(w, f, m);
-    if (w->rec && w->without_cells)
-        w->rec->cells_at = w->rec->n;
-    else
+    if (w->without_cells) { /* written apart (stream_cells) */
+        if (w->rec)
+            w->rec->cells_at = w->rec->n;
+    } else {
         MS_TRY(write_cells(w, f, &m->cells, err));
+    }
     write_model(w, f, m);
     return MS_OK;
 }
@@ -629,7 +628,7 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 int ms_checkpoint_image(const ms_model *m, void **buf, size_t *len, ms_err *err)
 {
     return build_image(&m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, NULL,
-                       NULL, buf, len, err);
+                       buf, len, err);
 }
 
 static int snap_take(const ms_model *m, ms_checkpoint_snap **snap, int without_cells,
@@ -664,23 +663,15 @@ int ms_checkpoint_snap_take_without_cells(const ms_model *m, ms_checkpoint_snap 
     return snap_take(m, snap, 1, err);
 }
 
-int ms_checkpoint_snap_image_cells(const ms_checkpoint_snap *s, const ms_cells *cells, void **buf,
-                                   size_t *len, ms_err *err)
+int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err)
 {
     *buf = NULL;
     *len = 0;
     if (!s || s->bad)
         return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded");
-    if ((s->cells_at >= 0) != (cells != NULL))
-        return ms_err_set(err, MS_ERR_ARG, s->cells_at >= 0
-                                               ? "the last good state was recorded without its cells"
-                                               : "the last good state has its cells already");
-    return build_image(NULL, NULL, 0, 0, NULL, NULL, s, cells, buf, len, err);
-}
-
-int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err)
-{
-    return ms_checkpoint_snap_image_cells(s, NULL, buf, len, err);
+    if (s->cells_at >= 0)
+        return ms_err_set(err, MS_ERR_ARG, "the last good state was recorded without its cells");
+    return build_image(NULL, NULL, 0, 0, NULL, NULL, s, buf, len, err);
 }
 
 size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s)
@@ -731,7 +722,7 @@ int ms_checkpoint_surface_image(const ms_helfrich *h, const ms_relax_state *st,
                                 const ms_config *c, void **buf, size_t *len, ms_err *err)
 {
     surface_arg a = {h, st};
-    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, NULL, NULL, buf,
+    return build_image(c, MS_CHECKPOINT_KIND_SURFACE, h->t, h->step, surface_body, &a, NULL, buf,
                        len, err);
 }
 
@@ -744,6 +735,22 @@ int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,
     int rc = ms_checkpoint_write_bytes(dir, MS_CHECKPOINT_FILE, buf, len, err);
     free(buf);
     return rc;
+}
+
+/* the complete, fsync'ed tmp renamed to path, and the rename made durable */
+static int rename_durable(const char *dir, const char *tmp, const char *path, ms_err *err)
+{
+    if (rename(tmp, path) != 0) {
+        int e = errno;
+        unlink(tmp);
+        return ms_err_set(err, MS_ERR_IO, "cannot rename %s to %s: %s", tmp, path, strerror(e));
+    }
+    int dfd = open(dir, O_RDONLY | O_DIRECTORY);
+    if (dfd >= 0) {
+        fsync(dfd);
+        close(dfd);
+    }
+    return MS_OK;
 }
 
 int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf, size_t len,
@@ -786,17 +793,7 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
         return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
                           strerror(e), path);
     }
-    if (rename(tmp, path) != 0) {
-        int e = errno;
-        unlink(tmp);
-        return ms_err_set(err, MS_ERR_IO, "cannot rename %s to %s: %s", tmp, path, strerror(e));
-    }
-    int dfd = open(dir, O_RDONLY | O_DIRECTORY);
-    if (dfd >= 0) { /* make the rename itself durable */
-        fsync(dfd);
-        close(dfd);
-    }
-    return MS_OK;
+    return rename_durable(dir, tmp, path, err);
 }
 
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
@@ -807,6 +804,345 @@ int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
     int rc = ms_checkpoint_write_bytes(dir, MS_CHECKPOINT_FILE, buf, len, err);
     free(buf);
     return rc;
+}
+
+/* ---- distributed runs: the cells streamed to rank 0 ------------------------
+ *
+ * A distributed run writes its checkpoints and last_good.h5 without
+ * gathering the cells on rank 0.  Each rank packs its own cells
+ * (ms_cells_record_take; for last_good.h5 the record of the last good state
+ * it already keeps).  Rank 0 learns every cell's support size (one
+ * allgatherv of a pair per cell), creates the /cells datasets at their full
+ * size and writes each cell's slices (hyperslabs) as the packs arrive, one
+ * rank after the other (point to point).  So rank 0 holds its own cells and
+ * one other rank's packs at a time, never the whole state.  The file goes
+ * straight to name.tmp (the sec2 driver, no image in memory), is fsync'ed
+ * and renamed as the serial one.  Its datasets and attributes are those of
+ * the serial checkpoint (h5diff); its bytes are not, the /cells group comes
+ * first.
+ */
+
+/* a slice [off, off + cnt) of the one-dimensional dataset d */
+static void w_slice(wctx *w, hid_t d, hid_t mtype, hsize_t off, hsize_t cnt, const void *data,
+                    const char *name)
+{
+    if (w->bad || cnt == 0)
+        return;
+    hid_t fs = H5Dget_space(d), ms = H5Screate_simple(1, &cnt, NULL);
+    if (fs < 0 || ms < 0 || H5Sselect_hyperslab(fs, H5S_SELECT_SET, &off, NULL, &cnt, NULL) < 0 ||
+        H5Dwrite(d, mtype, ms, fs, H5P_DEFAULT, data) < 0)
+        w_fail(w, name);
+    if (ms >= 0)
+        H5Sclose(ms);
+    if (fs >= 0)
+        H5Sclose(fs);
+}
+
+/* the per-cell values of the /cells group, filled pack by pack on rank 0 */
+typedef struct cell_columns {
+    int *have_old, *n_neigh, *updates, *ibuf;
+    double *e, *centre, *com, *mass, *mass0;
+    int64_t *n_factor, *n_solves, *ptr;
+    uint64_t *rng;
+    int *seen;
+} cell_columns;
+
+static void columns_free(cell_columns *k)
+{
+    void *p[] = {k->have_old, k->n_neigh, k->updates, k->ibuf, k->e,     k->centre, k->com,
+                 k->mass,     k->mass0,   k->n_factor, k->n_solves, k->ptr, k->rng,    k->seen};
+    for (size_t a = 0; a < sizeof p / sizeof p[0]; ++a)
+        free(p[a]);
+    memset(k, 0, sizeof *k);
+}
+
+static const char *const vertex_names[8] = {"vid", "hop", "phi", "mu",
+                                            "phi_old", "mu_old", "mloc", "mold"};
+
+/* the cells of one rank's record into the datasets ds[8] and the columns */
+static int put_packs(wctx *w, const hid_t *ds, cell_columns *k, int n, const double *buf,
+                     size_t len, ms_err *err)
+{
+    size_t at = 0;
+    ms_cell_packed v;
+    int got;
+    while ((got = ms_cells_record_next(buf, len, &at, &v)) > 0) {
+        const int i = v.index;
+        if (i < 0 || i >= n || k->seen[i] || k->ptr[i + 1] - k->ptr[i] != v.n)
+            return ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d sent twice or resized", i);
+        k->seen[i] = 1;
+        const hsize_t off = (hsize_t)k->ptr[i], cnt = (hsize_t)v.n;
+        for (int a = 0; a < 2; ++a) { /* vid, hop: integers */
+            for (int q = 0; q < v.n; ++q)
+                k->ibuf[q] = (int)v.vertex[a][q];
+            w_slice(w, ds[a], H5T_NATIVE_INT, off, cnt, k->ibuf, vertex_names[a]);
+        }
+        for (int a = 2; a < 8; ++a)
+            w_slice(w, ds[a], H5T_NATIVE_DOUBLE, off, cnt, v.vertex[a], vertex_names[a]);
+        k->have_old[i] = v.have_old;
+        k->n_neigh[i] = v.n_neigh;
+        k->updates[i] = v.support_updates;
+        memcpy(k->e + 3 * i, v.e, sizeof v.e);
+        memcpy(k->centre + 3 * i, v.centre, sizeof v.centre);
+        memcpy(k->com + 3 * i, v.com, sizeof v.com);
+        k->mass[i] = v.mass;
+        k->mass0[i] = v.mass0;
+        k->n_factor[i] = v.n_factor;
+        k->n_solves[i] = v.n_solves;
+        memcpy(k->rng + 4 * i, v.rng, sizeof v.rng);
+    }
+    return got < 0 ? ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: a truncated cell pack") : MS_OK;
+}
+
+/* The /cells group from every rank's record (collective; w and f are used
+ * on rank 0 only).  A failure to write on rank 0 still receives every
+ * pack, so that no rank waits for it. */
+static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank(), root = me == 0;
+    /* this rank's cells: their number and their (index, n) pairs */
+    size_t at = 0;
+    ms_cell_packed v;
+    int nmine = 0, got;
+    while ((got = ms_cells_record_next(mine->buf, mine->len, &at, &v)) > 0)
+        nmine++;
+    int *cnt = calloc((size_t)P, sizeof(int)), *dsp = calloc((size_t)P, sizeof(int));
+    double *head = calloc((size_t)P * 2, sizeof(double));
+    double *pairs = malloc(((size_t)n + 1) * 2 * sizeof(double));
+    long ok = cnt && dsp && head && pairs && got == 0 && nmine <= n;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    cell_columns k = {0};
+    double *rbuf = NULL;
+    hid_t ds[8] = {-1, -1, -1, -1, -1, -1, -1, -1}, g = -1;
+    int rc = MS_OK;
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells, or a bad record");
+        goto done;
+    }
+    for (int r = 0; r < P; ++r) {
+        cnt[r] = 2;
+        dsp[r] = 2 * r;
+    }
+    head[2 * me] = nmine;
+    head[2 * me + 1] = (double)mine->len;
+    ms_par_allgatherv(head + 2 * me, 2, head, cnt, dsp);
+    long total_cells = 0;
+    size_t maxlen = 0;
+    for (int r = 0; r < P; ++r) {
+        cnt[r] = 2 * (int)head[2 * r];
+        dsp[r] = r ? dsp[r - 1] + cnt[r - 1] : 0;
+        total_cells += (long)head[2 * r];
+        if (r != me && (size_t)head[2 * r + 1] > maxlen)
+            maxlen = (size_t)head[2 * r + 1];
+    }
+    if (total_cells != n) { /* the same verdict on every rank */
+        rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: %ld of %d cells recorded", total_cells, n);
+        goto done;
+    }
+    at = 0;
+    for (int q = 0; ms_cells_record_next(mine->buf, mine->len, &at, &v) > 0; ++q) {
+        pairs[dsp[me] + 2 * q] = v.index;
+        pairs[dsp[me] + 2 * q + 1] = v.n;
+    }
+    ms_par_allgatherv(pairs + dsp[me], cnt[me], pairs, cnt, dsp);
+    ok = 1;
+    int nmax = 1;
+    if (root) { /* the support offsets, the columns, room for one rank's packs */
+        k.ptr = calloc((size_t)n + 1, sizeof(int64_t));
+        k.seen = calloc((size_t)n + 1, sizeof(int));
+        ok = k.ptr && k.seen;
+        for (int q = 0; ok && q < n; ++q) {
+            const int i = (int)pairs[2 * q], m = (int)pairs[2 * q + 1];
+            if (i < 0 || i >= n || k.seen[i] || m < 0)
+                ok = 0;
+            else {
+                k.seen[i] = 1;
+                k.ptr[i + 1] = m;
+                nmax = m > nmax ? m : nmax;
+            }
+        }
+        for (int i = 0; ok && i < n; ++i) {
+            k.ptr[i + 1] += k.ptr[i];
+            k.seen[i] = 0;
+        }
+        const size_t nn = (size_t)n + 1;
+        k.have_old = malloc(nn * sizeof(int));
+        k.n_neigh = malloc(nn * sizeof(int));
+        k.updates = malloc(nn * sizeof(int));
+        k.ibuf = malloc((size_t)nmax * sizeof(int));
+        k.e = malloc(nn * 3 * sizeof(double));
+        k.centre = malloc(nn * 3 * sizeof(double));
+        k.com = malloc(nn * 3 * sizeof(double));
+        k.mass = malloc(nn * sizeof(double));
+        k.mass0 = malloc(nn * sizeof(double));
+        k.n_factor = malloc(nn * sizeof(int64_t));
+        k.n_solves = malloc(nn * sizeof(int64_t));
+        k.rng = malloc(nn * 4 * sizeof(uint64_t));
+        rbuf = malloc((maxlen ? maxlen : 1) * sizeof(double));
+        ok = ok && k.have_old && k.n_neigh && k.updates && k.ibuf && k.e && k.centre && k.com &&
+             k.mass && k.mass0 && k.n_factor && k.n_solves && k.rng && rbuf;
+    }
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells");
+        goto done;
+    }
+    if (!root) { /* this rank's packs, when rank 0 asks for them (in rank order) */
+        ms_par_send(mine->buf, (long)mine->len, 0);
+        goto done;
+    }
+    g = w_group(w, f, "cells");
+    hsize_t np = (hsize_t)n + 1, nn = (hsize_t)n, S = (hsize_t)k.ptr[n];
+    w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, k.ptr);
+    for (int a = 0; a < 8 && !w->bad; ++a) {
+        hid_t sp = H5Screate_simple(1, &S, NULL);
+        ds[a] = sp >= 0 ? H5Dcreate2(g, vertex_names[a], a < 2 ? H5T_STD_I32LE : H5T_IEEE_F64LE,
+                                     sp, H5P_DEFAULT, w->dcpl, H5P_DEFAULT)
+                        : -1;
+        if (ds[a] < 0)
+            w_fail(w, vertex_names[a]);
+        if (sp >= 0)
+            H5Sclose(sp);
+    }
+    rc = put_packs(w, ds, &k, n, mine->buf, mine->len, err);
+    for (int r = 1; r < P; ++r) { /* every pack is received, whatever failed */
+        const size_t len = (size_t)head[2 * r + 1];
+        ms_par_recv(rbuf, (long)len, r);
+        if (rc >= 0)
+            rc = put_packs(w, ds, &k, n, rbuf, len, err);
+    }
+    for (int i = 0; rc >= 0 && i < n; ++i)
+        if (!k.seen[i])
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d was not recorded", i);
+    if (rc < 0)
+        goto done;
+    w_i1(w, g, "have_old", nn, k.have_old);
+    w_i1(w, g, "n_neigh", nn, k.n_neigh);
+    w_i1(w, g, "support_updates", nn, k.updates);
+    w_d2(w, g, "e", nn, 3, k.e);
+    w_d2(w, g, "centre", nn, 3, k.centre);
+    w_d2(w, g, "com", nn, 3, k.com);
+    w_d1(w, g, "mass", nn, k.mass);
+    w_d1(w, g, "mass0", nn, k.mass0);
+    w_ds(w, g, "n_factor", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, k.n_factor);
+    w_ds(w, g, "n_solves", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, k.n_solves);
+    hsize_t rd[2] = {nn, 4};
+    w_ds(w, g, "rng", H5T_STD_U64LE, H5T_NATIVE_UINT64, 2, rd, k.rng);
+    w_al(w, g, "n", n);
+    w_ad(w, g, "t", mine->t);
+    w_al(w, g, "step", mine->step);
+done:
+    for (int a = 0; a < 8; ++a)
+        if (ds[a] >= 0)
+            H5Dclose(ds[a]);
+    if (g >= 0)
+        w_close_group(w, g);
+    columns_free(&k);
+    free(rbuf);
+    free(cnt);
+    free(dsp);
+    free(head);
+    free(pairs);
+    return rc;
+}
+
+/* dir/name written by rank 0 with the cells streamed from every rank, then
+ * the rest of the file (rest(arg)); collective, not agreed */
+static int write_streamed(const char *dir, const char *name, int ncells,
+                          const ms_cells_record *mine, body_fn rest, const void *arg,
+                          ms_err *err)
+{
+    char path[4200], tmp[4300];
+    int k = snprintf(path, sizeof path, "%s/%s", dir, name);
+    if (k < 0 || (size_t)k >= sizeof path)
+        return ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    const int root = ms_par_root();
+    wctx w = {0};
+    w.dcpl = w.gcpl = -1;
+    hid_t fapl = -1, f = -1;
+    int rc = MS_OK;
+    if (root) {
+        H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+        fapl = H5Pcreate(H5P_FILE_ACCESS);
+        w.dcpl = H5Pcreate(H5P_DATASET_CREATE);
+        w.gcpl = H5Pcreate(H5P_GROUP_CREATE);
+        if (fapl < 0 || w.dcpl < 0 || w.gcpl < 0 || H5Pset_obj_track_times(w.dcpl, 0) < 0 ||
+            H5Pset_obj_track_times(w.gcpl, 0) < 0 || H5Pset_fapl_sec2(fapl) < 0 ||
+            (f = H5Fcreate(tmp, H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
+            rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", tmp, strerror(errno));
+            w.bad = 1; /* the packs are still received */
+        }
+    }
+    int rs = stream_cells(&w, f, ncells, mine, err);
+    if (rc >= 0)
+        rc = rs;
+    if (root && rc >= 0) {
+        w.without_cells = 1;
+        rc = rest(&w, f, arg, err);
+    }
+    if (root && rc >= 0 && w.bad)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s (HDF5 failed on %s; %s kept unchanged)",
+                        tmp, w.what, path);
+    if (f >= 0 && H5Fclose(f) < 0 && rc >= 0)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                        strerror(errno), path);
+    if (fapl >= 0)
+        H5Pclose(fapl);
+    if (w.dcpl >= 0)
+        H5Pclose(w.dcpl);
+    if (w.gcpl >= 0)
+        H5Pclose(w.gcpl);
+    if (root && rc >= 0) { /* durable before it replaces the previous one */
+        int fd = open(tmp, O_RDONLY);
+        if (fd < 0 || fsync(fd) != 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
+                            strerror(errno), path);
+        if (fd >= 0)
+            close(fd);
+        if (rc >= 0)
+            return rename_durable(dir, tmp, path, err);
+    }
+    if (root && f >= 0)
+        unlink(tmp);
+    return rc;
+}
+
+typedef struct model_rest {
+    const ms_model *m;
+} model_rest;
+
+static int model_rest_body(wctx *w, hid_t f, const void *arg, ms_err *err)
+{
+    const ms_model *m = ((const model_rest *)arg)->m;
+    return emit(w, f, &m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, err);
+}
+
+int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record *scratch,
+                             ms_err *err)
+{
+    int rc = ms_cells_record_take(&m->cells, scratch, err);
+    long ok = rc >= 0;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        return rc < 0 ? rc : ms_err_set(err, MS_ERR_NOMEM, "checkpoint: another rank failed");
+    model_rest a = {m};
+    return write_streamed(dir, MS_CHECKPOINT_FILE, m->cells.n, scratch, model_rest_body, &a, err);
+}
+
+static int snap_rest_body(wctx *w, hid_t f, const void *arg, ms_err *err)
+{
+    return replay(w, f, arg, err);
+}
+
+int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_record *mine,
+                                  int ncells, const char *dir, const char *name, ms_err *err)
+{
+    long ok = !ms_par_root() || (s && !s->bad && s->cells_at >= 0);
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded without its cells");
+    return write_streamed(dir, name, ncells, mine, snap_rest_body, s, err);
 }
 
 /* ---- reading ------------------------------------------------------------- */

@@ -75,12 +75,15 @@ int ms_checkpoint_snap_take(const ms_model *m, ms_checkpoint_snap **snap, ms_err
 /* The HDF5 image of the recorded state (malloc'ed; the caller frees *buf). */
 int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *len, ms_err *err);
 /* Distributed runs: the same without the cells (each rank records its own,
- * ms_cells_record_take), and the image with the cells put back in their
- * place (those of ms_cells_record_gather, on rank 0). */
+ * ms_cells_record_take). */
 int ms_checkpoint_snap_take_without_cells(const ms_model *m, ms_checkpoint_snap **snap,
                                           ms_err *err);
-int ms_checkpoint_snap_image_cells(const ms_checkpoint_snap *s, const ms_cells *cells, void **buf,
-                                   size_t *len, ms_err *err);
+/* Distributed runs (collective): write such a recording (rank 0's s) with
+ * every rank's record of its cells (mine) to dir/name atomically, the cells
+ * streamed to rank 0 one rank at a time (never all at once); the datasets
+ * of ms_checkpoint_snap_image of the whole state.  Not agreed on. */
+int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_record *mine,
+                                  int ncells, const char *dir, const char *name, ms_err *err);
 /* Bytes held by the recording. */
 size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s);
 void ms_checkpoint_snap_free(ms_checkpoint_snap *s);
@@ -93,6 +96,13 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
 
 /* ms_checkpoint_image + ms_checkpoint_write_bytes to dir/checkpoint.h5. */
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
+/* Distributed runs (collective): the checkpoint of m to dir/checkpoint.h5,
+ * each rank's own cells packed into scratch (ms_cells_record_take) and
+ * streamed to rank 0, which writes the file straight to disk: no rank
+ * holds the whole state.  The datasets are ms_checkpoint_write's (h5diff),
+ * the bytes not.  Not agreed on. */
+int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record *scratch,
+                             ms_err *err);
 
 /* The configuration stored in the checkpoint at path (parsed into *c,
  * after ms_config_defaults) and its program version (may be NULL). */

@@ -697,17 +697,23 @@ static int chosen_frame_due(const ms_config_output *o, double t0, double t1)
     return 0;
 }
 
-/* a checkpoint of the current state, then the solver reset (checkpoint.h) */
-static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells, ms_err *err)
+/* a checkpoint of the current state, then the solver reset (checkpoint.h).
+ * Distributed runs: the cells are streamed to rank 0, which writes
+ * (ms_checkpoint_write_dist, with scratch for this rank's packs). */
+static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells,
+                      ms_cells_record *scratch, ms_err *err)
 {
-    /* distributed runs: rank 0 receives every cell, then writes (par.h) */
-    int rc = ms_cells_gather_root(&m->cells, err);
-    if (rc >= 0 && ms_par_root()) {
+    int rc = MS_OK;
+    if (ms_par_root()) {
         rc = sync_csv(series, dir, "series.csv", &m->series_bytes, err);
         if (rc >= 0)
             rc = sync_csv(cells, dir, "cells.csv", &m->cells_bytes, err);
-        if (rc >= 0)
-            rc = ms_checkpoint_write(m, dir, err);
+    }
+    if (ms_par_size() > 1) {
+        MS_TRY(ms_par_agree(rc, err));
+        rc = ms_checkpoint_write_dist(m, dir, scratch, err);
+    } else if (rc >= 0) {
+        rc = ms_checkpoint_write(m, dir, err);
     }
     MS_TRY(ms_par_agree(rc, err));
     ms_model_reset_solvers(m);
@@ -856,7 +862,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             while (m->next_ckpt <= m->t + 1e-12)
                 m->next_ckpt += o->checkpoint_interval;
             if (MS_RUN_GOES_ON && !stop_now)
-                rc = checkpoint(m, dir, series, cells, err);
+                rc = checkpoint(m, dir, series, cells, &crec, err);
         }
         /* outputs: the in-memory record of the last good state, rows,
          * frames, checkpoints */
@@ -901,15 +907,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         ms_err e2;
         void *img = NULL;
         size_t len = 0;
-        if (dist) {
-            ms_cells rec_cells;
+        if (dist) { /* the recorded cells streamed to rank 0 */
             long have = rec_ok && (!io || good);
             ms_par_allreduce(&have, 1, MS_PAR_MIN);
-            if (have && ms_cells_record_gather(&m->cells, &crec, &rec_cells, &e2) == MS_OK) {
-                if (io && ms_checkpoint_snap_image_cells(good, &rec_cells, &img, &len, &e2) == MS_OK)
-                    ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
-                ms_cells_free(&rec_cells);
-            }
+            if (have)
+                ms_checkpoint_snap_write_dist(good, &crec, m->cells.n, dir, "last_good.h5", &e2);
         } else if (good && ms_checkpoint_snap_image(good, &img, &len, &e2) == MS_OK) {
             ms_checkpoint_write_bytes(dir, "last_good.h5", img, len, &e2);
         }
@@ -920,12 +922,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             ms_model_write_cells_vtp(m, p, &e2);
     }
     ms_checkpoint_snap_free(good);
-    ms_cells_record_free(&crec);
     /* the checkpoint at the end comes before the end frame, which is not on
      * the frame schedule: a continuation overwrites it and so writes the
      * same frames as the uninterrupted run */
     if (rc >= 0)
-        rc = checkpoint(m, dir, series, cells, err);
+        rc = checkpoint(m, dir, series, cells, &crec, err);
     if (rc >= 0 && m->t > m->last_frame_t) { /* the final state is always a frame */
         rc = frame(m, dir, &pvd, &spvd, err);
         m->last_frame_t = m->t;
@@ -942,6 +943,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s/cells.csv: %s", dir, strerror(errno));
     ms_pvd_free(&pvd);
     ms_pvd_free(&spvd);
+    ms_cells_record_free(&crec);
     rc = ms_par_agree(rc, err);
     m->wall_seconds = wall() - t0;
     return rc;

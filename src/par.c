@@ -8,12 +8,12 @@
 
 #include "status.h"
 
-static ms_par_ops ops = {0, 1, NULL, NULL, NULL, NULL, NULL};
+static ms_par_ops ops = {.rank = 0, .size = 1};
 static long long bytes_sent;
 
 void ms_par_set(const ms_par_ops *o)
 {
-    static const ms_par_ops serial = {0, 1, NULL, NULL, NULL, NULL, NULL};
+    static const ms_par_ops serial = {.rank = 0, .size = 1};
     ops = o && o->size > 1 ? *o : serial;
 }
 
@@ -66,6 +66,20 @@ void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls
         if (r != ops.rank)
             bytes_sent += (long long)scounts[r] * (long long)sizeof(double);
     ops.alltoallv(send, scounts, sdispls, recv, rcounts, rdispls, ops.ctx);
+}
+
+void ms_par_send(const double *buf, long n, int dest)
+{
+    if (ops.size <= 1 || !ops.send || n <= 0)
+        return;
+    bytes_sent += (long long)n * (long long)sizeof(double);
+    ops.send(buf, n, dest, ops.ctx);
+}
+
+void ms_par_recv(double *buf, long n, int src)
+{
+    if (ops.size > 1 && ops.recv && n > 0)
+        ops.recv(buf, n, src, ops.ctx);
 }
 
 int ms_par_agree(int rc, ms_err *err)

@@ -48,6 +48,9 @@ typedef struct ms_par_ops {
      * rank r, rcounts[r] doubles from rank r arrive at recv + rdispls[r] */
     void (*alltoallv)(const double *send, const int *scounts, const int *sdispls, double *recv,
                       const int *rcounts, const int *rdispls, void *ctx);
+    /* point to point, blocking: n doubles to rank dest, from rank src */
+    void (*send)(const double *buf, long n, int dest, void *ctx);
+    void (*recv)(double *buf, long n, int src, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -69,13 +72,19 @@ void ms_par_bcast(void *buf, size_t n, int root);
 void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls, double *recv,
                       const int *rcounts, const int *rdispls);
 
+/* Point to point (blocking; every send must meet its receive): for
+ * streams to rank 0 that should not arrive all at once (checkpoint.c).
+ * Never called on one rank. */
+void ms_par_send(const double *buf, long n, int dest);
+void ms_par_recv(double *buf, long n, int src);
+
 /* Agree on a status: every rank passes its own rc (and err); the result is
  * the first failing rank's rc with its message on every rank, or MS_OK.
  * One reduction, plus a broadcast only when some rank failed. */
 int ms_par_agree(int rc, ms_err *err);
 
 /* Bytes sent by this rank through ms_par_allgatherv, ms_par_alltoallv (to
- * the other ranks) and ms_par_bcast so far
+ * the other ranks), ms_par_send and ms_par_bcast so far
  * (for the communication volume of docs/performance.md). */
 long long ms_par_bytes_sent(void);
 
