@@ -70,12 +70,15 @@ typedef struct wctx {
     ms_checkpoint_snap *rec; /* recording instead of writing (loc ids are then group ordinals) */
     hid_t dcpl, gcpl;    /* dataset and group creation properties: no time stamps */
     int without_cells;   /* record the body without the /cells group (cells_at) */
+    int errno_at;        /* errno at the first failure */
 } wctx;
 
 static void w_fail(wctx *w, const char *name)
 {
-    if (!w->bad)
+    if (!w->bad) {
         snprintf(w->what, sizeof w->what, "%s", name);
+        w->errno_at = errno; /* a file's write error (the sec2 driver, write_streamed) */
+    }
     w->bad = 1;
 }
 
@@ -1064,6 +1067,7 @@ static int write_streamed(const char *dir, const char *name, int ncells,
     int rc = MS_OK;
     if (root) {
         H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+        errno = 0;
         fapl = H5Pcreate(H5P_FILE_ACCESS);
         w.dcpl = H5Pcreate(H5P_DATASET_CREATE);
         w.gcpl = H5Pcreate(H5P_GROUP_CREATE);
@@ -1082,8 +1086,8 @@ static int write_streamed(const char *dir, const char *name, int ncells,
         rc = rest(&w, f, arg, err);
     }
     if (root && rc >= 0 && w.bad)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s (HDF5 failed on %s; %s kept unchanged)",
-                        tmp, w.what, path);
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
+                        tmp, w.errno_at ? strerror(w.errno_at) : "HDF5 error", w.what, path);
     if (f >= 0 && H5Fclose(f) < 0 && rc >= 0)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
                         strerror(errno), path);

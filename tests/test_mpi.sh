@@ -15,12 +15,15 @@
 #     continuation under mpirun completes the series (final energy 1e-6);
 #  4. refusals under mpirun, with every rank exiting (no hang): existing
 #     results without --force (exit 2), a run without cells (exit 2);
-#  5. a blow-up: the serial diagnosis, and last_good.h5 assembled from the
-#     cells every rank recorded equals the serial one;
+#  5. a blow-up: the serial diagnosis, and last_good.h5 written from the
+#     cells every rank recorded (streamed to rank 0) equals the serial one;
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
 #     pseudo-random cell costs, bitwise the serial results;
-#  7. more ranks than cells (ranks without cells), bitwise the serial results.
+#  7. more ranks than cells (ranks without cells), bitwise the serial results;
+#  8. a full disk while rank 0 writes the streamed checkpoint: exit 3 naming
+#     the file, the previous checkpoint intact and continued under mpirun to
+#     the serial end state (where a tmpfs can be mounted).
 # Exit 77 (skipped) where mpirun is not installed.
 #   usage: test_mpi.sh MORPHOSURF SOURCE_DIR
 set -u
@@ -204,6 +207,34 @@ if "${MPI[@]}" -n 6 "$M" run - "${FEW[@]}" --out "$T/few6" </dev/null >/dev/null
   same "$T/few1" "$T/few6" "4 cells, P = 6"
 else
   bad "4 cells under mpirun -n 6 failed"
+fi
+
+# 8. a full disk under the distributed checkpoint (checkpoint.c,
+# stream_cells): 4.5 MB hold the first frame and one checkpoint (2.2 MB),
+# not a second beside it.  The run stops naming the file (exit 3, no rank
+# left waiting), the checkpoint of t = 0.02 stays intact, and continued
+# under mpirun on a real disk it ends as the serial run does, bitwise.
+DISK=("$SRC/examples/cells_n12.ini" --set cells.eps=0.04 --set cells.resolution=4
+  --set time.t_end=0.06 --set output.frame_interval=0 --set output.series_interval=0
+  --set output.checkpoint_interval=0.02 --quiet)
+if mkdir -p "$T/mnt" && mount -t tmpfs -o size=4500k tmpfs "$T/mnt" 2>/dev/null; then
+  "$M" run "${DISK[@]}" --out "$T/disk1" >/dev/null 2>&1 || bad "serial run for the full disk failed"
+  out=$("${MPI[@]}" -n 2 "$M" run "${DISK[@]}" --out "$T/mnt/full" 2>&1)
+  rc=$?
+  if [ "$rc" -eq 3 ] && grep -q "$T/mnt/full/checkpoint.h5.tmp" <<<"$out"; then
+    ok "full disk, P = 2: exit 3, $(grep -m1 morphosurf <<<"$out" | cut -c1-160)"
+  else
+    bad "full disk, P = 2: exit $rc: $(head -n 3 <<<"$out")"
+  fi
+  cp -r "$T/mnt/full" "$T/fullcopy"
+  umount "$T/mnt"
+  if "${MPI[@]}" -n 2 "$M" run --restart "$T/fullcopy" --quiet >/dev/null 2>&1; then
+    same "$T/disk1" "$T/fullcopy" "full disk, continued under mpirun -n 2"
+  else
+    bad "full disk: the surviving checkpoint cannot be continued"
+  fi
+else
+  echo "skip full disk: cannot mount a tmpfs here"
 fi
 
 # 4. refusals: every rank exits with the same code, no hang
