@@ -1700,22 +1700,27 @@ static void centre_unpack(ms_cell *cl, const double *v)
 
 /* a ball around the vertices of the cell's support: their mean and the
  * largest distance from it (halo) */
-static void support_sphere(const ms_cells *c, ms_cell *cl)
+void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4])
 {
     const double *x = c->fm->mesh.x;
     double m[3] = {0, 0, 0}, r2 = 0;
-    for (int k = 0; k < cl->n; ++k)
+    for (int k = 0; k < n; ++k)
         for (int d = 0; d < 3; ++d)
-            m[d] += x[3 * cl->vid[k] + d];
+            m[d] += x[3 * vid[k] + d];
     for (int d = 0; d < 3; ++d)
-        m[d] /= cl->n > 0 ? cl->n : 1;
-    for (int k = 0; k < cl->n; ++k) {
-        const double *p = x + 3 * cl->vid[k];
+        m[d] /= n > 0 ? n : 1;
+    for (int k = 0; k < n; ++k) {
+        const double *p = x + 3 * vid[k];
         double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
         r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
     }
-    memcpy(cl->sphere, m, sizeof m);
-    cl->sphere[3] = sqrt(r2);
+    memcpy(ball, m, sizeof m);
+    ball[3] = sqrt(r2);
+}
+
+static void support_sphere(const ms_cells *c, ms_cell *cl)
+{
+    ms_cells_support_ball(c, cl->vid, cl->n, cl->sphere);
 }
 
 /* centres and directions, each cell from its own data and random stream
@@ -1915,7 +1920,79 @@ int ms_cells_stash(ms_cells *c, int i, ms_err *err)
     return MS_OK;
 }
 
+int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err)
+{
+    if (c->n == c->cap) {
+        int cap = c->cap ? 2 * c->cap : 16;
+        ms_cell *p = realloc(c->cell, (size_t)cap * sizeof *p);
+        if (!p)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for cells");
+        c->cell = p;
+        c->cap = cap;
+    }
+    ms_cell *cl = &c->cell[c->n++];
+    memset(cl, 0, sizeof *cl);
+    cl->absent = 1;
+    cl->size = v->n;
+    memcpy(cl->sphere, ball, sizeof cl->sphere);
+    cl->have_old = v->have_old;
+    cl->support_updates = v->support_updates;
+    cl->n_neigh = v->n_neigh;
+    memcpy(cl->e, v->e, sizeof cl->e);
+    memcpy(cl->centre, v->centre, sizeof cl->centre);
+    memcpy(cl->com, v->com, sizeof cl->com);
+    cl->mass = v->mass;
+    cl->mass0 = v->mass0;
+    cl->n_factor = v->n_factor;
+    cl->n_solves = v->n_solves;
+    memcpy(cl->rng.s, v->rng, sizeof cl->rng.s);
+    return MS_OK;
+}
+
+double *ms_cells_pack_make(const ms_cell_packed *v)
+{
+    const int n = v->n;
+    double *q = malloc((size_t)pack_doubles(n) * sizeof(double));
+    if (!q)
+        return NULL;
+    q[0] = v->index;
+    q[1] = n;
+    q[2] = v->have_old;
+    q[3] = v->support_updates;
+    q[4] = v->n_neigh;
+    for (int d = 0; d < 3; ++d) {
+        q[5 + d] = v->e[d];
+        q[8 + d] = v->centre[d];
+        q[11 + d] = v->com[d];
+    }
+    q[14] = v->mass;
+    q[15] = v->mass0;
+    q[16] = (double)v->n_factor;
+    q[17] = (double)v->n_solves;
+    ms_rng r;
+    memcpy(r.s, v->rng, sizeof r.s);
+    rng_pack(&r, q + 18);
+    q[26] = 0; /* a fresh build's ordering flag */
+    for (int a = 0; a < 8; ++a)
+        memcpy(q + PACK_HEAD + (size_t)a * (size_t)n, v->vertex[a], (size_t)n * sizeof(double));
+    return q;
+}
+
 static int new_owners(ms_cells *c, ms_err *err);
+
+int ms_cells_distribute_loading(ms_cells *c,
+                                int (*load)(void *ctx, int i, double **pack, ms_err *err),
+                                void *ctx, ms_err *err)
+{
+    if (ms_par_size() <= 1)
+        return ms_err_set(err, MS_ERR_INTERNAL, "cells loaded on demand in a serial run");
+    c->load = load;
+    c->load_ctx = ctx;
+    int rc = ms_cells_distribute(c, err);
+    c->load = NULL;
+    c->load_ctx = NULL;
+    return rc;
+}
 
 int ms_cells_distribute(ms_cells *c, ms_err *err)
 {
@@ -2131,11 +2208,19 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
         ms_sort_ints(hl + hp[j], hp[j + 1] - hp[j]);
     /* the cells set aside at the start (ms_cells_stash) first, then the
      * others from their sources */
-    if (c->stash && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
+    if ((c->stash || c->load) && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
-    for (int j = 0; j < n && rc >= 0; ++j)
-        if (need[j] && c->cell[j].absent && c->stash && c->stash[j])
-            rc = unpack_cell(c, &c->scr[0], &c->cell[j], c->stash[j], err);
+    for (int j = 0; j < n && rc >= 0; ++j) {
+        if (!need[j] || !c->cell[j].absent)
+            continue;
+        double *loaded = NULL; /* or read now (ms_cells_distribute_loading) */
+        const double *pk = c->stash && c->stash[j] ? c->stash[j] : NULL;
+        if (!pk && c->load && (rc = c->load(c->load_ctx, j, &loaded, err)) >= 0)
+            pk = loaded;
+        if (rc >= 0 && pk)
+            rc = unpack_cell(c, &c->scr[0], &c->cell[j], pk, err);
+        free(loaded);
+    }
     ok = rc >= 0;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok) {

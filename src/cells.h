@@ -201,6 +201,9 @@ typedef struct ms_cells {
                                       rank 0's gathers) */
     double **stash; /* [stash_n] cells set aside as packs before the first distribution */
     int stash_n;
+    /* or read on demand by the distribution (ms_cells_distribute_loading) */
+    int (*load)(void *ctx, int i, double **pack, ms_err *err);
+    void *load_ctx;
     int held_last, held_min, held_max; /* cells this rank held after the last halo update,
                                           at least, at most */
 } ms_cells;
@@ -292,6 +295,18 @@ void ms_cells_record_free(ms_cells_record *r);
  * once.  No-ops on one rank. */
 int ms_cells_stash(ms_cells *c, int i, ms_err *err);
 int ms_cells_distribute(ms_cells *c, ms_err *err);
+/* The same without any rank reading every cell (a restart): the cells are
+ * appended as placeholders (ms_cells_add_absent: the per-cell values of a
+ * pack, its support size and the ball around its support,
+ * ms_cells_support_ball), and the distribution asks load for the pack
+ * (ms_cells_pack_make) of each cell this rank needs; *pack is then freed
+ * here. */
+int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err);
+void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4]);
+double *ms_cells_pack_make(const ms_cell_packed *v);
+int ms_cells_distribute_loading(ms_cells *c,
+                                int (*load)(void *ctx, int i, double **pack, ms_err *err),
+                                void *ctx, ms_err *err);
 
 /* Distributed runs (collective): the failure of the lowest cell index over
  * the ranks (bad: the first failing cell here, < 0 for none; rc and err its

@@ -1542,7 +1542,10 @@ static void cells_in_free(cells_in *a)
     free(a->n_solves);
 }
 
-static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, double *ct,
+/* The /cells group into a: everything, or (whole = 0, distributed runs)
+ * the offsets and per-cell values only, the per-vertex datasets checked
+ * for their shape (read cell by cell later, load_cells_dist). */
+static int read_cells(const rctx *r, hid_t g, int n, int nvf, int whole, cells_in *a, double *ct,
                       long *cstep)
 {
     const char *G = "/cells";
@@ -1558,6 +1561,8 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
             return r_fail(r, G, "support_ptr", "support sizes out of range");
     const size_t tot = (size_t)a->ptr[n];
     const hsize_t nt = tot;
+    if (!whole)
+        goto per_cell;
     a->vid = malloc(tot * sizeof(int));
     a->hop = malloc(tot * sizeof(int));
     a->phi = malloc(tot * sizeof(double));
@@ -1566,24 +1571,9 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
     a->mu_old = malloc(tot * sizeof(double));
     a->mloc = malloc(tot * sizeof(double));
     a->mold = malloc(tot * sizeof(double));
-    a->have_old = malloc((size_t)n * sizeof(int));
-    a->n_neigh = malloc((size_t)n * sizeof(int));
-    a->updates = malloc((size_t)n * sizeof(int));
-    a->e = malloc((size_t)n * 3 * sizeof(double));
-    a->centre = malloc((size_t)n * 3 * sizeof(double));
-    a->com = malloc((size_t)n * 3 * sizeof(double));
-    a->prev_com = malloc((size_t)n * 3 * sizeof(double));
-    a->mass = malloc((size_t)n * sizeof(double));
-    a->mass0 = malloc((size_t)n * sizeof(double));
-    a->rng = malloc((size_t)n * 4 * sizeof(uint64_t));
-    a->n_factor = malloc((size_t)n * sizeof(int64_t));
-    a->n_solves = malloc((size_t)n * sizeof(int64_t));
     if (!a->vid || !a->hop || !a->phi || !a->mu || !a->phi_old || !a->mu_old || !a->mloc ||
-        !a->mold ||
-        !a->have_old || !a->n_neigh || !a->updates || !a->e || !a->centre || !a->com ||
-        !a->prev_com || !a->mass || !a->mass0 || !a->rng || !a->n_factor || !a->n_solves)
+        !a->mold)
         return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
-    hsize_t rd[2] = {nn, 4};
     MS_TRY(r_i1(r, g, G, "vid", nt, a->vid));
     MS_TRY(r_i1(r, g, G, "hop", nt, a->hop));
     MS_TRY(r_d1(r, g, G, "phi", nt, a->phi));
@@ -1597,6 +1587,26 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
         memcpy(a->mu_old, a->mu, tot * sizeof(double));
     MS_TRY(r_d1(r, g, G, "mloc", nt, a->mloc));
     MS_TRY(r_d1(r, g, G, "mold", nt, a->mold));
+    for (size_t k = 0; k < tot; ++k)
+        if (a->vid[k] < 0 || a->vid[k] >= nvf)
+            return r_fail(r, G, "vid", "fine vertex id out of range");
+per_cell:
+    a->have_old = malloc((size_t)n * sizeof(int));
+    a->n_neigh = malloc((size_t)n * sizeof(int));
+    a->updates = malloc((size_t)n * sizeof(int));
+    a->e = malloc((size_t)n * 3 * sizeof(double));
+    a->centre = malloc((size_t)n * 3 * sizeof(double));
+    a->com = malloc((size_t)n * 3 * sizeof(double));
+    a->prev_com = malloc((size_t)n * 3 * sizeof(double));
+    a->mass = malloc((size_t)n * sizeof(double));
+    a->mass0 = malloc((size_t)n * sizeof(double));
+    a->rng = malloc((size_t)n * 4 * sizeof(uint64_t));
+    a->n_factor = malloc((size_t)n * sizeof(int64_t));
+    a->n_solves = malloc((size_t)n * sizeof(int64_t));
+    if (!a->have_old || !a->n_neigh || !a->updates || !a->e || !a->centre || !a->com ||
+        !a->prev_com || !a->mass || !a->mass0 || !a->rng || !a->n_factor || !a->n_solves)
+        return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    hsize_t rd[2] = {nn, 4};
     MS_TRY(r_i1(r, g, G, "have_old", nn, a->have_old));
     MS_TRY(r_i1(r, g, G, "n_neigh", nn, a->n_neigh));
     MS_TRY(r_i1(r, g, G, "support_updates", nn, a->updates));
@@ -1610,13 +1620,10 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, cells_in *a, doubl
     MS_TRY(r_ds(r, g, G, "rng", H5T_NATIVE_UINT64, 2, rd, a->rng));
     MS_TRY(r_ad(r, g, G, "t", ct));
     MS_TRY(r_al(r, g, G, "step", cstep));
-    for (size_t k = 0; k < tot; ++k)
-        if (a->vid[k] < 0 || a->vid[k] >= nvf)
-            return r_fail(r, G, "vid", "fine vertex id out of range");
     return MS_OK;
 }
 
-/* Rebuild the cells on the stored supports: ms_cells_add with margin 0 and
+/* One rank: rebuild the cells on the stored supports: ms_cells_add with margin 0 and
  * phi = 0 exactly on the stored support builds that support (the core
  * {phi > -1 + 1e-3} without dilation) with its triangles and matrix
  * pattern; every stored field is then copied in. */
@@ -1671,20 +1678,160 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
         memcpy(cl->rng.s, a->rng + 4 * i, 4 * sizeof(uint64_t));
         cl->n_factor = (long)a->n_factor[i];
         cl->n_solves = (long)a->n_solves[i];
-        /* distributed runs: set aside until every cell is read */
-        if (ms_cells_stash(&m->cells, i, &e) < 0)
-            rc = ms_err_set(r->err, e.code, "%s: %s", r->path, e.msg);
     }
     m->cells.p.margin = p.margin;
     free(phi_all);
-    rc = ms_par_agree(rc, r->err); /* distributed runs: all ranks go on, or none */
-    if (rc >= 0 && ms_cells_distribute(&m->cells, &e) < 0)
-        rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
     if (rc < 0)
         return rc;
     m->cells.t = ct;
     m->cells.step = cstep;
     /* neighbour lists from phi: must reproduce the stored counts */
+    if (ms_cells_neighbours(&m->cells, &e) < 0)
+        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    for (int i = 0; i < n; ++i)
+        if (m->cells.cell[i].n_neigh != a->n_neigh[i])
+            return r_fail(r, "/cells", "n_neigh", "does not match the neighbours of phi");
+    return MS_OK;
+}
+
+/*
+ * Distributed runs: no rank reads every cell's fields.  Each rank reads the
+ * per-cell values and, one cell at a time, the supports (for the balls of
+ * the halo), appends every cell as a placeholder (ms_cells_add_absent), and
+ * the distribution then reads only the fields of its own cells and their
+ * halo, as hyperslabs of the /cells datasets (dist_load).
+ */
+typedef struct dist_in {
+    const rctx *r;
+    const cells_in *a;
+    hid_t ds[8]; /* vid, hop, phi, mu, phi_old, mu_old (or -1: mu), mloc, mold */
+    int *ibuf;
+    long nmax;
+} dist_in;
+
+static const char *const cell_vertex_names[8] = {"vid", "hop", "phi", "mu",
+                                                 "phi_old", "mu_old", "mloc", "mold"};
+
+static int read_slice(const dist_in *d, int a, hid_t mtype, hsize_t off, hsize_t cnt, void *buf)
+{
+    hid_t fs = H5Dget_space(d->ds[a]), ms = H5Screate_simple(1, &cnt, NULL);
+    int ok = fs >= 0 && ms >= 0 &&
+             H5Sselect_hyperslab(fs, H5S_SELECT_SET, &off, NULL, &cnt, NULL) >= 0 &&
+             H5Dread(d->ds[a], mtype, ms, fs, H5P_DEFAULT, buf) >= 0;
+    if (ms >= 0)
+        H5Sclose(ms);
+    if (fs >= 0)
+        H5Sclose(fs);
+    return ok ? MS_OK
+              : r_fail(d->r, "/cells", cell_vertex_names[a],
+                       "cannot read the data (truncated or corrupt file?)");
+}
+
+/* the per-cell values of cell i (vertex arrays not set) */
+static void packed_values(const cells_in *a, int i, ms_cell_packed *v)
+{
+    memset(v, 0, sizeof *v);
+    v->index = i;
+    v->n = (int)(a->ptr[i + 1] - a->ptr[i]);
+    v->have_old = a->have_old[i];
+    v->support_updates = a->updates[i];
+    v->n_neigh = a->n_neigh[i];
+    memcpy(v->e, a->e + 3 * i, sizeof v->e);
+    memcpy(v->centre, a->centre + 3 * i, sizeof v->centre);
+    memcpy(v->com, a->com + 3 * i, sizeof v->com);
+    v->mass = a->mass[i];
+    v->mass0 = a->mass0[i];
+    v->n_factor = (long)a->n_factor[i];
+    v->n_solves = (long)a->n_solves[i];
+    memcpy(v->rng, a->rng + 4 * i, sizeof v->rng);
+}
+
+/* ms_cells_distribute_loading's loader: cell i as a pack */
+static int dist_load(void *ctx, int i, double **pack, ms_err *err)
+{
+    const dist_in *d = ctx;
+    ms_cell_packed v;
+    packed_values(d->a, i, &v);
+    const hsize_t off = (hsize_t)d->a->ptr[i], n = (hsize_t)v.n;
+    double *f = malloc((size_t)(n ? n : 1) * 8 * sizeof(double));
+    int rc = f ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", d->r->path);
+    for (int a = 0; a < 8 && rc >= 0; ++a) {
+        double *dst = f + (size_t)a * n;
+        v.vertex[a] = dst;
+        if (a < 2) { /* vid, hop: integers */
+            rc = read_slice(d, a, H5T_NATIVE_INT, off, n, d->ibuf);
+            for (hsize_t k = 0; rc >= 0 && k < n; ++k)
+                dst[k] = d->ibuf[k];
+        } else if (d->ds[a] < 0) { /* mu_old absent (older checkpoints): mu */
+            memcpy(dst, f + 3 * n, (size_t)n * sizeof(double));
+        } else {
+            rc = read_slice(d, a, H5T_NATIVE_DOUBLE, off, n, dst);
+        }
+    }
+    if (rc >= 0 && !(*pack = ms_cells_pack_make(&v)))
+        rc = ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", d->r->path);
+    free(f);
+    return rc;
+}
+
+static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *a, int n,
+                           double ct, long cstep)
+{
+    ms_cell_params p = m->cells.p;
+    const int nvf = m->fm.mesh.nv;
+    const hsize_t S = (hsize_t)a->ptr[n];
+    dist_in d = {r, a, {-1, -1, -1, -1, -1, -1, -1, -1}, NULL, 1};
+    int rc = MS_OK;
+    for (int i = 0; i < n; ++i)
+        d.nmax = a->ptr[i + 1] - a->ptr[i] > d.nmax ? a->ptr[i + 1] - a->ptr[i] : d.nmax;
+    for (int k = 0; k < 8 && rc >= 0; ++k) { /* each [S], mu_old optional */
+        const char *name = cell_vertex_names[k];
+        if (H5Lexists(g, name, H5P_DEFAULT) <= 0) {
+            if (k != 5)
+                rc = r_fail(r, "/cells", name, "dataset missing");
+            continue;
+        }
+        hsize_t got[2] = {0, 0};
+        d.ds[k] = H5Dopen2(g, name, H5P_DEFAULT);
+        hid_t sp = d.ds[k] >= 0 ? H5Dget_space(d.ds[k]) : -1;
+        if (sp < 0 || H5Sget_simple_extent_ndims(sp) != 1 ||
+            H5Sget_simple_extent_dims(sp, got, NULL) < 0 || got[0] != S)
+            rc = r_fail(r, "/cells", name, "does not have the shape [support_ptr[n]]");
+        if (sp >= 0)
+            H5Sclose(sp);
+    }
+    ms_err e;
+    ms_cells_free(&m->cells);
+    if (rc >= 0 && ms_cells_init(&m->cells, &m->fm, &p, &e) < 0)
+        rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    if (rc >= 0 && !(d.ibuf = malloc((size_t)d.nmax * sizeof(int))))
+        rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    for (int i = 0; i < n && rc >= 0; ++i) { /* the supports, their balls, the placeholders */
+        ms_cell_packed v;
+        packed_values(a, i, &v);
+        rc = read_slice(&d, 0, H5T_NATIVE_INT, (hsize_t)a->ptr[i], (hsize_t)v.n, d.ibuf);
+        for (int k = 0; rc >= 0 && k < v.n; ++k)
+            if (d.ibuf[k] < 0 || d.ibuf[k] >= nvf || (k > 0 && d.ibuf[k] <= d.ibuf[k - 1]))
+                rc = r_fail(r, "/cells", "vid", "a support is not an ascending list of distinct "
+                                                "fine vertices");
+        double ball[4];
+        if (rc >= 0) {
+            ms_cells_support_ball(&m->cells, d.ibuf, v.n, ball);
+            if (ms_cells_add_absent(&m->cells, &v, ball, &e) < 0)
+                rc = ms_err_set(r->err, e.code, "%s: %s", r->path, e.msg);
+        }
+    }
+    rc = ms_par_agree(rc, r->err); /* all ranks go on, or none */
+    if (rc >= 0 && ms_cells_distribute_loading(&m->cells, dist_load, &d, &e) < 0)
+        rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    for (int k = 0; k < 8; ++k)
+        if (d.ds[k] >= 0)
+            H5Dclose(d.ds[k]);
+    free(d.ibuf);
+    if (rc < 0)
+        return rc;
+    m->cells.t = ct;
+    m->cells.step = cstep;
     if (ms_cells_neighbours(&m->cells, &e) < 0)
         return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
     for (int i = 0; i < n; ++i)
@@ -1705,10 +1852,13 @@ static int load_cells(const rctx *r, hid_t f, ms_model *m)
     cells_in a = {0};
     double ct = 0;
     long cstep = 0;
+    const int dist = ms_par_size() > 1;
     if (rc >= 0)
-        rc = read_cells(r, g, n, m->fm.mesh.nv, &a, &ct, &cstep);
+        rc = read_cells(r, g, n, m->fm.mesh.nv, !dist, &a, &ct, &cstep);
+    if (rc >= 0 && dist)
+        rc = load_cells_dist(r, g, m, &a, n, ct, cstep);
     H5Gclose(g);
-    if (rc >= 0)
+    if (rc >= 0 && !dist)
         rc = rebuild_cells(r, m, &a, n, ct, cstep);
     cells_in_free(&a);
     return rc;

@@ -19,7 +19,8 @@
 #     cells every rank recorded (streamed to rank 0) equals the serial one;
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
-#     pseudo-random cell costs, bitwise the serial results;
+#     pseudo-random cell costs, bitwise the serial results; stopped by P = 4
+#     and continued by P = 3, each rank reading only the cells it needs;
 #  7. more ranks than cells (ranks without cells), bitwise the serial results;
 #  8. a full disk while rank 0 writes the streamed checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
@@ -194,6 +195,16 @@ if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "$
   if [ "${hmin:-48}" -lt 48 ]; then ok "halo: a rank held $hmin of 48 cells"; else bad "halo: every rank held every cell ('$hmin')"; fi
 else
   bad "halo: mpirun -n 4 failed"
+fi
+# stopped at the checkpoint of step 6 by P = 4 and continued by P = 3: each
+# rank reads only its cells and their halo from the checkpoint (checkpoint.c,
+# load_cells_dist), and the run ends in the serial state
+MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "${HALO[@]}" --set time.max_steps=6 --out "$T/halo4r" >/dev/null 2>&1
+if MORPHOSURF_TEST_COSTS=4 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 3 "$M" run --restart "$T/halo4r" \
+  --set time.max_steps=1000000 --quiet >/dev/null 2>&1; then
+  same "$T/halo1" "$T/halo4r" "halo, P = 4 to step 6, then P = 3"
+else
+  bad "halo: the restart under mpirun -n 3 failed"
 fi
 
 # 7. more ranks than cells: 4 cells over 6 ranks, two of which own none
