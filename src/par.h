@@ -20,9 +20,12 @@
  * A cell moves to a less loaded rank only at a step where its next solve
  * keeps nothing of its owner's (cells.c, migrate), so a cell's history --
  * and hence the whole run -- is bitwise the same for any number of ranks
- * and threads.  Output files are written by rank 0, which receives every
- * cell for the outputs that read them all; the last good state is recorded
- * by each cell's owner.
+ * and threads.  Output files are written by rank 0 without holding every
+ * cell: a frame's fields at each fine vertex come from the owner of its
+ * lowest covering cell (cells.c, ms_cells_phi_top2), and the cells of a
+ * checkpoint or of last_good.h5 are streamed to it one rank at a time
+ * (checkpoint.c, stream_cells).  The last good state is recorded by each
+ * cell's owner; a restart reads on each rank only its cells and their halo.
  */
 #ifndef MS_PAR_H
 #define MS_PAR_H
