@@ -80,6 +80,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "par.h"
 #include "status.h"
 
 #define MS_THOMSON_NMAX 100000
@@ -477,7 +478,10 @@ int ms_thomson(int n, uint64_t seed, int restarts, double *x, double *energy, ms
     /* The restarts are independent: threads share them out, each keeps
      * the lowest minimum of its own restarts (the first on ties), and the
      * lowest of those over all threads (the lowest restart number on ties)
-     * is the one a serial loop keeps, bitwise, for any thread count. */
+     * is the one a serial loop keeps, bitwise, for any thread count.  In a
+     * distributed run the ranks share them out first (restart r on rank
+     * r mod P) and agree on the lowest the same way (below). */
+    const int P = ms_par_size(), me = ms_par_rank();
     double best = INFINITY;
     int best_r = -1, nomem = 0;
 #pragma omp parallel
@@ -493,7 +497,7 @@ int ms_thomson(int n, uint64_t seed, int restarts, double *x, double *energy, ms
         }
 #pragma omp for schedule(dynamic, 1)
         for (int r = 0; r < restarts; ++r) {
-            if (!ok)
+            if (!ok || r % P != me)
                 continue;
             ms_rng rng;
             double gm;
@@ -517,6 +521,27 @@ int ms_thomson(int n, uint64_t seed, int restarts, double *x, double *energy, ms
             lbfgs_free(&w);
         free(y);
         free(mine);
+    }
+    if (P > 1) {
+        /* the lowest minimum over the ranks: energies are positive, so
+         * their IEEE bit patterns order as integers (+inf last), one MIN
+         * reduction finds it, a second the lowest restart that reached it,
+         * whose rank then sends its points */
+        long flag = nomem, key, r_key;
+        ms_par_allreduce(&flag, 1, MS_PAR_MAX);
+        nomem = (int)flag;
+        uint64_t bits;
+        memcpy(&bits, &best, sizeof bits);
+        key = (long)bits;
+        ms_par_allreduce(&key, 1, MS_PAR_MIN);
+        r_key = (long)bits == key && best_r >= 0 ? best_r : restarts;
+        ms_par_allreduce(&r_key, 1, MS_PAR_MIN);
+        bits = (uint64_t)key;
+        memcpy(&best, &bits, sizeof best);
+        if (!nomem && r_key < restarts) {
+            ms_par_bcast(x, sizeof(double) * m, (int)(r_key % P));
+            best_r = (int)r_key;
+        }
     }
     if (nomem)
         return ms_err_set(err, MS_ERR_NOMEM, "ms_thomson: out of memory for n = %d", n);

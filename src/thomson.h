@@ -58,7 +58,9 @@ int ms_points_random(int n, uint64_t seed, double *x /* [n][3] */, ms_err *err);
  * n(n-1)/2 pair interactions (N = 92: ~6 ms per start on one core).
  * 2 <= n <= 100000, restarts >= 1.  Returns MS_OK, or MS_WARN_NOT_CONVERGED
  * if the best minimum did not reach the gradient tolerance (it is still
- * returned). */
+ * returned).  The result is bitwise the same on any number of threads and,
+ * in a distributed run (par.h; then collective), of ranks, which share the
+ * restarts out. */
 int ms_thomson(int n, uint64_t seed, int restarts, double *x, double *energy, ms_err *err);
 
 /* E = sum_{i<j} 1/|x_i - x_j| (compensated summation; +inf if two points
