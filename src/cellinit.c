@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "par.h"
 #include "status.h"
 
 /* binary min-heap of (key, vertex) with decrease-key by lazy insertion */
@@ -210,6 +211,202 @@ int ms_nearest_vertices(const ms_mesh *m, const double *q, int nq, int *out, ms_
     return rc;
 }
 
+/* The seeding's state, cell by cell (seed_region, seed_phi): the Voronoi
+ * regions (owner, and by_owner[owner_start[i] ..] the vertices of region
+ * i ascending), the distance field sd and nearest boundary point src of the
+ * current cell, its vertices touched[0 .. nt), its phi (-1 elsewhere). */
+typedef struct seeder {
+    ms_cells *c;
+    double area, eps, band;
+    int *owner, *by_owner, *owner_start, *touched;
+    double *sd, *phi, *src;
+    heap h;
+} seeder;
+
+/* cell i's signed distances: the vertices of its region and of the band
+ * outside it, touched[0 .. *nt) */
+static int seed_region(seeder *z, int i, int *ntp, ms_err *err)
+{
+    const ms_finemesh *fm = z->c->fm;
+    const ms_mesh *m = &fm->mesh;
+    const ms_topo *t = &fm->topo;
+    const int *owner = z->owner;
+    double *sd = z->sd, *src = z->src;
+    int *touched = z->touched, nt = 0;
+    const double band = z->band;
+    heap *hp = &z->h;
+    hp->n = 0;
+    for (int e = z->owner_start[i]; e < z->owner_start[i + 1]; ++e) {
+        int v = z->by_owner[e];
+        for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
+            int u = t->adj[p];
+            if (owner[u] == i)
+                continue;
+            /* boundary at the edge midpoint */
+            double half = 0.5 * edge_len(m, v, u), mid[3];
+            for (int d = 0; d < 3; ++d)
+                mid[d] = 0.5 * (m->x[3 * v + d] + m->x[3 * u + d]);
+            for (int s = 0; s < 2; ++s) {
+                int w = s ? u : v;
+                if (isnan(sd[w])) {
+                    sd[w] = INFINITY;
+                    touched[nt++] = w;
+                }
+                if (half < sd[w]) {
+                    sd[w] = half;
+                    memcpy(src + 3 * w, mid, sizeof mid);
+                    if (heap_push(hp, half, w) < 0) {
+                        *ntp = nt;
+                        return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+                    }
+                }
+            }
+        }
+    }
+    double k;
+    int v;
+    while (heap_pop(hp, &k, &v)) {
+        if (k > sd[v])
+            continue;
+        for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
+            int u = t->adj[p];
+            /* stay inside the region, or within the band outside; never
+             * cross the boundary (both sides start from it) */
+            if ((owner[u] == i) != (owner[v] == i))
+                continue;
+            const double *xu = m->x + 3 * u, *f = src + 3 * v;
+            double d = sqrt((xu[0] - f[0]) * (xu[0] - f[0]) + (xu[1] - f[1]) * (xu[1] - f[1]) +
+                            (xu[2] - f[2]) * (xu[2] - f[2]));
+            if (owner[u] != i && d > band)
+                continue;
+            if (isnan(sd[u])) {
+                sd[u] = INFINITY;
+                touched[nt++] = u;
+            }
+            if (d < sd[u]) {
+                sd[u] = d;
+                memcpy(src + 3 * u, f, 3 * sizeof(double));
+                if (heap_push(hp, d, u) < 0) {
+                    *ntp = nt;
+                    return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+                }
+            }
+        }
+    }
+    *ntp = nt;
+    return MS_OK;
+}
+
+/* cell i's profile on its touched vertices: phi = tanh((s - s0)/(sqrt 2
+ * eps)) with the shift s0 that gives the cell its area (full = 0: only the
+ * check that the region can hold it) */
+static int seed_phi(seeder *z, int i, int nt, int full, ms_err *err)
+{
+    const ms_finemesh *fm = z->c->fm;
+    const double eps = z->eps, area = z->area;
+    const int *owner = z->owner, *touched = z->touched;
+    const double *sd = z->sd;
+    /* bisection on the shrink distance s0 for the area; s0 may be slightly
+     * negative (down to -2 eps: the cell reaches over its region's edge)
+     * for regions a little smaller than the cell area (the five-fold
+     * regions of N = 92 at 94 % packing) */
+    double lo = -2 * eps, hi = 0;
+    for (int j = 0; j < nt; ++j) {
+        int w = touched[j];
+        if (owner[w] == i && sd[w] > hi)
+            hi = sd[w];
+    }
+    double a0 = 0;
+    for (int j = 0; j < nt; ++j) {
+        int w = touched[j];
+        double s = owner[w] == i ? sd[w] : -sd[w];
+        a0 += fm->geom.mass[w] * 0.5 * (tanh((s + 2 * eps) / (sqrt(2) * eps)) + 1);
+    }
+    if (a0 < area)
+        return ms_err_set(err, MS_ERR_ARG,
+                          "cell %d cannot fit: its Voronoi region holds area %.4g but each "
+                          "cell needs %.4g (lower the packing or the number of cells)",
+                          i, a0, area);
+    if (!full)
+        return MS_OK;
+    for (int it = 0; it < 100; ++it) {
+        double s0 = 0.5 * (lo + hi), a = 0;
+        if (s0 == lo || s0 == hi)
+            break; /* adjacent doubles: the bisection would not move again */
+        for (int j = 0; j < nt; ++j) {
+            int w = touched[j];
+            double s = owner[w] == i ? sd[w] : -sd[w];
+            a += fm->geom.mass[w] * 0.5 * (tanh((s - s0) / (sqrt(2) * eps)) + 1);
+        }
+        if (a > area)
+            lo = s0;
+        else
+            hi = s0;
+    }
+    double s0 = 0.5 * (lo + hi);
+    for (int j = 0; j < nt; ++j) {
+        int w = touched[j];
+        double s = owner[w] == i ? sd[w] : -sd[w];
+        z->phi[w] = tanh((s - s0) / (sqrt(2) * eps));
+    }
+    return MS_OK;
+}
+
+static void seed_reset(seeder *z, int nt)
+{
+    for (int j = 0; j < nt; ++j) {
+        z->phi[z->touched[j]] = -1;
+        z->sd[z->touched[j]] = NAN;
+    }
+}
+
+/* distributed runs (ms_cells_distribute_loading): cell i built as a pack */
+static int seed_load(void *ctx, int i, double **pack, ms_err *err)
+{
+    seeder *z = ctx;
+    int nt = 0;
+    int rc = seed_region(z, i, &nt, err);
+    if (rc >= 0)
+        rc = seed_phi(z, i, nt, 1, err);
+    if (rc >= 0)
+        rc = ms_cells_pack_new(z->c, i, z->phi, z->touched, nt, pack, err);
+    seed_reset(z, nt);
+    return rc;
+}
+
+/* A ball that holds cell i's support (cells.c, build_support): the core,
+ * the vertices with phi > -1 + 1e-3, dilated by margin hops, each at most
+ * the longest fine edge long.  phi = tanh((s - s0)/(sqrt 2 eps)) with
+ * s0 >= -2 eps (seed_phi) exceeds -1 + 1e-3 only where s > s0 - 5.374 eps
+ * (atanh(0.999) = 3.8002), so the core lies among the touched vertices
+ * with s > -7.5 eps. */
+static void seed_ball(const seeder *z, int i, int nt, double hmax, double ball[4])
+{
+    const double *x = z->c->fm->mesh.x;
+    double m[3] = {0, 0, 0}, r2 = 0;
+    int nc = 0;
+    for (int j = 0; j < nt; ++j) {
+        const int w = z->touched[j];
+        if ((z->owner[w] == i ? z->sd[w] : -z->sd[w]) > -7.5 * z->eps) {
+            for (int d = 0; d < 3; ++d)
+                m[d] += x[3 * w + d];
+            nc++;
+        }
+    }
+    for (int d = 0; d < 3; ++d)
+        m[d] /= nc > 0 ? nc : 1;
+    for (int j = 0; j < nt; ++j) {
+        const int w = z->touched[j];
+        if ((z->owner[w] == i ? z->sd[w] : -z->sd[w]) <= -7.5 * z->eps)
+            continue;
+        const double *p = x + 3 * w;
+        double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
+        r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
+    }
+    memcpy(ball, m, sizeof m);
+    ball[3] = sqrt(r2) * (1 + 1e-12) + (z->c->p.margin + 1) * hmax;
+}
+
 int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
@@ -293,121 +490,48 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
     for (int v = 0; v < nv; ++v)
         if (owner[v] >= 0)
             by_owner[owner_start[owner[v] + 1]++] = v;
-    /* one cell at a time: signed distance to its region's boundary */
-    for (int i = 0; i < n && rc == MS_OK; ++i) {
-        int nt = 0;
-        h.n = 0;
-        for (int e = owner_start[i]; e < owner_start[i + 1]; ++e) {
-            int v = by_owner[e];
-            for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
-                int u = t->adj[p];
-                if (owner[u] == i)
-                    continue;
-                /* boundary at the edge midpoint */
-                double half = 0.5 * edge_len(m, v, u), mid[3];
-                for (int d = 0; d < 3; ++d)
-                    mid[d] = 0.5 * (m->x[3 * v + d] + m->x[3 * u + d]);
-                for (int s = 0; s < 2; ++s) {
-                    int w = s ? u : v;
-                    if (isnan(sd[w])) {
-                        sd[w] = INFINITY;
-                        touched[nt++] = w;
-                    }
-                    if (half < sd[w]) {
-                        sd[w] = half;
-                        memcpy(src + 3 * w, mid, sizeof mid);
-                        if (heap_push(&h, half, w) < 0) {
-                            rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-                            goto done;
-                        }
-                    }
-                }
+    /* one cell at a time: signed distance to its region's boundary, then
+     * the profile.  A distributed run builds only the cells each rank
+     * needs: every cell first as a placeholder (its seed point for the
+     * centre, its touched vertices for the size, a ball that holds its
+     * support for the halo; the area check of every cell, as a serial
+     * run makes it), then the distribution builds each rank's own cells
+     * and their halo (seed_load), and the owners' values replace the
+     * estimates (ms_cells_share_values). */
+    {
+        seeder z = {c, area, eps, band, owner, by_owner, owner_start, touched, sd, phi, src, h};
+        const int distributed = ms_par_size() > 1;
+        double hmax = 0;
+        for (int v = 0; distributed && v < nv; ++v)
+            for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p)
+                hmax = fmax(hmax, edge_len(m, v, t->adj[p]));
+        for (int i = 0; i < n && rc == MS_OK; ++i) {
+            int nt = 0;
+            rc = seed_region(&z, i, &nt, err);
+            if (rc >= 0)
+                rc = seed_phi(&z, i, nt, !distributed, err);
+            if (rc >= 0 && !distributed)
+                rc = ms_cells_add_from(c, phi, touched, nt, err);
+            if (rc >= 0 && distributed) {
+                ms_cell_packed v;
+                memset(&v, 0, sizeof v);
+                v.index = i;
+                v.n = nt;
+                memcpy(v.com, pts + 3 * i, sizeof v.com);
+                double ball[4];
+                seed_ball(&z, i, nt, hmax, ball);
+                rc = ms_cells_add_absent(c, &v, ball, err);
             }
+            seed_reset(&z, nt);
         }
-        double k;
-        int v;
-        while (heap_pop(&h, &k, &v)) {
-            if (k > sd[v])
-                continue;
-            for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
-                int u = t->adj[p];
-                /* stay inside the region, or within the band outside; never
-                 * cross the boundary (both sides start from it) */
-                if ((owner[u] == i) != (owner[v] == i))
-                    continue;
-                const double *xu = m->x + 3 * u, *f = src + 3 * v;
-                double d = sqrt((xu[0] - f[0]) * (xu[0] - f[0]) + (xu[1] - f[1]) * (xu[1] - f[1]) +
-                                (xu[2] - f[2]) * (xu[2] - f[2]));
-                if (owner[u] != i && d > band)
-                    continue;
-                if (isnan(sd[u])) {
-                    sd[u] = INFINITY;
-                    touched[nt++] = u;
-                }
-                if (d < sd[u]) {
-                    sd[u] = d;
-                    memcpy(src + 3 * u, f, 3 * sizeof(double));
-                    if (heap_push(&h, d, u) < 0) {
-                        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-                        goto done;
-                    }
-                }
-            }
+        if (distributed) {
+            rc = ms_par_agree(rc, err); /* the same verdict on every rank */
+            if (rc >= 0)
+                rc = ms_cells_distribute_loading(c, seed_load, &z, err);
+            if (rc >= 0)
+                rc = ms_cells_share_values(c, err);
         }
-        /* bisection on the shrink distance s0 for the area; s0 may be slightly
-         * negative (down to -2 eps: the cell reaches over its region's edge)
-         * for regions a little smaller than the cell area (the five-fold
-         * regions of N = 92 at 94 % packing) */
-        double lo = -2 * eps, hi = 0, region = 0;
-        for (int j = 0; j < nt; ++j) {
-            int w = touched[j];
-            if (owner[w] == i) {
-                region += fm->geom.mass[w];
-                if (sd[w] > hi)
-                    hi = sd[w];
-            }
-        }
-        double a0 = 0;
-        for (int j = 0; j < nt; ++j) {
-            int w = touched[j];
-            double s = owner[w] == i ? sd[w] : -sd[w];
-            a0 += fm->geom.mass[w] * 0.5 * (tanh((s + 2 * eps) / (sqrt(2) * eps)) + 1);
-        }
-        if (a0 < area) {
-            rc = ms_err_set(err, MS_ERR_ARG,
-                            "cell %d cannot fit: its Voronoi region holds area %.4g but each "
-                            "cell needs %.4g (lower the packing or the number of cells)",
-                            i, a0, area);
-            break;
-        }
-        for (int it = 0; it < 100; ++it) {
-            double s0 = 0.5 * (lo + hi), a = 0;
-            if (s0 == lo || s0 == hi)
-                break; /* adjacent doubles: the bisection would not move again */
-            for (int j = 0; j < nt; ++j) {
-                int w = touched[j];
-                double s = owner[w] == i ? sd[w] : -sd[w];
-                a += fm->geom.mass[w] * 0.5 * (tanh((s - s0) / (sqrt(2) * eps)) + 1);
-            }
-            if (a > area)
-                lo = s0;
-            else
-                hi = s0;
-        }
-        double s0 = 0.5 * (lo + hi);
-        for (int j = 0; j < nt; ++j) {
-            int w = touched[j];
-            double s = owner[w] == i ? sd[w] : -sd[w];
-            phi[w] = tanh((s - s0) / (sqrt(2) * eps));
-        }
-        (void)region;
-        rc = ms_cells_add_from(c, phi, touched, nt, err);
-        if (rc >= 0) /* distributed runs: set aside until ms_cells_distribute */
-            rc = ms_cells_stash(c, c->n - 1, err);
-        for (int j = 0; j < nt; ++j) {
-            phi[touched[j]] = -1;
-            sd[touched[j]] = NAN;
-        }
+        h = z.h; /* grown meanwhile */
     }
 done:
     free(by_owner);

@@ -686,6 +686,24 @@ int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err)
     return ms_cells_add_from(c, phi_all, NULL, 0, err);
 }
 
+/* a new cell number index from phi_all: its support, centre, random
+ * stream and direction */
+static int new_cell(ms_cells *c, ms_cell *cl, int index, const double *phi_all, const int *cand,
+                    int ncand, ms_err *err)
+{
+    memset(cl, 0, sizeof *cl);
+    MS_TRY(build_support(c, &c->scr[0], cl, phi_all, NULL, 1e-3, cand, ncand, err));
+    ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)index);
+    double nrm[3];
+    cell_centre(c, cl, nrm);
+    cl->mass0 = cl->mass;
+    double th = 2 * M_PI * ms_rng_uniform(&cl->rng);
+    cl->e[0] = cl->e[1] = cl->e[2] = 0;
+    tangent_dir(cl->e, nrm);
+    rotate_about(cl->e, nrm, th);
+    return MS_OK;
+}
+
 int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err)
 {
     if (c->n == c->cap) {
@@ -696,17 +714,7 @@ int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int n
         c->cell = p;
         c->cap = cap;
     }
-    ms_cell *cl = &c->cell[c->n];
-    memset(cl, 0, sizeof *cl);
-    MS_TRY(build_support(c, &c->scr[0], cl, phi_all, NULL, 1e-3, cand, ncand, err));
-    ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)c->n);
-    double nrm[3];
-    cell_centre(c, cl, nrm);
-    cl->mass0 = cl->mass;
-    double th = 2 * M_PI * ms_rng_uniform(&cl->rng);
-    cl->e[0] = cl->e[1] = cl->e[2] = 0;
-    tangent_dir(cl->e, nrm);
-    rotate_about(cl->e, nrm, th);
+    MS_TRY(new_cell(c, &c->cell[c->n], c->n, phi_all, cand, ncand, err));
     c->n++;
     return MS_OK;
 }
@@ -1723,6 +1731,8 @@ static void support_sphere(const ms_cells *c, ms_cell *cl)
     ms_cells_support_ball(c, cl->vid, cl->n, cl->sphere);
 }
 
+static int share_centres(ms_cells *c, ms_err *err);
+
 /* centres and directions, each cell from its own data and random stream
  * (the same on any number of threads and ranks) */
 static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
@@ -1743,6 +1753,14 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
     }
     if (!split)
         return MS_OK;
+    return share_centres(c, err);
+}
+
+/* the owners' centre values (centre_pack) on every rank; the balls are
+ * then every cell's current ones */
+static int share_centres(ms_cells *c, ms_err *err)
+{
+    const int me = ms_par_rank();
     double *v = malloc((size_t)(c->n ? c->n : 1) * CENTRE_DOUBLES * sizeof(double));
     long *off = malloc(((size_t)c->n + 1) * sizeof(long));
     long ok = v && off;
@@ -1844,6 +1862,22 @@ static void unpack_fields(ms_cell *cl, const double *v)
     memcpy(cl->mold, q + 7 * n, (size_t)n * sizeof(double));
     cl->have_old = (int)v[2];
     cl->support_updates = (int)v[3];
+}
+
+/* the per-cell values of a pack (those a placeholder may only estimate) */
+static void unpack_values(ms_cell *cl, const double *v)
+{
+    cl->n_neigh = (int)v[4];
+    for (int d = 0; d < 3; ++d) {
+        cl->e[d] = v[5 + d];
+        cl->centre[d] = v[8 + d];
+        cl->com[d] = v[11 + d];
+    }
+    cl->mass = v[14];
+    cl->mass0 = v[15];
+    cl->n_factor = (long)v[16];
+    cl->n_solves = (long)v[17];
+    rng_unpack(&cl->rng, v + 18);
 }
 
 /* A received (or stashed) cell, held from now on: its support arrays
@@ -1976,6 +2010,31 @@ double *ms_cells_pack_make(const ms_cell_packed *v)
     for (int a = 0; a < 8; ++a)
         memcpy(q + PACK_HEAD + (size_t)a * (size_t)n, v->vertex[a], (size_t)n * sizeof(double));
     return q;
+}
+
+static void cell_pack(const ms_cell *cl, int index, double *v);
+
+int ms_cells_pack_new(ms_cells *c, int index, const double *phi_all, const int *cand, int ncand,
+                      double **pack, ms_err *err)
+{
+    ms_cell cl;
+    int rc = new_cell(c, &cl, index, phi_all, cand, ncand, err);
+    if (rc >= 0 && !(*pack = malloc((size_t)pack_doubles(cl.n) * sizeof(double))))
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a new cell");
+    if (rc >= 0)
+        cell_pack(&cl, index, *pack);
+    cell_arrays_free(&cl);
+    return rc;
+}
+
+int ms_cells_share_values(ms_cells *c, ms_err *err)
+{
+    if (!owners_split(c))
+        return MS_OK;
+    for (int i = 0; i < c->n; ++i)
+        if (ms_cells_owns(c, i))
+            support_sphere(c, &c->cell[i]);
+    return share_centres(c, err);
 }
 
 static int new_owners(ms_cells *c, ms_err *err);
@@ -2219,6 +2278,8 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
             pk = loaded;
         if (rc >= 0 && pk)
             rc = unpack_cell(c, &c->scr[0], &c->cell[j], pk, err);
+        if (rc >= 0 && loaded) /* a placeholder's values may be estimates */
+            unpack_values(&c->cell[j], loaded);
         free(loaded);
     }
     ok = rc >= 0;

@@ -304,6 +304,14 @@ int ms_cells_distribute(ms_cells *c, ms_err *err);
 int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err);
 void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4]);
 double *ms_cells_pack_make(const ms_cell_packed *v);
+/* A fresh start without any rank building every cell (cellinit.c): cell
+ * number index built from phi_all as ms_cells_add_from would (its random
+ * stream from index), returned as a pack; and after the distribution the
+ * owners' per-cell values (centres, directions, random streams, balls) on
+ * every rank, in place of the placeholders' estimates (collective). */
+int ms_cells_pack_new(ms_cells *c, int index, const double *phi_all, const int *cand, int ncand,
+                      double **pack, ms_err *err);
+int ms_cells_share_values(ms_cells *c, ms_err *err);
 int ms_cells_distribute_loading(ms_cells *c,
                                 int (*load)(void *ctx, int i, double **pack, ms_err *err),
                                 void *ctx, ms_err *err);

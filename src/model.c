@@ -215,7 +215,8 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     }
     free(x);
     rc = ms_par_agree(rc, err); /* distributed runs: all ranks go on, or none */
-    if (rc >= 0) /* each rank keeps its cells and their halo (cells.h) */
+    if (rc >= 0 && !m->cells.need) /* each rank keeps its cells and their halo (cells.h; the
+                                      * Voronoi seeding distributes them itself) */
         rc = ms_cells_distribute(&m->cells, err);
     if (rc >= 0)
         rc = ms_cells_neighbours(&m->cells, err);
