@@ -27,7 +27,11 @@
 int ms_nearest_vertices(const ms_mesh *m, const double *q, int nq, int *out, ms_err *err);
 
 /* Seed one cell per point (pts[3*i+k], need not lie on the surface: each
- * is snapped to the nearest fine vertex) with the given area each. */
+ * is snapped to the nearest fine vertex) with the given area each.  In a
+ * distributed run (collective) each rank builds only its own cells and
+ * their halo, the others stay placeholders with the owners' values
+ * (cells.h, ms_cells_distribute_loading); the cells are those of the
+ * serial run, bitwise. */
 int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err);
 
 #endif

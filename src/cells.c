@@ -208,7 +208,6 @@ static int scratch_init(ms_support_scratch *s, int nv, int nf)
     return 1;
 }
 
-static void stash_free(ms_cells *c);
 
 void ms_cells_free(ms_cells *c)
 {
@@ -230,7 +229,6 @@ void ms_cells_free(ms_cells *c)
     free(c->need);
     free(c->holders_ptr);
     free(c->holders);
-    stash_free(c);
     memset(c, 0, sizeof *c);
 }
 
@@ -1880,7 +1878,7 @@ static void unpack_values(ms_cell *cl, const double *v)
     rng_unpack(&cl->rng, v + 18);
 }
 
-/* A received (or stashed) cell, held from now on: its support arrays
+/* A received (or loaded) cell, held from now on: its support arrays
  * rebuilt from the support (the same as its owner's), its fields and old
  * values as sent, no solver state (as the owner's, where it is solved
  * next: migrate, balance after ms_cells_reset_solvers, the first step). */
@@ -1916,42 +1914,6 @@ static void cell_drop(ms_cell *cl)
     cl->n = cl->nt = 0;
     cl->have_old = 0;
     cl->absent = 1;
-}
-
-static void stash_free(ms_cells *c)
-{
-    if (!c->stash)
-        return;
-    for (int i = 0; i < c->stash_n; ++i)
-        free(c->stash[i]);
-    free(c->stash);
-    c->stash = NULL;
-    c->stash_n = 0;
-}
-
-int ms_cells_stash(ms_cells *c, int i, ms_err *err)
-{
-    if (ms_par_size() <= 1 || i < 0 || i >= c->n || c->cell[i].absent)
-        return MS_OK;
-    if (!c->stash || c->stash_n < c->n) {
-        double **s = realloc(c->stash, (size_t)c->cap * sizeof *s);
-        if (!s)
-            return ms_err_set(err, MS_ERR_NOMEM, "out of memory setting cells aside");
-        for (int k = c->stash ? c->stash_n : 0; k < c->cap; ++k)
-            s[k] = NULL;
-        c->stash = s;
-        c->stash_n = c->cap;
-    }
-    ms_cell *cl = &c->cell[i];
-    double *v = malloc((size_t)pack_doubles(cl->n) * sizeof(double));
-    if (!v)
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory setting cells aside");
-    support_sphere(c, cl);
-    cell_pack(cl, i, v);
-    free(c->stash[i]);
-    c->stash[i] = v;
-    cell_drop(cl);
-    return MS_OK;
 }
 
 int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err)
@@ -2057,7 +2019,7 @@ int ms_cells_distribute(ms_cells *c, ms_err *err)
 {
     if (ms_par_size() <= 1)
         return MS_OK;
-    for (int i = 0; i < c->n; ++i) /* the stashed ones have theirs */
+    for (int i = 0; i < c->n; ++i) /* placeholders come with theirs */
         if (!c->cell[i].absent)
             support_sphere(c, &c->cell[i]);
     c->spheres_valid = 1;
@@ -2265,22 +2227,19 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
     /* the holders in rank order (the exchange packs them so) */
     for (int j = 0; j < n; ++j)
         ms_sort_ints(hl + hp[j], hp[j + 1] - hp[j]);
-    /* the cells set aside at the start (ms_cells_stash) first, then the
-     * others from their sources */
-    if ((c->stash || c->load) && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
+    /* the placeholders' cells read or built now (ms_cells_distribute_loading)
+     * first, then the others from their sources */
+    if (c->load && !scratch_init(&c->scr[0], c->fm->mesh.nv, c->fm->mesh.nf))
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the halo");
-    for (int j = 0; j < n && rc >= 0; ++j) {
+    for (int j = 0; j < n && rc >= 0 && c->load; ++j) {
         if (!need[j] || !c->cell[j].absent)
             continue;
-        double *loaded = NULL; /* or read now (ms_cells_distribute_loading) */
-        const double *pk = c->stash && c->stash[j] ? c->stash[j] : NULL;
-        if (!pk && c->load && (rc = c->load(c->load_ctx, j, &loaded, err)) >= 0)
-            pk = loaded;
-        if (rc >= 0 && pk)
+        double *pk = NULL;
+        if ((rc = c->load(c->load_ctx, j, &pk, err)) >= 0)
             rc = unpack_cell(c, &c->scr[0], &c->cell[j], pk, err);
-        if (rc >= 0 && loaded) /* a placeholder's values may be estimates */
-            unpack_values(&c->cell[j], loaded);
-        free(loaded);
+        if (rc >= 0) /* a placeholder's values may be estimates */
+            unpack_values(&c->cell[j], pk);
+        free(pk);
     }
     ok = rc >= 0;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
@@ -2301,7 +2260,6 @@ static int halo_update(ms_cells *c, const int *src, ms_err *err)
         for (int j = 0; j < n; ++j)
             if (!need[j] && !c->cell[j].absent)
                 cell_drop(&c->cell[j]);
-        stash_free(c);
         int held = 0;
         for (int j = 0; j < n; ++j)
             held += need[j];

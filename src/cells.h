@@ -199,9 +199,8 @@ typedef struct ms_cells {
     int spheres_valid; /* every cell's size and sphere are current */
     long long halo_cells_received; /* cells received whole from other ranks (halo updates,
                                       rank 0's gathers) */
-    double **stash; /* [stash_n] cells set aside as packs before the first distribution */
-    int stash_n;
-    /* or read on demand by the distribution (ms_cells_distribute_loading) */
+    /* the first distribution's source of placeholders' cells
+     * (ms_cells_distribute_loading) */
     int (*load)(void *ctx, int i, double **pack, ms_err *err);
     void *load_ctx;
     int held_last, held_min, held_max; /* cells this rank held after the last halo update,
@@ -287,20 +286,17 @@ typedef struct ms_cell_packed {
 int ms_cells_record_next(const double *buf, size_t len, size_t *at, ms_cell_packed *v);
 void ms_cells_record_free(ms_cells_record *r);
 
-/* Distributed runs: set cell i aside as a compact copy of its support
- * and fields (about 8 doubles per support vertex instead of the whole
- * built cell) until ms_cells_distribute, which gives every rank its cells
- * and their halo and rebuilds only those (collective).  The set-up and the
- * restart do this cell by cell, so that no rank builds every cell at
- * once.  No-ops on one rank. */
-int ms_cells_stash(ms_cells *c, int i, ms_err *err);
+/* Distributed runs (collective; no-ops on one rank): give every rank its
+ * cells and their halo, dropping the others (every cell built on every
+ * rank before). */
 int ms_cells_distribute(ms_cells *c, ms_err *err);
-/* The same without any rank reading every cell (a restart): the cells are
- * appended as placeholders (ms_cells_add_absent: the per-cell values of a
- * pack, its support size and the ball around its support,
- * ms_cells_support_ball), and the distribution asks load for the pack
- * (ms_cells_pack_make) of each cell this rank needs; *pack is then freed
- * here. */
+/* The same without any rank building or reading every cell (the set-up,
+ * cellinit.c, and a restart, checkpoint.c): the cells are appended as
+ * placeholders (ms_cells_add_absent: the per-cell values of a pack, its
+ * support size and a ball that holds its support, ms_cells_support_ball),
+ * and the distribution asks load for the pack (ms_cells_pack_make,
+ * ms_cells_pack_new) of each cell this rank needs; *pack is then freed
+ * here, and the pack's per-cell values replace the placeholder's. */
 int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err);
 void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4]);
 double *ms_cells_pack_make(const ms_cell_packed *v);
