@@ -532,8 +532,14 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
                 rc = ms_cells_share_values(c, err);
         }
         h = z.h; /* grown meanwhile */
+        goto out;
     }
 done:
+    /* a failure before the cells (every rank passes here or at the agreement
+     * above, never both) */
+    if (ms_par_size() > 1)
+        rc = ms_par_agree(rc, err);
+out:
     free(by_owner);
     free(owner_start);
     free(snap);

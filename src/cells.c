@@ -1901,6 +1901,7 @@ static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, c
     }
     MS_TRY(support_arrays(c, sc, cl, stamp, n, NULL, NULL, err));
     unpack_fields(cl, v);
+    cl->mass0 = v[15]; /* not shared with the centres: a placeholder of the set-up lacks it */
     cell_reset_solver(cl);
     cl->lu.use_amd = (int)v[26]; /* as the sender had it (a fresh build: 0) */
     return MS_OK;
@@ -3007,15 +3008,15 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
     int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
     double *cnt = calloc((size_t)P, sizeof(double)), *sb = NULL, *rb = NULL;
-    long mine = 0, ok = low && sc && sd && rn && rd && cnt;
+    int *ones = calloc((size_t)P, sizeof(int)), *at = calloc((size_t)P, sizeof(int));
+    long mine = 0, ok = low && sc && sd && rn && rd && cnt && ones && at;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* all ranks exchange below, or none */
     if (ok) {
         top2_held(c, p1, c1, p2, c2, low);
         for (int v = 0; v < nv; ++v)
             mine += low[v] >= 0 && ms_cells_owns(c, low[v]);
     }
     /* the counts of every rank (one double each), then the reports to rank 0 */
-    int *ones = calloc((size_t)P, sizeof(int)), *at = calloc((size_t)P, sizeof(int));
-    ok = ok && ones && at;
     long total = 0;
     if (ok) {
         for (int r = 0; r < P; ++r) {

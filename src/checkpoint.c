@@ -1855,6 +1855,8 @@ static int load_cells(const rctx *r, hid_t f, ms_model *m)
     const int dist = ms_par_size() > 1;
     if (rc >= 0)
         rc = read_cells(r, g, n, m->fm.mesh.nv, !dist, &a, &ct, &cstep);
+    if (dist) /* every rank goes on, or none (the distribution is collective) */
+        rc = ms_par_agree(rc, r->err);
     if (rc >= 0 && dist)
         rc = load_cells_dist(r, g, m, &a, n, ct, cstep);
     H5Gclose(g);

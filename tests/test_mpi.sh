@@ -21,7 +21,8 @@
 #     receiving others whole during the run, owners changed a lot by
 #     pseudo-random cell costs, bitwise the serial results; stopped by P = 4
 #     and continued by P = 3, each rank reading only the cells it needs;
-#  7. more ranks than cells (ranks without cells), bitwise the serial results;
+#  7. more ranks than cells (ranks without cells), owners changed by
+#     pseudo-random cell costs, bitwise the serial results;
 #  8. a full disk while rank 0 writes the streamed checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted).
@@ -214,7 +215,9 @@ FEW=(--set cells.n=4 --set cells.eps=0.1 --set surface.level=1 --set surface.evo
   --set time.dt=0.05 --set time.t_end=0.3 --set output.checkpoint_interval=0.1
   --set output.frame_interval=0.1 --set cells.migrate_gap=-1 --quiet)
 "$M" run - "${FEW[@]}" --out "$T/few1" </dev/null >/dev/null 2>&1 || bad "serial run with 4 cells failed"
-if "${MPI[@]}" -n 6 "$M" run - "${FEW[@]}" --out "$T/few6" </dev/null >/dev/null 2>&1; then
+# (MORPHOSURF_TEST_COSTS=3 moves cells to ranks that never built them: a
+# cell's initial area travels with it, or the area watchdog fails at step 3)
+if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 6 "$M" run - "${FEW[@]}" --out "$T/few6" </dev/null >/dev/null 2>&1; then
   same "$T/few1" "$T/few6" "4 cells, P = 6"
 else
   bad "4 cells under mpirun -n 6 failed"
