@@ -82,6 +82,13 @@ if(MS_MPI)
   if(MPI_C_FOUND)
     target_compile_definitions(morphosurf PRIVATE MS_HAVE_MPI)
     target_link_libraries(morphosurf PRIVATE MPI::MPI_C)
+    # the build without MPI compiles its half of app/par_mpi.c too (compile
+    # only), so that it cannot break unnoticed
+    add_library(ms_par_mpi_without_mpi OBJECT ${CMAKE_SOURCE_DIR}/app/par_mpi.c)
+    target_compile_options(ms_par_mpi_without_mpi PRIVATE ${MS_WARNINGS})
+    target_include_directories(ms_par_mpi_without_mpi PRIVATE
+      $<TARGET_PROPERTY:morphosurf_lib,INTERFACE_INCLUDE_DIRECTORIES>
+      ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/app)
   endif()
 endif()
 

@@ -124,25 +124,6 @@ int app_par_code(int code)
     return (int)c;
 }
 #else
-/* in pieces of at most 2^30 doubles (MPI counts are int) */
-enum { P2P_PIECE = 1 << 30 };
-
-static void mpi_send(const double *buf, long n, int dest, void *ctx)
-{
-    (void)ctx;
-    for (long at = 0; at < n; at += P2P_PIECE)
-        MPI_Send(buf + at, (int)(n - at < P2P_PIECE ? n - at : P2P_PIECE), MPI_DOUBLE, dest, 7,
-                 MPI_COMM_WORLD);
-}
-
-static void mpi_recv(double *buf, long n, int src, void *ctx)
-{
-    (void)ctx;
-    for (long at = 0; at < n; at += P2P_PIECE)
-        MPI_Recv(buf + at, (int)(n - at < P2P_PIECE ? n - at : P2P_PIECE), MPI_DOUBLE, src, 7,
-                 MPI_COMM_WORLD, MPI_STATUS_IGNORE);
-}
-
 int app_par_init(int *argc, char ***argv)
 {
     (void)argc;
