@@ -1815,25 +1815,89 @@ static int share_centres(ms_cells *c, ms_err *err)
 enum { PACK_HEAD = 27 };
 static long pack_doubles(int n) { return PACK_HEAD + 8L * n; }
 
+/* a pack's head and the per-cell values it carries (ms_cell_packed) */
+static void head_write(const ms_cell_packed *h, int use_amd, double *v)
+{
+    v[0] = h->index;
+    v[1] = h->n;
+    v[2] = h->have_old;
+    v[3] = h->support_updates;
+    v[4] = h->n_neigh;
+    for (int d = 0; d < 3; ++d) {
+        v[5 + d] = h->e[d];
+        v[8 + d] = h->centre[d];
+        v[11 + d] = h->com[d];
+    }
+    v[14] = h->mass;
+    v[15] = h->mass0;
+    v[16] = (double)h->n_factor;
+    v[17] = (double)h->n_solves;
+    ms_rng r;
+    memcpy(r.s, h->rng, sizeof r.s);
+    rng_pack(&r, v + 18);
+    v[26] = use_amd;
+}
+
+static void head_read(const double *v, ms_cell_packed *h)
+{
+    h->index = (int)v[0];
+    h->n = (int)v[1];
+    h->have_old = (int)v[2];
+    h->support_updates = (int)v[3];
+    h->n_neigh = (int)v[4];
+    for (int d = 0; d < 3; ++d) {
+        h->e[d] = v[5 + d];
+        h->centre[d] = v[8 + d];
+        h->com[d] = v[11 + d];
+    }
+    h->mass = v[14];
+    h->mass0 = v[15];
+    h->n_factor = (long)v[16];
+    h->n_solves = (long)v[17];
+    ms_rng r;
+    rng_unpack(&r, v + 18);
+    memcpy(h->rng, r.s, sizeof h->rng);
+}
+
+/* a cell's values into a head, and a head's into a cell (the support,
+ * its size and ball, have_old and support_updates aside) */
+static void head_of_cell(const ms_cell *cl, int index, ms_cell_packed *h)
+{
+    memset(h, 0, sizeof *h);
+    h->index = index;
+    h->n = cl->n;
+    h->have_old = cl->have_old;
+    h->support_updates = cl->support_updates;
+    h->n_neigh = cl->n_neigh;
+    memcpy(h->e, cl->e, sizeof h->e);
+    memcpy(h->centre, cl->centre, sizeof h->centre);
+    memcpy(h->com, cl->com, sizeof h->com);
+    h->mass = cl->mass;
+    h->mass0 = cl->mass0;
+    h->n_factor = cl->n_factor;
+    h->n_solves = cl->n_solves;
+    memcpy(h->rng, cl->rng.s, sizeof h->rng);
+}
+
+static void values_of_head(ms_cell *cl, const ms_cell_packed *h)
+{
+    cl->n_neigh = h->n_neigh;
+    memcpy(cl->e, h->e, sizeof cl->e);
+    memcpy(cl->centre, h->centre, sizeof cl->centre);
+    memcpy(cl->com, h->com, sizeof cl->com);
+    cl->mass = h->mass;
+    cl->mass0 = h->mass0;
+    cl->n_factor = h->n_factor;
+    cl->n_solves = h->n_solves;
+    memcpy(cl->rng.s, h->rng, sizeof cl->rng.s);
+}
+
 static void cell_pack(const ms_cell *cl, int index, double *v)
 {
     const int n = cl->n;
-    v[0] = index;
-    v[1] = n;
-    v[2] = cl->have_old;
-    v[3] = cl->support_updates;
-    v[4] = cl->n_neigh;
-    for (int d = 0; d < 3; ++d) {
-        v[5 + d] = cl->e[d];
-        v[8 + d] = cl->centre[d];
-        v[11 + d] = cl->com[d];
-    }
-    v[14] = cl->mass;
-    v[15] = cl->mass0;
-    v[16] = (double)cl->n_factor;
-    v[17] = (double)cl->n_solves;
-    rng_pack(&cl->rng, v + 18);
-    v[26] = cl->lu.use_amd;
+    ms_cell_packed h;
+    head_of_cell(cl, index, &h);
+    head_write(&h, cl->lu.use_amd, v);
     double *q = v + PACK_HEAD;
     for (int k = 0; k < n; ++k) {
         q[k] = cl->vid[k];
@@ -1865,17 +1929,9 @@ static void unpack_fields(ms_cell *cl, const double *v)
 /* the per-cell values of a pack (those a placeholder may only estimate) */
 static void unpack_values(ms_cell *cl, const double *v)
 {
-    cl->n_neigh = (int)v[4];
-    for (int d = 0; d < 3; ++d) {
-        cl->e[d] = v[5 + d];
-        cl->centre[d] = v[8 + d];
-        cl->com[d] = v[11 + d];
-    }
-    cl->mass = v[14];
-    cl->mass0 = v[15];
-    cl->n_factor = (long)v[16];
-    cl->n_solves = (long)v[17];
-    rng_unpack(&cl->rng, v + 18);
+    ms_cell_packed h;
+    head_read(v, &h);
+    values_of_head(cl, &h);
 }
 
 /* A received (or loaded) cell, held from now on: its support arrays
@@ -1934,15 +1990,7 @@ int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[
     memcpy(cl->sphere, ball, sizeof cl->sphere);
     cl->have_old = v->have_old;
     cl->support_updates = v->support_updates;
-    cl->n_neigh = v->n_neigh;
-    memcpy(cl->e, v->e, sizeof cl->e);
-    memcpy(cl->centre, v->centre, sizeof cl->centre);
-    memcpy(cl->com, v->com, sizeof cl->com);
-    cl->mass = v->mass;
-    cl->mass0 = v->mass0;
-    cl->n_factor = v->n_factor;
-    cl->n_solves = v->n_solves;
-    memcpy(cl->rng.s, v->rng, sizeof cl->rng.s);
+    values_of_head(cl, v);
     return MS_OK;
 }
 
@@ -1952,30 +2000,11 @@ double *ms_cells_pack_make(const ms_cell_packed *v)
     double *q = malloc((size_t)pack_doubles(n) * sizeof(double));
     if (!q)
         return NULL;
-    q[0] = v->index;
-    q[1] = n;
-    q[2] = v->have_old;
-    q[3] = v->support_updates;
-    q[4] = v->n_neigh;
-    for (int d = 0; d < 3; ++d) {
-        q[5 + d] = v->e[d];
-        q[8 + d] = v->centre[d];
-        q[11 + d] = v->com[d];
-    }
-    q[14] = v->mass;
-    q[15] = v->mass0;
-    q[16] = (double)v->n_factor;
-    q[17] = (double)v->n_solves;
-    ms_rng r;
-    memcpy(r.s, v->rng, sizeof r.s);
-    rng_pack(&r, q + 18);
-    q[26] = 0; /* a fresh build's ordering flag */
+    head_write(v, 0, q); /* 0: a fresh build's ordering flag */
     for (int a = 0; a < 8; ++a)
         memcpy(q + PACK_HEAD + (size_t)a * (size_t)n, v->vertex[a], (size_t)n * sizeof(double));
     return q;
 }
-
-static void cell_pack(const ms_cell *cl, int index, double *v);
 
 int ms_cells_pack_new(ms_cells *c, int index, const double *phi_all, const int *cand, int ncand,
                       double **pack, ms_err *err)
@@ -2364,23 +2393,7 @@ int ms_cells_record_next(const double *buf, size_t len, size_t *at, ms_cell_pack
     const int n = len - *at >= PACK_HEAD ? (int)q[1] : -1;
     if (n < 0 || (size_t)pack_doubles(n) > len - *at)
         return -1;
-    v->index = (int)q[0];
-    v->n = n;
-    v->have_old = (int)q[2];
-    v->support_updates = (int)q[3];
-    v->n_neigh = (int)q[4];
-    for (int d = 0; d < 3; ++d) {
-        v->e[d] = q[5 + d];
-        v->centre[d] = q[8 + d];
-        v->com[d] = q[11 + d];
-    }
-    v->mass = q[14];
-    v->mass0 = q[15];
-    v->n_factor = (long)q[16];
-    v->n_solves = (long)q[17];
-    ms_rng r;
-    rng_unpack(&r, q + 18);
-    memcpy(v->rng, r.s, sizeof v->rng);
+    head_read(q, v);
     for (int a = 0; a < 8; ++a) /* vid, hop, phi, mu, phi_old, mu_old, mloc, mold */
         v->vertex[a] = q + PACK_HEAD + (size_t)a * (size_t)n;
     *at += (size_t)pack_doubles(n);

@@ -1623,6 +1623,22 @@ per_cell:
     return MS_OK;
 }
 
+/* The loaded cells' time and step; their neighbour lists from phi, which
+ * must reproduce the stored counts */
+static int cells_loaded(const rctx *r, ms_model *m, const cells_in *a, int n, double ct,
+                        long cstep)
+{
+    ms_err e;
+    m->cells.t = ct;
+    m->cells.step = cstep;
+    if (ms_cells_neighbours(&m->cells, &e) < 0)
+        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    for (int i = 0; i < n; ++i)
+        if (m->cells.cell[i].n_neigh != a->n_neigh[i])
+            return r_fail(r, "/cells", "n_neigh", "does not match the neighbours of phi");
+    return MS_OK;
+}
+
 /* One rank: rebuild the cells on the stored supports: ms_cells_add with margin 0 and
  * phi = 0 exactly on the stored support builds that support (the core
  * {phi > -1 + 1e-3} without dilation) with its triangles and matrix
@@ -1683,15 +1699,7 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
     free(phi_all);
     if (rc < 0)
         return rc;
-    m->cells.t = ct;
-    m->cells.step = cstep;
-    /* neighbour lists from phi: must reproduce the stored counts */
-    if (ms_cells_neighbours(&m->cells, &e) < 0)
-        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
-    for (int i = 0; i < n; ++i)
-        if (m->cells.cell[i].n_neigh != a->n_neigh[i])
-            return r_fail(r, "/cells", "n_neigh", "does not match the neighbours of phi");
-    return MS_OK;
+    return cells_loaded(r, m, a, n, ct, cstep);
 }
 
 /*
@@ -1830,14 +1838,7 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
     free(d.ibuf);
     if (rc < 0)
         return rc;
-    m->cells.t = ct;
-    m->cells.step = cstep;
-    if (ms_cells_neighbours(&m->cells, &e) < 0)
-        return ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
-    for (int i = 0; i < n; ++i)
-        if (m->cells.cell[i].n_neigh != a->n_neigh[i])
-            return r_fail(r, "/cells", "n_neigh", "does not match the neighbours of phi");
-    return MS_OK;
+    return cells_loaded(r, m, a, n, ct, cstep);
 }
 
 static int load_cells(const rctx *r, hid_t f, ms_model *m)
