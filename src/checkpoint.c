@@ -740,6 +740,17 @@ int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,
     return rc;
 }
 
+/* dir/name and the temporary file it is written to first, dir/name.tmp
+ * (path [4200], tmp [4300]) */
+static int tmp_paths(const char *dir, const char *name, char *path, char *tmp, ms_err *err)
+{
+    int k = snprintf(path, 4200, "%s/%s", dir, name);
+    if (k < 0 || k >= 4200)
+        return ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
+    snprintf(tmp, 4300, "%s.tmp", path);
+    return MS_OK;
+}
+
 /* the complete, fsync'ed tmp renamed to path, and the rename made durable */
 static int rename_durable(const char *dir, const char *tmp, const char *path, ms_err *err)
 {
@@ -760,10 +771,7 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
                               ms_err *err)
 {
     char path[4200], tmp[4300];
-    int k = snprintf(path, sizeof path, "%s/%s", dir, name);
-    if (k < 0 || (size_t)k >= sizeof path)
-        return ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
-    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    MS_TRY(tmp_paths(dir, name, path, tmp, err));
     int fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC, 0666);
     if (fd < 0)
         return ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", tmp, strerror(errno));
@@ -1056,10 +1064,7 @@ static int write_streamed(const char *dir, const char *name, int ncells,
                           ms_err *err)
 {
     char path[4200], tmp[4300];
-    int k = snprintf(path, sizeof path, "%s/%s", dir, name);
-    if (k < 0 || (size_t)k >= sizeof path)
-        return ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
-    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    MS_TRY(tmp_paths(dir, name, path, tmp, err));
     const int root = ms_par_root();
     wctx w = {0};
     w.dcpl = w.gcpl = -1;
