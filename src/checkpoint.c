@@ -44,7 +44,13 @@
  * file built in fresh memory, and its image is the direct one byte for byte
  * (object times are not stored, so equal states give equal files).
  */
-enum { REC_GROUP, REC_DATASET, REC_ATTR, REC_ATTR_STR, REC_DATASET_STR };
+/* REC_FINE_X: /fine/x derived on replay from the recorded surface
+ * positions (entry `rank` of the recording) through the fine mesh
+ * (ms_checkpoint_snap.fm), when the model's fine positions are the
+ * surface's interpolated (ms_model.fine_interpolated): a recording then
+ * copies the surface, not the fine mesh (16 MB a step at N = 92 and the
+ * paper's resolution, 62 MB at N = 368) */
+enum { REC_GROUP, REC_DATASET, REC_ATTR, REC_ATTR_STR, REC_DATASET_STR, REC_FINE_X };
 
 typedef struct rec_entry {
     int kind, parent, rank; /* parent: 0 the root, k > 0 the k-th group */
@@ -60,8 +66,9 @@ struct ms_checkpoint_snap {
     char *data;
     size_t len, dcap;
     int bad; /* out of memory while recording: no state kept */
-    int cells_at; /* recorded without the cells (distributed runs): the entry they go
-                     before in the image (ms_checkpoint_snap_image_cells); -1: with them */
+    int cells_at; /* recorded without the cells (distributed runs): where they would
+                     go (their entries are streamed, stream_cells); -1: with them */
+    const ms_finemesh *fm; /* the recorded model's, for REC_FINE_X */
 };
 
 typedef struct wctx {
@@ -356,8 +363,21 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
 static void write_surface(wctx *w, hid_t f, const ms_model *m)
 {
     write_helfrich(w, f, &m->surf);
+    const int sx = w->rec ? w->rec->n - 1 : -1; /* /surface/x? (write_helfrich's last dataset) */
+    int derive = 0;
+    for (int k = sx; k >= 0 && m->fine_interpolated && !derive; --k)
+        if (w->rec->e[k].kind == REC_DATASET && strcmp(w->rec->e[k].name, "x") == 0 &&
+            w->rec->e[k].dims[0] == (hsize_t)m->surf.mesh.nv && w->rec->e[k].dims[1] == 3)
+            derive = k + 1;
     hid_t g = w_group(w, f, "fine");
-    w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
+    rec_entry *e = derive ? rec_add(w, REC_FINE_X, g, "x", 0) : NULL;
+    if (e) {
+        e->rank = derive - 1;
+        e->dims[0] = (hsize_t)m->fm.mesh.nv;
+        w->rec->fm = &m->fm;
+    } else if (!derive) {
+        w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
+    }
     w_al(w, g, "levels", m->fm.levels);
     w_close_group(w, g);
 }
@@ -547,6 +567,17 @@ static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, ms_err *err)
         case REC_ATTR:
             w_attr(w, loc, e->name, e->ftype, e->mtype, d);
             break;
+        case REC_FINE_X: { /* the fine positions of the recorded surface */
+            double *x = s->fm ? malloc((size_t)e->dims[0] * 3 * sizeof(double)) : NULL;
+            if (!x) {
+                w_fail(w, e->name);
+                break;
+            }
+            ms_finemesh_interpolate(s->fm, (const double *)(s->data + s->e[e->rank].off), x);
+            w_d2(w, loc, e->name, e->dims[0], 3, x);
+            free(x);
+            break;
+        }
         default:
             w_str(w, loc, e->name, d, e->kind == REC_DATASET_STR);
         }

@@ -360,16 +360,20 @@ fail:
     return rc;
 }
 
-int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x)
 {
 #pragma omp parallel for schedule(static) if (fm->mesh.nv > 20000)
     for (int v = 0; v < fm->mesh.nv; ++v) {
         const int *p = fm->par + 3 * v;
         const double *w = fm->w + 3 * v;
         for (int d = 0; d < 3; ++d)
-            fm->mesh.x[3 * v + d] = w[0] * macro->x[3 * p[0] + d] + w[1] * macro->x[3 * p[1] + d] +
-                                    w[2] * macro->x[3 * p[2] + d];
+            x[3 * v + d] = w[0] * X[3 * p[0] + d] + w[1] * X[3 * p[1] + d] + w[2] * X[3 * p[2] + d];
     }
+}
+
+int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+{
+    ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
     if (fm->geom.nv)
         return ms_finemesh_geometry(fm, err);
     return MS_OK;

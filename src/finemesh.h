@@ -110,6 +110,9 @@ static inline double ms_fine_cot(const ms_finemesh *fm, int t, int k)
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+/* The fine positions for macro positions X ([nv_macro][3]) into x
+ * ([nv][3]): the ones ms_finemesh_update computes, bitwise. */
+void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x);
 /* The fine geometry (fm->macro_geo per macro triangle; fm->geom: lumped
  * masses, vertex normals, total area and volume, smallest face and largest
  * aspect) from the current fine positions of the macro vertices,

@@ -342,6 +342,7 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
         rc = ms_finemesh_update(&m->fm, &m->surf.mesh, err);
         if (rc < 0)
             return rc;
+        m->fine_interpolated = 1;
         for (int k = 0; k < 3 * nvm; ++k)
             m->fine_vel[k] = (m->fm.mesh.x[k] - m->fine_prev[k]) / dt;
         m->cells.mesh_velocity = m->fine_vel;

@@ -49,6 +49,9 @@ typedef struct ms_model {
     double *frame_t;       /* [frames] their times (to rebuild the .pvd collections) */
     long series_bytes, cells_bytes; /* lengths of series.csv, cells.csv at the last checkpoint */
     int restarted;         /* loaded from a checkpoint: ms_model_run continues its outputs */
+    int fine_interpolated; /* the fine positions are those of the surface's
+                              (ms_finemesh_interpolate; after the first move):
+                              the record of the last good state derives them */
     const volatile sig_atomic_t *stop; /* optional (borrowed): when *stop becomes nonzero,
                                           ms_model_run finishes the step, writes a checkpoint
                                           and the end outputs and returns MS_OK */

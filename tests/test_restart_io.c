@@ -251,6 +251,55 @@ static void test_snapshot_image(void)
     ms_model_free(&m);
 }
 
+/* On a moving surface the recording derives /fine/x from the recorded
+ * surface positions (checkpoint.c, REC_FINE_X) instead of copying the fine
+ * mesh: its image is still the direct image byte for byte, and later moves
+ * of the surface or the fine mesh do not change it. */
+static void test_snapshot_moving_surface(void)
+{
+    ms_config c;
+    small_config(&c);
+    c.surface.evolve = true;
+    c.surface.hold_time = 0;
+    c.surface.perturbation = 0.05;
+    c.surface.reduced_volume = 0.95;
+    c.surface.ramp_time = 0.02;
+    ms_model m;
+    ms_err err;
+    CHECK(ms_model_init(&m, &c, &err) == MS_OK);
+    ms_checkpoint_snap *s = NULL;
+    for (int round = 0; round < 3; ++round) {
+        CHECK_INT_EQ(ms_checkpoint_snap_take(&m, &s, &err), MS_OK);
+        void *a = NULL, *b = NULL;
+        size_t la = 0, lb = 0;
+        CHECK_INT_EQ(ms_checkpoint_snap_image(s, &a, &la, &err), MS_OK);
+        CHECK_INT_EQ(ms_checkpoint_image(&m, &b, &lb, &err), MS_OK);
+        CHECK(la == lb && a && b && memcmp(a, b, la) == 0);
+        if (round > 0) { /* the fine mesh is not in the recording, and moves are not */
+            CHECK(m.fine_interpolated);
+            size_t fine = (size_t)m.fm.mesh.nv * 3 * sizeof(double);
+            ms_test_note("round %d: recording %zu bytes, fine positions %zu bytes", round,
+                         ms_checkpoint_snap_bytes(s), fine);
+            const double fx = m.fm.mesh.x[0], sx = m.surf.mesh.x[0];
+            m.fm.mesh.x[0] += 1;
+            m.surf.mesh.x[0] += 1;
+            void *d = NULL;
+            size_t ld = 0;
+            CHECK_INT_EQ(ms_checkpoint_snap_image(s, &d, &ld, &err), MS_OK);
+            CHECK(ld == la && d && memcmp(d, a, la) == 0);
+            free(d);
+            m.fm.mesh.x[0] = fx;
+            m.surf.mesh.x[0] = sx;
+        }
+        free(a);
+        free(b);
+        for (int k = 0; k < 2; ++k)
+            CHECK(ms_model_step(&m, 0.005, &err) == MS_OK);
+    }
+    ms_checkpoint_snap_free(s);
+    ms_model_free(&m);
+}
+
 int main(void)
 {
     snprintf(dir, sizeof dir, "/tmp/ms-restart-io-XXXXXX");
@@ -260,6 +309,7 @@ int main(void)
     RUN(test_damaged);
     RUN(test_truncated_and_foreign);
     RUN(test_snapshot_image);
+    RUN(test_snapshot_moving_surface);
     char p[128];
     snprintf(p, sizeof p, "%s/checkpoint.h5", dir);
     unlink(p);
