@@ -768,12 +768,16 @@ static inline double interaction_phi(const ms_cells *c, const ms_cell *cl, int k
                : cl->phi[k];
 }
 
-/* the interaction sums S1, S2 over all cells at t^n */
+/* the interaction sums S1, S2 over all cells at t^n, at the vertices of
+ * the held supports (the only ones read: each cell reads them at its own
+ * support), so the cost follows the held cells, not the fine mesh */
 static void accumulate(ms_cells *c)
 {
-    const int nv = c->fm->mesh.nv;
-    memset(c->S1, 0, (size_t)nv * sizeof(double));
-    memset(c->S2, 0, (size_t)nv * sizeof(double));
+    for (int i = 0; i < c->n; ++i) {
+        const ms_cell *cl = &c->cell[i];
+        for (int k = 0; k < cl->n; ++k)
+            c->S1[cl->vid[k]] = c->S2[cl->vid[k]] = 0;
+    }
     for (int i = 0; i < c->n; ++i) {
         const ms_cell *cl = &c->cell[i];
         for (int k = 0; k < cl->n; ++k) {
