@@ -702,7 +702,8 @@ static int new_cell(ms_cells *c, ms_cell *cl, int index, const double *phi_all, 
     return MS_OK;
 }
 
-int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err)
+/* room in c->cell for one more cell */
+static int room_for_one(ms_cells *c, ms_err *err)
 {
     if (c->n == c->cap) {
         int cap = c->cap ? 2 * c->cap : 16;
@@ -712,6 +713,12 @@ int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int n
         c->cell = p;
         c->cap = cap;
     }
+    return MS_OK;
+}
+
+int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err)
+{
+    MS_TRY(room_for_one(c, err));
     MS_TRY(new_cell(c, &c->cell[c->n], c->n, phi_all, cand, ncand, err));
     c->n++;
     return MS_OK;
@@ -1979,14 +1986,7 @@ static void cell_drop(ms_cell *cl)
 
 int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[4], ms_err *err)
 {
-    if (c->n == c->cap) {
-        int cap = c->cap ? 2 * c->cap : 16;
-        ms_cell *p = realloc(c->cell, (size_t)cap * sizeof *p);
-        if (!p)
-            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for cells");
-        c->cell = p;
-        c->cap = cap;
-    }
+    MS_TRY(room_for_one(c, err));
     ms_cell *cl = &c->cell[c->n++];
     memset(cl, 0, sizeof *cl);
     cl->absent = 1;
@@ -3024,26 +3024,22 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
     int *low = malloc((size_t)nv * sizeof(int));
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
     int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
-    double *cnt = calloc((size_t)P, sizeof(double)), *sb = NULL, *rb = NULL;
-    int *ones = calloc((size_t)P, sizeof(int)), *at = calloc((size_t)P, sizeof(int));
-    long mine = 0, ok = low && sc && sd && rn && rd && cnt && ones && at;
+    long *cnt = calloc((size_t)P, sizeof(long));
+    double *sb = NULL, *rb = NULL;
+    long mine = 0, ok = low && sc && sd && rn && rd && cnt;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* all ranks exchange below, or none */
     if (ok) {
         top2_held(c, p1, c1, p2, c2, low);
         for (int v = 0; v < nv; ++v)
             mine += low[v] >= 0 && ms_cells_owns(c, low[v]);
     }
-    /* the counts of every rank (one double each), then the reports to rank 0 */
+    /* the counts of every rank (each fills its own), then the reports to rank 0 */
     long total = 0;
     if (ok) {
-        for (int r = 0; r < P; ++r) {
-            ones[r] = 1;
-            at[r] = r;
-        }
-        cnt[me] = (double)mine;
-        ms_par_allgatherv(cnt + me, 1, cnt, ones, at);
+        cnt[me] = mine;
+        ms_par_allreduce(cnt, P, MS_PAR_SUM);
         for (int r = 0; r < P; ++r)
-            total += (long)cnt[r];
+            total += cnt[r];
     }
     const int root = ms_par_root();
     ok = ok && 5 * total < 2147483647L;
@@ -3066,7 +3062,7 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
             }
         sc[0] = root ? 0 : (int)(5 * mine);
         for (int r = 0; root && r < P; ++r) {
-            rn[r] = r == me ? 0 : (int)(5 * (long)cnt[r]);
+            rn[r] = r == me ? 0 : (int)(5 * cnt[r]);
             rd[r] = r > 0 ? rd[r - 1] + rn[r - 1] : 0;
         }
         ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
@@ -3097,8 +3093,6 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
     free(rn);
     free(rd);
     free(cnt);
-    free(ones);
-    free(at);
     free(sb);
     free(rb);
     return rc;

@@ -78,6 +78,7 @@ typedef struct wctx {
     hid_t dcpl, gcpl;    /* dataset and group creation properties: no time stamps */
     int without_cells;   /* record the body without the /cells group (cells_at) */
     int errno_at;        /* errno at the first failure */
+    int surface_x;       /* the recording's entry of /surface/x (write_helfrich) */
 } wctx;
 
 static void w_fail(wctx *w, const char *name)
@@ -333,6 +334,7 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
     const hsize_t nv = (hsize_t)h->mesh.nv;
     hid_t g = w_group(w, f, "surface");
     hsize_t dims[2] = {(hsize_t)h->mesh.nf, 3};
+    w->surface_x = w->rec ? w->rec->n : -1; /* its entry in a recording (REC_FINE_X) */
     w_d2(w, g, "x", nv, 3, h->mesh.x);
     w_ds(w, g, "triangles", H5T_STD_I32LE, H5T_NATIVE_INT, 2, dims, h->mesh.f);
     w_d1(w, g, "kappa", nv, h->kappa);
@@ -363,23 +365,131 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
 static void write_surface(wctx *w, hid_t f, const ms_model *m)
 {
     write_helfrich(w, f, &m->surf);
-    const int sx = w->rec ? w->rec->n - 1 : -1; /* /surface/x? (write_helfrich's last dataset) */
-    int derive = 0;
-    for (int k = sx; k >= 0 && m->fine_interpolated && !derive; --k)
-        if (w->rec->e[k].kind == REC_DATASET && strcmp(w->rec->e[k].name, "x") == 0 &&
-            w->rec->e[k].dims[0] == (hsize_t)m->surf.mesh.nv && w->rec->e[k].dims[1] == 3)
-            derive = k + 1;
     hid_t g = w_group(w, f, "fine");
-    rec_entry *e = derive ? rec_add(w, REC_FINE_X, g, "x", 0) : NULL;
-    if (e) {
-        e->rank = derive - 1;
-        e->dims[0] = (hsize_t)m->fm.mesh.nv;
-        w->rec->fm = &m->fm;
-    } else if (!derive) {
+    if (w->rec && m->fine_interpolated) { /* derived on replay from /surface/x */
+        rec_entry *e = rec_add(w, REC_FINE_X, g, "x", 0);
+        if (e) {
+            e->rank = w->surface_x;
+            e->dims[0] = (hsize_t)m->fm.mesh.nv;
+            w->rec->fm = &m->fm;
+        }
+    } else {
         w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
     }
     w_al(w, g, "levels", m->fm.levels);
     w_close_group(w, g);
+}
+
+/* per-cell and concatenated arrays of /cells */
+typedef struct cells_in {
+    int64_t *ptr;
+    int *vid, *hop, *have_old, *n_neigh, *updates;
+    double *phi, *mu, *phi_old, *mu_old, *mloc, *mold, *e, *centre, *com, *mass, *mass0;
+    uint64_t *rng;
+    int64_t *n_factor, *n_solves;
+} cells_in;
+
+static void cells_in_free(cells_in *a)
+{
+    free(a->ptr);
+    free(a->vid);
+    free(a->hop);
+    free(a->have_old);
+    free(a->n_neigh);
+    free(a->updates);
+    free(a->phi);
+    free(a->mu);
+    free(a->phi_old);
+    free(a->mu_old);
+    free(a->mloc);
+    free(a->mold);
+    free(a->e);
+    free(a->centre);
+    free(a->com);
+    free(a->mass);
+    free(a->mass0);
+    free(a->rng);
+    free(a->n_factor);
+    free(a->n_solves);
+}
+
+/* the per-cell arrays of a for n cells */
+static int per_cell_alloc(cells_in *a, int n)
+{
+    const size_t m = (size_t)n + 1;
+    a->have_old = malloc(m * sizeof(int));
+    a->n_neigh = malloc(m * sizeof(int));
+    a->updates = malloc(m * sizeof(int));
+    a->e = malloc(m * 3 * sizeof(double));
+    a->centre = malloc(m * 3 * sizeof(double));
+    a->com = malloc(m * 3 * sizeof(double));
+    a->mass = malloc(m * sizeof(double));
+    a->mass0 = malloc(m * sizeof(double));
+    a->rng = malloc(m * 4 * sizeof(uint64_t));
+    a->n_factor = malloc(m * sizeof(int64_t));
+    a->n_solves = malloc(m * sizeof(int64_t));
+    return a->have_old && a->n_neigh && a->updates && a->e && a->centre && a->com && a->mass &&
+           a->mass0 && a->rng && a->n_factor && a->n_solves;
+}
+
+/* the per-cell values of cell i (vertex arrays not set) */
+static void packed_values(const cells_in *a, int i, ms_cell_packed *v)
+{
+    memset(v, 0, sizeof *v);
+    v->index = i;
+    v->n = (int)(a->ptr[i + 1] - a->ptr[i]);
+    v->have_old = a->have_old[i];
+    v->support_updates = a->updates[i];
+    v->n_neigh = a->n_neigh[i];
+    memcpy(v->e, a->e + 3 * i, sizeof v->e);
+    memcpy(v->centre, a->centre + 3 * i, sizeof v->centre);
+    memcpy(v->com, a->com + 3 * i, sizeof v->com);
+    v->mass = a->mass[i];
+    v->mass0 = a->mass0[i];
+    v->n_factor = (long)a->n_factor[i];
+    v->n_solves = (long)a->n_solves[i];
+    memcpy(v->rng, a->rng + 4 * i, sizeof v->rng);
+}
+
+/* cell v.index's per-cell values into a (packed_values backwards) */
+static void column_put(cells_in *a, const ms_cell_packed *v)
+{
+    const int i = v->index;
+    a->have_old[i] = v->have_old;
+    a->n_neigh[i] = v->n_neigh;
+    a->updates[i] = v->support_updates;
+    memcpy(a->e + 3 * i, v->e, sizeof v->e);
+    memcpy(a->centre + 3 * i, v->centre, sizeof v->centre);
+    memcpy(a->com + 3 * i, v->com, sizeof v->com);
+    a->mass[i] = v->mass;
+    a->mass0[i] = v->mass0;
+    a->n_factor[i] = v->n_factor;
+    a->n_solves[i] = v->n_solves;
+    memcpy(a->rng + 4 * i, v->rng, sizeof v->rng);
+}
+
+/* the per-vertex datasets of /cells, in the order of a pack (cells.h) */
+static const char *const vertex_names[8] = {"vid", "hop", "phi", "mu",
+                                            "phi_old", "mu_old", "mloc", "mold"};
+
+/* the per-cell datasets and the attributes of /cells (group g) */
+static void write_cell_columns(wctx *w, hid_t g, const cells_in *a, int n, double t, long step)
+{
+    hsize_t nn = (hsize_t)n, rd[2] = {nn, 4};
+    w_i1(w, g, "have_old", nn, a->have_old);
+    w_i1(w, g, "n_neigh", nn, a->n_neigh);
+    w_i1(w, g, "support_updates", nn, a->updates);
+    w_d2(w, g, "e", nn, 3, a->e);
+    w_d2(w, g, "centre", nn, 3, a->centre);
+    w_d2(w, g, "com", nn, 3, a->com);
+    w_d1(w, g, "mass", nn, a->mass);
+    w_d1(w, g, "mass0", nn, a->mass0);
+    w_ds(w, g, "n_factor", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, a->n_factor);
+    w_ds(w, g, "n_solves", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, a->n_solves);
+    w_ds(w, g, "rng", H5T_STD_U64LE, H5T_NATIVE_UINT64, 2, rd, a->rng);
+    w_al(w, g, "n", n);
+    w_ad(w, g, "t", t);
+    w_al(w, g, "step", step);
 }
 
 static int write_cells(wctx *w, hid_t f, const ms_cells *c, ms_err *err)
@@ -394,12 +504,9 @@ static int write_cells(wctx *w, hid_t f, const ms_cells *c, ms_err *err)
     void *tmp = w->rec ? NULL : malloc((size_t)(total ? total : 1) * sizeof(double));
     const void **piece = malloc(((size_t)n + 1) * sizeof *piece);
     int *cnt = malloc(((size_t)n + 1) * sizeof(int));
-    int *ic = malloc(((size_t)n + 1) * sizeof(int));
-    double *dc = malloc(((size_t)n + 1) * 3 * sizeof(double));
-    uint64_t *rng = malloc(((size_t)n + 1) * 4 * sizeof(uint64_t));
-    int64_t *lc = malloc(((size_t)n + 1) * sizeof(int64_t));
+    cells_in col = {0};
     int rc = MS_OK;
-    if (!ptr || (!w->rec && !tmp) || !piece || !cnt || !ic || !dc || !rng || !lc) {
+    if (!ptr || (!w->rec && !tmp) || !piece || !cnt || !per_cell_alloc(&col, n)) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing a checkpoint");
         goto done;
     }
@@ -409,7 +516,7 @@ static int write_cells(wctx *w, hid_t f, const ms_cells *c, ms_err *err)
         ptr[i + 1] = ptr[i] + c->cell[i].n;
         cnt[i] = c->cell[i].n;
     }
-    hsize_t np = (hsize_t)n + 1, nn = (hsize_t)n;
+    hsize_t np = (hsize_t)n + 1;
     w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, ptr);
     /* concatenated per-vertex arrays */
 #define CAT(expr, name, ftype, mtype)                                                          \
@@ -432,62 +539,30 @@ static int write_cells(wctx *w, hid_t f, const ms_cells *c, ms_err *err)
     CAT(mloc, "mloc", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
     CAT(mold, "mold", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE);
 #undef CAT
-    /* per-cell arrays */
-#define PER_INT(expr, name)                                                                    \
-    do {                                                                                       \
-        for (int i = 0; i < n; ++i)                                                            \
-            ic[i] = c->cell[i].expr;                                                           \
-        w_i1(w, g, name, nn, ic);                                                              \
-    } while (0)
-#define PER_VEC(field, name)                                                                   \
-    do {                                                                                       \
-        for (int i = 0; i < n; ++i)                                                            \
-            memcpy(dc + 3 * i, c->cell[i].field, 3 * sizeof(double));                          \
-        w_d2(w, g, name, nn, 3, dc);                                                           \
-    } while (0)
-#define PER_DBL(field, name)                                                                   \
-    do {                                                                                       \
-        for (int i = 0; i < n; ++i)                                                            \
-            dc[i] = c->cell[i].field;                                                          \
-        w_d1(w, g, name, nn, dc);                                                              \
-    } while (0)
-#define PER_LONG(field, name)                                                                  \
-    do {                                                                                       \
-        for (int i = 0; i < n; ++i)                                                            \
-            lc[i] = c->cell[i].field;                                                          \
-        w_ds(w, g, name, H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, lc);                         \
-    } while (0)
-    PER_INT(have_old, "have_old");
-    PER_INT(n_neigh, "n_neigh");
-    PER_INT(support_updates, "support_updates");
-    PER_VEC(e, "e");
-    PER_VEC(centre, "centre");
-    PER_VEC(com, "com");
-    PER_DBL(mass, "mass");
-    PER_DBL(mass0, "mass0");
-    PER_LONG(n_factor, "n_factor");
-    PER_LONG(n_solves, "n_solves");
-#undef PER_INT
-#undef PER_VEC
-#undef PER_DBL
-#undef PER_LONG
-    for (int i = 0; i < n; ++i)
-        memcpy(rng + 4 * i, c->cell[i].rng.s, 4 * sizeof(uint64_t));
-    hsize_t rd[2] = {nn, 4};
-    w_ds(w, g, "rng", H5T_STD_U64LE, H5T_NATIVE_UINT64, 2, rd, rng);
-    w_al(w, g, "n", n);
-    w_ad(w, g, "t", c->t);
-    w_al(w, g, "step", c->step);
+    for (int i = 0; i < n; ++i) { /* the per-cell values */
+        const ms_cell *cl = &c->cell[i];
+        ms_cell_packed v = {.index = i,
+                            .have_old = cl->have_old,
+                            .support_updates = cl->support_updates,
+                            .n_neigh = cl->n_neigh,
+                            .mass = cl->mass,
+                            .mass0 = cl->mass0,
+                            .n_factor = cl->n_factor,
+                            .n_solves = cl->n_solves};
+        memcpy(v.e, cl->e, sizeof v.e);
+        memcpy(v.centre, cl->centre, sizeof v.centre);
+        memcpy(v.com, cl->com, sizeof v.com);
+        memcpy(v.rng, cl->rng.s, sizeof v.rng);
+        column_put(&col, &v);
+    }
+    write_cell_columns(w, g, &col, n, c->t, c->step);
     w_close_group(w, g);
 done:
     free(ptr);
     free(tmp);
     free(piece);
     free(cnt);
-    free(ic);
-    free(dc);
-    free(rng);
-    free(lc);
+    cells_in_free(&col);
     return rc;
 }
 
@@ -539,17 +614,16 @@ static int emit(wctx *w, hid_t f, const ms_config *cfg, const char *kind, double
 /* Replay a recording into the open file f (group ordinals to group ids).
  * A recording without the cells leaves them out (they are streamed,
  * stream_cells). */
-static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, ms_err *err)
+static void replay(wctx *w, hid_t f, const ms_checkpoint_snap *s)
 {
     hid_t *grp = malloc(((size_t)s->ngroups + 1) * sizeof *grp);
     if (!grp) {
         w_fail(w, "(the recording)");
-        return MS_OK;
+        return;
     }
-    int ng = 0, rc = MS_OK;
+    int ng = 0;
     grp[0] = f;
-    (void)err;
-    for (int k = 0; k < s->n && !w->bad && rc >= 0; ++k) {
+    for (int k = 0; k < s->n && !w->bad; ++k) {
         const rec_entry *e = &s->e[k];
         const void *d = s->data + e->off;
         hid_t loc = e->parent >= 0 && e->parent <= ng ? grp[e->parent] : -1;
@@ -585,7 +659,27 @@ static int replay(wctx *w, hid_t f, const ms_checkpoint_snap *s, ms_err *err)
     for (int k = 1; k <= ng; ++k)
         w_close_group(w, grp[k]);
     free(grp);
-    return rc;
+}
+
+/* the writer's creation properties (no time stamps, so that equal states
+ * give equal files) and the file's access list, or 0 */
+static int writer_open(wctx *w, hid_t *fapl)
+{
+    *fapl = H5Pcreate(H5P_FILE_ACCESS);
+    w->dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    w->gcpl = H5Pcreate(H5P_GROUP_CREATE);
+    return *fapl >= 0 && w->dcpl >= 0 && w->gcpl >= 0 && H5Pset_obj_track_times(w->dcpl, 0) >= 0 &&
+           H5Pset_obj_track_times(w->gcpl, 0) >= 0;
+}
+
+static void writer_close(wctx *w, hid_t fapl)
+{
+    if (fapl >= 0)
+        H5Pclose(fapl);
+    if (w->dcpl >= 0)
+        H5Pclose(w->dcpl);
+    if (w->gcpl >= 0)
+        H5Pclose(w->gcpl);
 }
 
 /* Build a checkpoint image in memory: emit(...) into a file of the core
@@ -599,20 +693,14 @@ static int build_image(const ms_config *cfg, const char *kind, double t, long st
     H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
     wctx w = {0};
     int rc = MS_OK;
-    hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
-    hid_t f = -1;
-    w.dcpl = H5Pcreate(H5P_DATASET_CREATE);
-    w.gcpl = H5Pcreate(H5P_GROUP_CREATE);
-    if (fapl < 0 || w.dcpl < 0 || w.gcpl < 0 || H5Pset_obj_track_times(w.dcpl, 0) < 0 ||
-        H5Pset_obj_track_times(w.gcpl, 0) < 0 ||
-        H5Pset_fapl_core(fapl, (size_t)1 << 20, 0) < 0 ||
+    hid_t fapl, f = -1;
+    if (!writer_open(&w, &fapl) || H5Pset_fapl_core(fapl, (size_t)1 << 20, 0) < 0 ||
         (f = H5Fcreate("morphosurf-checkpoint", H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: cannot create an HDF5 image in memory");
         goto done;
     }
     if (s) {
-        if ((rc = replay(&w, f, s, err)) < 0)
-            goto done;
+        replay(&w, f, s);
     } else if ((rc = emit(&w, f, cfg, kind, t, step, body, arg, err)) < 0)
         goto done;
     if (w.bad) {
@@ -636,12 +724,7 @@ static int build_image(const ms_config *cfg, const char *kind, double t, long st
 done:
     if (f >= 0)
         H5Fclose(f);
-    if (fapl >= 0)
-        H5Pclose(fapl);
-    if (w.dcpl >= 0)
-        H5Pclose(w.dcpl);
-    if (w.gcpl >= 0)
-        H5Pclose(w.gcpl);
+    writer_close(&w, fapl);
     return rc;
 }
 
@@ -880,58 +963,27 @@ static void w_slice(wctx *w, hid_t d, hid_t mtype, hsize_t off, hsize_t cnt, con
         H5Sclose(fs);
 }
 
-/* the per-cell values of the /cells group, filled pack by pack on rank 0 */
-typedef struct cell_columns {
-    int *have_old, *n_neigh, *updates, *ibuf;
-    double *e, *centre, *com, *mass, *mass0;
-    int64_t *n_factor, *n_solves, *ptr;
-    uint64_t *rng;
-    int *seen;
-} cell_columns;
-
-static void columns_free(cell_columns *k)
-{
-    void *p[] = {k->have_old, k->n_neigh, k->updates, k->ibuf, k->e,     k->centre, k->com,
-                 k->mass,     k->mass0,   k->n_factor, k->n_solves, k->ptr, k->rng,    k->seen};
-    for (size_t a = 0; a < sizeof p / sizeof p[0]; ++a)
-        free(p[a]);
-    memset(k, 0, sizeof *k);
-}
-
-static const char *const vertex_names[8] = {"vid", "hop", "phi", "mu",
-                                            "phi_old", "mu_old", "mloc", "mold"};
-
 /* the cells of one rank's record into the datasets ds[8] and the columns */
-static int put_packs(wctx *w, const hid_t *ds, cell_columns *k, int n, const double *buf,
-                     size_t len, ms_err *err)
+static int put_packs(wctx *w, const hid_t *ds, cells_in *k, int *seen, int *ibuf, int n,
+                     const double *buf, size_t len, ms_err *err)
 {
     size_t at = 0;
     ms_cell_packed v;
     int got;
     while ((got = ms_cells_record_next(buf, len, &at, &v)) > 0) {
         const int i = v.index;
-        if (i < 0 || i >= n || k->seen[i] || k->ptr[i + 1] - k->ptr[i] != v.n)
+        if (i < 0 || i >= n || seen[i] || k->ptr[i + 1] - k->ptr[i] != v.n)
             return ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d sent twice or resized", i);
-        k->seen[i] = 1;
+        seen[i] = 1;
         const hsize_t off = (hsize_t)k->ptr[i], cnt = (hsize_t)v.n;
         for (int a = 0; a < 2; ++a) { /* vid, hop: integers */
             for (int q = 0; q < v.n; ++q)
-                k->ibuf[q] = (int)v.vertex[a][q];
-            w_slice(w, ds[a], H5T_NATIVE_INT, off, cnt, k->ibuf, vertex_names[a]);
+                ibuf[q] = (int)v.vertex[a][q];
+            w_slice(w, ds[a], H5T_NATIVE_INT, off, cnt, ibuf, vertex_names[a]);
         }
         for (int a = 2; a < 8; ++a)
             w_slice(w, ds[a], H5T_NATIVE_DOUBLE, off, cnt, v.vertex[a], vertex_names[a]);
-        k->have_old[i] = v.have_old;
-        k->n_neigh[i] = v.n_neigh;
-        k->updates[i] = v.support_updates;
-        memcpy(k->e + 3 * i, v.e, sizeof v.e);
-        memcpy(k->centre + 3 * i, v.centre, sizeof v.centre);
-        memcpy(k->com + 3 * i, v.com, sizeof v.com);
-        k->mass[i] = v.mass;
-        k->mass0[i] = v.mass0;
-        k->n_factor[i] = v.n_factor;
-        k->n_solves[i] = v.n_solves;
-        memcpy(k->rng + 4 * i, v.rng, sizeof v.rng);
+        column_put(k, &v);
     }
     return got < 0 ? ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: a truncated cell pack") : MS_OK;
 }
@@ -953,7 +1005,8 @@ static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms
     double *pairs = malloc(((size_t)n + 1) * 2 * sizeof(double));
     long ok = cnt && dsp && head && pairs && got == 0 && nmine <= n;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-    cell_columns k = {0};
+    cells_in k = {0};
+    int *seen = NULL, *ibuf = NULL;
     double *rbuf = NULL;
     hid_t ds[8] = {-1, -1, -1, -1, -1, -1, -1, -1}, g = -1;
     int rc = MS_OK;
@@ -991,38 +1044,25 @@ static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms
     int nmax = 1;
     if (root) { /* the support offsets, the columns, room for one rank's packs */
         k.ptr = calloc((size_t)n + 1, sizeof(int64_t));
-        k.seen = calloc((size_t)n + 1, sizeof(int));
-        ok = k.ptr && k.seen;
+        seen = calloc((size_t)n + 1, sizeof(int));
+        ok = k.ptr && seen;
         for (int q = 0; ok && q < n; ++q) {
             const int i = (int)pairs[2 * q], m = (int)pairs[2 * q + 1];
-            if (i < 0 || i >= n || k.seen[i] || m < 0)
+            if (i < 0 || i >= n || seen[i] || m < 0)
                 ok = 0;
             else {
-                k.seen[i] = 1;
+                seen[i] = 1;
                 k.ptr[i + 1] = m;
                 nmax = m > nmax ? m : nmax;
             }
         }
         for (int i = 0; ok && i < n; ++i) {
             k.ptr[i + 1] += k.ptr[i];
-            k.seen[i] = 0;
+            seen[i] = 0;
         }
-        const size_t nn = (size_t)n + 1;
-        k.have_old = malloc(nn * sizeof(int));
-        k.n_neigh = malloc(nn * sizeof(int));
-        k.updates = malloc(nn * sizeof(int));
-        k.ibuf = malloc((size_t)nmax * sizeof(int));
-        k.e = malloc(nn * 3 * sizeof(double));
-        k.centre = malloc(nn * 3 * sizeof(double));
-        k.com = malloc(nn * 3 * sizeof(double));
-        k.mass = malloc(nn * sizeof(double));
-        k.mass0 = malloc(nn * sizeof(double));
-        k.n_factor = malloc(nn * sizeof(int64_t));
-        k.n_solves = malloc(nn * sizeof(int64_t));
-        k.rng = malloc(nn * 4 * sizeof(uint64_t));
+        ibuf = malloc((size_t)nmax * sizeof(int));
         rbuf = malloc((maxlen ? maxlen : 1) * sizeof(double));
-        ok = ok && k.have_old && k.n_neigh && k.updates && k.ibuf && k.e && k.centre && k.com &&
-             k.mass && k.mass0 && k.n_factor && k.n_solves && k.rng && rbuf;
+        ok = ok && per_cell_alloc(&k, n) && ibuf && rbuf;
     }
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok) {
@@ -1034,7 +1074,7 @@ static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms
         goto done;
     }
     g = w_group(w, f, "cells");
-    hsize_t np = (hsize_t)n + 1, nn = (hsize_t)n, S = (hsize_t)k.ptr[n];
+    hsize_t np = (hsize_t)n + 1, S = (hsize_t)k.ptr[n];
     w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, k.ptr);
     for (int a = 0; a < 8 && !w->bad; ++a) {
         hid_t sp = H5Screate_simple(1, &S, NULL);
@@ -1046,40 +1086,28 @@ static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms
         if (sp >= 0)
             H5Sclose(sp);
     }
-    rc = put_packs(w, ds, &k, n, mine->buf, mine->len, err);
+    rc = put_packs(w, ds, &k, seen, ibuf, n, mine->buf, mine->len, err);
     for (int r = 1; r < P; ++r) { /* every pack is received, whatever failed */
         const size_t len = (size_t)head[2 * r + 1];
         ms_par_recv(rbuf, (long)len, r);
         if (rc >= 0)
-            rc = put_packs(w, ds, &k, n, rbuf, len, err);
+            rc = put_packs(w, ds, &k, seen, ibuf, n, rbuf, len, err);
     }
     for (int i = 0; rc >= 0 && i < n; ++i)
-        if (!k.seen[i])
+        if (!seen[i])
             rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d was not recorded", i);
     if (rc < 0)
         goto done;
-    w_i1(w, g, "have_old", nn, k.have_old);
-    w_i1(w, g, "n_neigh", nn, k.n_neigh);
-    w_i1(w, g, "support_updates", nn, k.updates);
-    w_d2(w, g, "e", nn, 3, k.e);
-    w_d2(w, g, "centre", nn, 3, k.centre);
-    w_d2(w, g, "com", nn, 3, k.com);
-    w_d1(w, g, "mass", nn, k.mass);
-    w_d1(w, g, "mass0", nn, k.mass0);
-    w_ds(w, g, "n_factor", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, k.n_factor);
-    w_ds(w, g, "n_solves", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &nn, k.n_solves);
-    hsize_t rd[2] = {nn, 4};
-    w_ds(w, g, "rng", H5T_STD_U64LE, H5T_NATIVE_UINT64, 2, rd, k.rng);
-    w_al(w, g, "n", n);
-    w_ad(w, g, "t", mine->t);
-    w_al(w, g, "step", mine->step);
+    write_cell_columns(w, g, &k, n, mine->t, mine->step);
 done:
     for (int a = 0; a < 8; ++a)
         if (ds[a] >= 0)
             H5Dclose(ds[a]);
     if (g >= 0)
         w_close_group(w, g);
-    columns_free(&k);
+    cells_in_free(&k);
+    free(seen);
+    free(ibuf);
     free(rbuf);
     free(cnt);
     free(dsp);
@@ -1104,11 +1132,7 @@ static int write_streamed(const char *dir, const char *name, int ncells,
     if (root) {
         H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
         errno = 0;
-        fapl = H5Pcreate(H5P_FILE_ACCESS);
-        w.dcpl = H5Pcreate(H5P_DATASET_CREATE);
-        w.gcpl = H5Pcreate(H5P_GROUP_CREATE);
-        if (fapl < 0 || w.dcpl < 0 || w.gcpl < 0 || H5Pset_obj_track_times(w.dcpl, 0) < 0 ||
-            H5Pset_obj_track_times(w.gcpl, 0) < 0 || H5Pset_fapl_sec2(fapl) < 0 ||
+        if (!writer_open(&w, &fapl) || H5Pset_fapl_sec2(fapl) < 0 ||
             (f = H5Fcreate(tmp, H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
             rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", tmp, strerror(errno));
             w.bad = 1; /* the packs are still received */
@@ -1127,12 +1151,7 @@ static int write_streamed(const char *dir, const char *name, int ncells,
     if (f >= 0 && H5Fclose(f) < 0 && rc >= 0)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
                         strerror(errno), path);
-    if (fapl >= 0)
-        H5Pclose(fapl);
-    if (w.dcpl >= 0)
-        H5Pclose(w.dcpl);
-    if (w.gcpl >= 0)
-        H5Pclose(w.gcpl);
+    writer_close(&w, fapl);
     if (root && rc >= 0) { /* durable before it replaces the previous one */
         int fd = open(tmp, O_RDONLY);
         if (fd < 0 || fsync(fd) != 0)
@@ -1172,7 +1191,9 @@ int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record
 
 static int snap_rest_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 {
-    return replay(w, f, arg, err);
+    (void)err;
+    replay(w, f, arg);
+    return MS_OK;
 }
 
 int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_record *mine,
@@ -1543,41 +1564,6 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     return rc;
 }
 
-/* per-cell and concatenated arrays of /cells */
-typedef struct cells_in {
-    int64_t *ptr;
-    int *vid, *hop, *have_old, *n_neigh, *updates;
-    double *phi, *mu, *phi_old, *mu_old, *mloc, *mold, *e, *centre, *com, *mass, *mass0;
-    double *prev_com;
-    uint64_t *rng;
-    int64_t *n_factor, *n_solves;
-} cells_in;
-
-static void cells_in_free(cells_in *a)
-{
-    free(a->ptr);
-    free(a->vid);
-    free(a->hop);
-    free(a->have_old);
-    free(a->n_neigh);
-    free(a->updates);
-    free(a->phi);
-    free(a->mu);
-    free(a->phi_old);
-    free(a->mu_old);
-    free(a->mloc);
-    free(a->mold);
-    free(a->e);
-    free(a->centre);
-    free(a->com);
-    free(a->mass);
-    free(a->mass0);
-    free(a->prev_com);
-    free(a->rng);
-    free(a->n_factor);
-    free(a->n_solves);
-}
-
 /* The /cells group into a: everything, or (whole = 0, distributed runs)
  * the offsets and per-cell values only, the per-vertex datasets checked
  * for their shape (read cell by cell later, load_cells_dist). */
@@ -1627,20 +1613,7 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, int whole, cells_i
         if (a->vid[k] < 0 || a->vid[k] >= nvf)
             return r_fail(r, G, "vid", "fine vertex id out of range");
 per_cell:
-    a->have_old = malloc((size_t)n * sizeof(int));
-    a->n_neigh = malloc((size_t)n * sizeof(int));
-    a->updates = malloc((size_t)n * sizeof(int));
-    a->e = malloc((size_t)n * 3 * sizeof(double));
-    a->centre = malloc((size_t)n * 3 * sizeof(double));
-    a->com = malloc((size_t)n * 3 * sizeof(double));
-    a->prev_com = malloc((size_t)n * 3 * sizeof(double));
-    a->mass = malloc((size_t)n * sizeof(double));
-    a->mass0 = malloc((size_t)n * sizeof(double));
-    a->rng = malloc((size_t)n * 4 * sizeof(uint64_t));
-    a->n_factor = malloc((size_t)n * sizeof(int64_t));
-    a->n_solves = malloc((size_t)n * sizeof(int64_t));
-    if (!a->have_old || !a->n_neigh || !a->updates || !a->e || !a->centre || !a->com ||
-        !a->prev_com || !a->mass || !a->mass0 || !a->rng || !a->n_factor || !a->n_solves)
+    if (!per_cell_alloc(a, n))
         return ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
     hsize_t rd[2] = {nn, 4};
     MS_TRY(r_i1(r, g, G, "have_old", nn, a->have_old));
@@ -1753,9 +1726,6 @@ typedef struct dist_in {
     long nmax;
 } dist_in;
 
-static const char *const cell_vertex_names[8] = {"vid", "hop", "phi", "mu",
-                                                 "phi_old", "mu_old", "mloc", "mold"};
-
 static int read_slice(const dist_in *d, int a, hid_t mtype, hsize_t off, hsize_t cnt, void *buf)
 {
     hid_t fs = H5Dget_space(d->ds[a]), ms = H5Screate_simple(1, &cnt, NULL);
@@ -1767,27 +1737,8 @@ static int read_slice(const dist_in *d, int a, hid_t mtype, hsize_t off, hsize_t
     if (fs >= 0)
         H5Sclose(fs);
     return ok ? MS_OK
-              : r_fail(d->r, "/cells", cell_vertex_names[a],
+              : r_fail(d->r, "/cells", vertex_names[a],
                        "cannot read the data (truncated or corrupt file?)");
-}
-
-/* the per-cell values of cell i (vertex arrays not set) */
-static void packed_values(const cells_in *a, int i, ms_cell_packed *v)
-{
-    memset(v, 0, sizeof *v);
-    v->index = i;
-    v->n = (int)(a->ptr[i + 1] - a->ptr[i]);
-    v->have_old = a->have_old[i];
-    v->support_updates = a->updates[i];
-    v->n_neigh = a->n_neigh[i];
-    memcpy(v->e, a->e + 3 * i, sizeof v->e);
-    memcpy(v->centre, a->centre + 3 * i, sizeof v->centre);
-    memcpy(v->com, a->com + 3 * i, sizeof v->com);
-    v->mass = a->mass[i];
-    v->mass0 = a->mass0[i];
-    v->n_factor = (long)a->n_factor[i];
-    v->n_solves = (long)a->n_solves[i];
-    memcpy(v->rng, a->rng + 4 * i, sizeof v->rng);
 }
 
 /* ms_cells_distribute_loading's loader: cell i as a pack */
@@ -1829,7 +1780,7 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
     for (int i = 0; i < n; ++i)
         d.nmax = a->ptr[i + 1] - a->ptr[i] > d.nmax ? a->ptr[i + 1] - a->ptr[i] : d.nmax;
     for (int k = 0; k < 8 && rc >= 0; ++k) { /* each [S], mu_old optional */
-        const char *name = cell_vertex_names[k];
+        const char *name = vertex_names[k];
         if (H5Lexists(g, name, H5P_DEFAULT) <= 0) {
             if (k != 5)
                 rc = r_fail(r, "/cells", name, "dataset missing");
