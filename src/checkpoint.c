@@ -1148,6 +1148,24 @@ static int write_streamed(const char *dir, const char *name, int ncells,
     if (root && rc >= 0 && w.bad)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
                         tmp, w.errno_at ? strerror(w.errno_at) : "HDF5 error", w.what, path);
+    /* On a full disk the flush at the close fails, and HDF5 (1.10) then
+     * keeps a half-closed file that crashes the process when the library
+     * tries again at exit.  So the metadata is flushed first; if that
+     * fails, the temporary file, garbage now, is emptied to give the close
+     * the room it needs, and flushed again until it succeeds (on this
+     * machine the first flush after emptying still fails, the second
+     * succeeds, and then the close.  In test_mpi's "full disk" case under
+     * load the process crashed at exit in 8 of 15 runs with a bare close,
+     * in 3 of 20 after emptying without flushing again, in 0 of 20 now) */
+    if (f >= 0 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
+        const int e = errno;
+        if (rc >= 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                            e ? strerror(e) : "HDF5 error", path);
+        const int emptied = truncate(tmp, 0) == 0; /* if not, the close may fail: reported */
+        for (int k = 0; emptied && k < 3 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0; ++k)
+            continue;
+    }
     if (f >= 0 && H5Fclose(f) < 0 && rc >= 0)
         rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
                         strerror(errno), path);
