@@ -386,7 +386,8 @@ static int run_cells(const ms_config *c, const char *restart, int quiet, int ver
 {
     ms_err err = {0};
     ms_model m;
-    int own = ms_model_init(&m, c, &err);
+    /* a restart loads the cells: no start to build first */
+    int own = restart ? ms_model_init_unseeded(&m, c, &err) : ms_model_init(&m, c, &err);
     int rc = ms_par_agree(own, &err); /* distributed runs: all ranks go on, or none */
     if (rc < 0) {
         if (own >= 0)

@@ -106,7 +106,7 @@ int ms_sim_create_from_checkpoint(ms_sim **out, const char *path, ms_err *err)
     int rc = ms_checkpoint_read_config(path, &s->cfg, NULL, 0, err);
     if (rc >= 0)
         rc = ms_config_validate(&s->cfg, err);
-    if (rc >= 0 && (rc = ms_model_init(&s->model, &s->cfg, err)) >= 0) {
+    if (rc >= 0 && (rc = ms_model_init_unseeded(&s->model, &s->cfg, err)) >= 0) {
         s->built = 1;
         rc = ms_checkpoint_load(&s->model, path, err);
     }

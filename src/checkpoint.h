@@ -113,7 +113,7 @@ int ms_checkpoint_read_config(const char *path, ms_config *c, char *version, siz
  * (also when the attribute is absent) or MS_CHECKPOINT_KIND_SURFACE. */
 int ms_checkpoint_read_kind(const char *path, char *kind, size_t n, ms_err *err);
 
-/* Replace the state of m, freshly built by ms_model_init from the
+/* Replace the state of m, freshly built by ms_model_init_unseeded (or ms_model_init) from the
  * checkpoint's configuration, by the state in the checkpoint at path, and
  * reset the solvers (see above).  Sets m->restarted.  A surface-only
  * checkpoint is refused.  On error m may be half-loaded: free it. */

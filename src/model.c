@@ -80,7 +80,60 @@ void ms_model_free(ms_model *m)
     memset(m, 0, sizeof *m);
 }
 
-int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
+/* The cells' start: the lowest of the Thomson minima, a cell in each
+ * point's Voronoi region (cellinit.c), each rank's own cells and halo, and
+ * the neighbours (collective in a distributed run) */
+static int seed_cells(ms_model *m, double area_each, ms_err *err)
+{
+    const ms_config_cells *cc = &m->cfg.cells;
+    double *x = malloc((size_t)cc->n * 3 * sizeof(double));
+    if (!x)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for seed points");
+    /* thomson: the lowest of 64 local minima of the Thomson energy (the
+     * global one for N = 12, 32, 92); above N = 512 fewer, so that the
+     * restarts (each O(N^2) per iteration, ~N^2.4 in all) cost about what
+     * 64 cost at N = 512: 5 at N = 1472, where the lowest of 64 is not the
+     * global minimum either (the minima then differ by ~1e-6 relative).  random: the local minimum reached
+     * from one set of uniform random points.  Raw random points cannot be
+     * used: their Voronoi regions are very unequal (for N = 92 the smallest
+     * holds ~0.4 of the mean area, and even 200 Lloyd steps leave 0.885)
+     * while every region must hold a cell of 0.94 of the mean; a single
+     * local minimisation equalises the areas but keeps the defects its
+     * random start falls into (for N = 92, 73 % of starts end away from the
+     * global minimum) */
+    int restarts = 1;
+    if (cc->placement == MS_PLACEMENT_THOMSON) {
+        restarts = cc->thomson_restarts;
+        if (restarts == 0) {
+            restarts = 64;
+            if (cc->n > 512)
+                restarts = (int)fmax(4.0, ceil(64.0 * pow(512.0 / cc->n, 2.4)));
+        }
+    }
+    int rc = ms_thomson(cc->n, (uint64_t)cc->seed, restarts, x, NULL, err);
+    if (rc == MS_WARN_NOT_CONVERGED)
+        rc = MS_OK;
+    if (rc >= 0) {
+        double R = sqrt(m->surf.geom.area / (4 * M_PI));
+        for (int i = 0; i < 3 * cc->n; ++i)
+            x[i] *= R;
+        rc = ms_cells_seed_voronoi(&m->cells, x, cc->n, area_each, err);
+    }
+    free(x);
+    rc = ms_par_agree(rc, err); /* distributed runs: all ranks go on, or none */
+    if (rc >= 0 && !m->cells.need) /* each rank keeps its cells and their halo (cells.h; the
+                                      * Voronoi seeding distributes them itself) */
+        rc = ms_cells_distribute(&m->cells, err);
+    if (rc >= 0)
+        rc = ms_cells_neighbours(&m->cells, err);
+    return rc;
+}
+
+/* seed: the cells' start (Thomson points, Voronoi regions, their
+ * distribution, neighbours and the first kappa); without it the cells are
+ * left empty for ms_checkpoint_load, which replaces them, kappa, the
+ * surface and the fine mesh with the checkpoint's */
+static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
 {
     memset(m, 0, sizeof *m);
     m->cfg = *c;
@@ -178,49 +231,9 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         ms_model_free(m);
         return rc;
     }
-    double *x = malloc((size_t)cc->n * 3 * sizeof(double));
-    if (!x) {
-        ms_model_free(m);
-        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for seed points");
-    }
-    /* thomson: the lowest of 64 local minima of the Thomson energy (the
-     * global one for N = 12, 32, 92); above N = 512 fewer, so that the
-     * restarts (each O(N^2) per iteration, ~N^2.4 in all) cost about what
-     * 64 cost at N = 512: 5 at N = 1472, where the lowest of 64 is not the
-     * global minimum either (the minima then differ by ~1e-6 relative).  random: the local minimum reached
-     * from one set of uniform random points.  Raw random points cannot be
-     * used: their Voronoi regions are very unequal (for N = 92 the smallest
-     * holds ~0.4 of the mean area, and even 200 Lloyd steps leave 0.885)
-     * while every region must hold a cell of 0.94 of the mean; a single
-     * local minimisation equalises the areas but keeps the defects its
-     * random start falls into (for N = 92, 73 % of starts end away from the
-     * global minimum) */
-    int restarts = 1;
-    if (cc->placement == MS_PLACEMENT_THOMSON) {
-        restarts = cc->thomson_restarts;
-        if (restarts == 0) {
-            restarts = 64;
-            if (cc->n > 512)
-                restarts = (int)fmax(4.0, ceil(64.0 * pow(512.0 / cc->n, 2.4)));
-        }
-    }
-    rc = ms_thomson(cc->n, (uint64_t)cc->seed, restarts, x, NULL, err);
-    if (rc == MS_WARN_NOT_CONVERGED)
-        rc = MS_OK;
-    if (rc >= 0) {
-        double R = sqrt(m->surf.geom.area / (4 * M_PI));
-        for (int i = 0; i < 3 * cc->n; ++i)
-            x[i] *= R;
-        rc = ms_cells_seed_voronoi(&m->cells, x, cc->n, area_each, err);
-    }
-    free(x);
-    rc = ms_par_agree(rc, err); /* distributed runs: all ranks go on, or none */
-    if (rc >= 0 && !m->cells.need) /* each rank keeps its cells and their halo (cells.h; the
-                                      * Voronoi seeding distributes them itself) */
-        rc = ms_cells_distribute(&m->cells, err);
-    if (rc >= 0)
-        rc = ms_cells_neighbours(&m->cells, err);
-    if (rc >= 0 && !(m->prev_com = malloc((size_t)m->cells.n * 3 * sizeof(double))))
+    if (seed)
+        rc = seed_cells(m, area_each, err);
+    if (rc >= 0 && !(m->prev_com = malloc((size_t)cc->n * 3 * sizeof(double))))
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory");
     if (rc < 0) {
         ms_model_free(m);
@@ -228,7 +241,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
     }
     for (int i = 0; i < m->cells.n; ++i)
         memcpy(m->prev_com + 3 * i, m->cells.cell[i].com, 3 * sizeof(double));
-    m->com = malloc((size_t)(m->cells.n ? m->cells.n : 1) * 3 * sizeof(double));
+    m->com = malloc((size_t)cc->n * 3 * sizeof(double));
     if (!(m->nearest = malloc((size_t)m->surf.mesh.nv * sizeof(int))) || !m->com) {
         ms_model_free(m);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory");
@@ -248,7 +261,7 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         double rc_cell = sqrt(area_each / M_PI);
         m->smooth_time = c->surface.kappa_smoothing > 0 ? c->surface.kappa_smoothing
                                                         : rc_cell * rc_cell / 4;
-        if (rc >= 0)
+        if (rc >= 0 && seed)
             rc = update_kappa(m, err);
         if (rc < 0) {
             ms_model_free(m);
@@ -257,6 +270,16 @@ int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
         m->surf.energy = ms_geom_bending_energy(&m->surf.geom, m->surf.kappa);
     }
     return MS_OK;
+}
+
+int ms_model_init(ms_model *m, const ms_config *c, ms_err *err)
+{
+    return model_init(m, c, 1, err);
+}
+
+int ms_model_init_unseeded(ms_model *m, const ms_config *c, ms_err *err)
+{
+    return model_init(m, c, 0, err);
 }
 
 void ms_model_nearest_cells(ms_model *m, int *nearest)

@@ -104,6 +104,12 @@ double ms_model_angular_momentum(ms_model *m);
  * across the interface) and the seeded cells.  Validates everything before
  * any heavy work; on error nothing is left to free. */
 int ms_model_init(ms_model *m, const ms_config *c, ms_err *err);
+/* The same without the cells (no Thomson points, no seeding, kappa the
+ * configured constant): the model a checkpoint is loaded into
+ * (ms_checkpoint_load replaces the cells, kappa, surface and fine mesh), so
+ * that a restart does not first build a start it throws away.  Not to be
+ * stepped before the load. */
+int ms_model_init_unseeded(ms_model *m, const ms_config *c, ms_err *err);
 void ms_model_free(ms_model *m);
 
 /* Run until [time] t_end or max_steps (or *m->stop), writing the outputs
