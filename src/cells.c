@@ -220,6 +220,7 @@ void ms_cells_free(ms_cells *c)
     free(c->S2);
     free(c->nb_ptr);
     free(c->nb);
+    free(c->vt);
     free(c->vf_ptr);
     free(c->vf);
     for (int t = 0; t < MS_CELLS_REBUILD_THREADS; ++t)
@@ -2662,31 +2663,65 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
      * from the held cells, which include every cell with phi > -0.5 at an
      * own cell's vertex ("Halo"). */
     const int split = owners_split(c), me = ms_par_rank();
-    int *cnt = calloc((size_t)nv + 1, sizeof(int));
+    /* the table of the cells at each vertex, by counting sort.  Dense (the
+     * held supports as large as the mesh, as with one rank): offsets over
+     * the whole mesh, v's cells at who[off[v] .. off[v + 1]).  Sparse (a
+     * rank holding a small part of the cells): only the touched vertices,
+     * in the persistent pairs c->vt (start, count), so the cost follows the
+     * held cells, not the fine mesh.  (Pairs in the dense case too cost
+     * 10-15 % more there: they double the table's share of the cache.) */
+    long long held = 0, tot = 0;
+    for (int i = 0; i < n; ++i)
+        held += c->cell[i].n;
+    const int dense = held >= nv;
+    if (!dense && !c->vt)
+        c->vt = calloc((size_t)nv * 2, sizeof(int));
+    int *vt = c->vt, *off = dense ? calloc((size_t)nv + 1, sizeof(int)) : NULL;
     int *deg = calloc((size_t)n + 1, sizeof(int));
     long *ldeg = split ? malloc(((size_t)n + 1) * sizeof(long)) : NULL;
-    int *who = NULL, *nb = NULL;
-    long fail = !cnt || !deg || (split && !ldeg);
+    int *who = NULL, *nb = NULL, *touched = NULL, nt = 0;
+    long fail = (dense ? !off : !vt) || !deg || (split && !ldeg);
+    if (!fail && !dense) /* room for every touched vertex */
+        fail = !(touched = malloc((size_t)(held ? held : 1) * sizeof(int)));
+    for (int i = 0; i < n && !fail; ++i) /* the counts */
+        for (int k = 0; k < c->cell[i].n; ++k)
+            if (c->cell[i].phi[k] > -0.5) {
+                const int v = c->cell[i].vid[k];
+                tot++;
+                if (dense)
+                    off[v + 1]++;
+                else if (vt[2 * v + 1]++ == 0)
+                    touched[nt++] = v;
+            }
     if (!fail) {
-        long long tot = 0;
-        for (int i = 0; i < n; ++i)
-            for (int k = 0; k < c->cell[i].n; ++k)
-                if (c->cell[i].phi[k] > -0.5) {
-                    cnt[c->cell[i].vid[k] + 1]++;
-                    tot++;
-                }
-        for (int v = 0; v < nv; ++v)
-            cnt[v + 1] += cnt[v];
         who = malloc((size_t)(tot ? tot : 1) * sizeof(int));
+        fail = !who || tot > INT_MAX;
+    }
+    if (!fail && dense) {
+        for (int v = 0; v < nv; ++v)
+            off[v + 1] += off[v];
         int *fill = calloc((size_t)nv, sizeof(int));
-        fail = !who || !fill;
+        fail = !fill;
         for (int i = 0; i < n && !fail; ++i)
             for (int k = 0; k < c->cell[i].n; ++k)
                 if (c->cell[i].phi[k] > -0.5) {
-                    int v = c->cell[i].vid[k];
-                    who[cnt[v] + fill[v]++] = i;
+                    const int v = c->cell[i].vid[k];
+                    who[off[v] + fill[v]++] = i;
                 }
         free(fill);
+    } else if (!fail) {
+        for (int q = 0, at = 0; q < nt; ++q) {
+            const int v = touched[q];
+            vt[2 * v] = at;
+            at += vt[2 * v + 1];
+            vt[2 * v + 1] = 0; /* refilled below */
+        }
+        for (int i = 0; i < n; ++i)
+            for (int k = 0; k < c->cell[i].n; ++k)
+                if (c->cell[i].phi[k] > -0.5) {
+                    const int v = c->cell[i].vid[k];
+                    who[vt[2 * v] + vt[2 * v + 1]++] = i;
+                }
     }
     /* split: a failure on any rank stops all, agreed before each exchange */
     for (int pass = 0; pass < 2; ++pass) {
@@ -2731,8 +2766,10 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
                 for (int k = 0; k < cl->n; ++k) {
                     if (!(cl->phi[k] > -0.5))
                         continue;
-                    int v = cl->vid[k];
-                    for (int q = cnt[v]; q < cnt[v + 1]; ++q) {
+                    const int v = cl->vid[k];
+                    const int q0 = dense ? off[v] : vt[2 * v];
+                    const int q1 = dense ? off[v + 1] : q0 + vt[2 * v + 1];
+                    for (int q = q0; q < q1; ++q) {
                         int j = who[q];
                         if (mark[j] == i)
                             continue;
@@ -2758,23 +2795,26 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
         ms_par_allreduce(&fail, 1, MS_PAR_MAX);
     if (split && !fail) { /* the lists of the other ranks' cells */
         double *v = malloc((size_t)(deg[n] ? deg[n] : 1) * sizeof(double));
-        long *off = ldeg; /* reused: the list offsets */
+        long *loff = ldeg; /* reused: the list offsets */
         for (int i = 0; i <= n; ++i)
-            off[i] = deg[i];
+            loff[i] = deg[i];
         for (int i = 0; v && i < n; ++i)
             if (c->owner[i] == me)
                 for (int q = deg[i]; q < deg[i + 1]; ++q)
                     v[q] = nb[q];
         long ok = v != NULL;
         ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-        fail = !ok || share_cell_data(c, v, off, err) < 0;
+        fail = !ok || share_cell_data(c, v, loff, err) < 0;
         for (int i = 0; v && !fail && i < n; ++i)
             if (c->owner[i] != me)
                 for (int q = deg[i]; q < deg[i + 1]; ++q)
                     nb[q] = (int)v[q];
         free(v);
     }
-    free(cnt);
+    for (int q = 0; q < nt; ++q) /* the pairs' counts back to zero */
+        vt[2 * touched[q] + 1] = 0;
+    free(off);
+    free(touched);
     free(who);
     free(ldeg);
     if (fail) {

@@ -162,6 +162,10 @@ typedef struct ms_cells {
     double *S1;     /* [nv_fine] sum_j (phi_j + 1)^2 */
     double *S2;     /* [nv_fine] sum_j (phi_j^2 - 1)^2 */
     int *nb_ptr, *nb; /* neighbour lists (CSR over cells), from ms_cells_neighbours */
+    int *vt; /* [nv_fine][2] ms_cells_neighbours' table of the cells at each vertex (start,
+                count; one cache line): the counts are zero, and reset to zero after use,
+                except where a held cell has phi > -0.5, so the cost follows the held cells,
+                not the fine mesh (allocated on first use) */
     const double *mesh_velocity; /* [nv_macro][3] (X^{n+1} - X^n)/tau of the macro vertices
                                     (the first fine vertex ids) for the coming step, NULL on
                                     a fixed surface (borrowed).  The transport takes it
