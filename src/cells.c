@@ -485,6 +485,7 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
                 cl->n = cl->size = n;
                 cl->absent = 0;
                 cl->vid = vid;
+                cl->geo_epoch = 0; /* a new support: its fine geometry is checked again */
                 cl->hop = hop;
                 cl->phi = phi;
                 cl->mu = mu;
@@ -2474,6 +2475,49 @@ static void note_failure(int i, int r, const ms_err *e, int *bad, int *rc, char 
     }
 }
 
+/* Lists of touched fine vertices (the neighbours' vertex table, the lazy
+ * fine mesh) pay only where a rank's held supports are much smaller than
+ * the fine mesh: their random access costs several times a sweep of the
+ * mesh per vertex (N = 92, 4 ranks: the same time with supports of 0.8 of
+ * the mesh).  So they are used below a quarter of it; the environment
+ * variable MORPHOSURF_TEST_SPARSE forces them, for the tests (test_mpi) */
+static int use_lists(long long held, int nv)
+{
+    static int forced = -1;
+    if (forced < 0)
+        forced = getenv("MORPHOSURF_TEST_SPARSE") != NULL;
+    return forced || held < nv / 4;
+}
+
+/* The fine positions, masses and normals at every held support up to date
+ * (a distributed run moves the fine mesh lazily, finemesh.h: each rank
+ * then updates only what its cells read).  Called where supports may have
+ * changed or arrived, so that they are current whenever the cells are read:
+ * at the start of a step, after the support updates, after the halo's. */
+static void ensure_geometry(ms_cells *c)
+{
+    const ms_finemesh *fm = c->fm;
+    if (fm->all_current)
+        return;
+    long long pending = 0;
+    for (int i = 0; i < c->n; ++i)
+        if (c->cell[i].geo_epoch != fm->epoch)
+            pending += c->cell[i].n;
+    if (!use_lists(pending, fm->mesh.nv)) { /* a large part of the mesh: one sweep */
+        ms_finemesh_ensure_sweep(fm);
+        for (int i = 0; i < c->n; ++i)
+            c->cell[i].geo_epoch = fm->epoch;
+        return;
+    }
+    for (int i = 0; i < c->n; ++i) {
+        ms_cell *cl = &c->cell[i];
+        if (cl->geo_epoch != fm->epoch) {
+            ms_finemesh_ensure(fm, cl->vid, cl->n);
+            cl->geo_epoch = fm->epoch;
+        }
+    }
+}
+
 int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
@@ -2485,6 +2529,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     else
         halo_trim(c);
     double t0 = now();
+    ensure_geometry(c);
     accumulate(c);
     if (c->mesh_velocity || c->p.v0 != 0)
         MS_TRY(transport_geometry(c, err));
@@ -2625,6 +2670,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                              "cell %d, step %ld (t = %.6g): support update", bad, c->step + 1,
                              c->t + dt);
     }
+    ensure_geometry(c); /* the rebuilt supports */
     double t3 = now();
     c->timers.support += t3 - t2;
     MS_TRY(centres_and_directions(c, dt, err));
@@ -2642,6 +2688,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         free(prev);
         if (rc < 0)
             return rc;
+        ensure_geometry(c); /* the cells that arrived */
     }
     c->timers.centres += now() - t3;
     c->t += dt;
@@ -2664,16 +2711,16 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
      * own cell's vertex ("Halo"). */
     const int split = owners_split(c), me = ms_par_rank();
     /* the table of the cells at each vertex, by counting sort.  Dense (the
-     * held supports as large as the mesh, as with one rank): offsets over
+     * held supports a large part of the mesh, as with one rank): offsets over
      * the whole mesh, v's cells at who[off[v] .. off[v + 1]).  Sparse (a
      * rank holding a small part of the cells): only the touched vertices,
      * in the persistent pairs c->vt (start, count), so the cost follows the
-     * held cells, not the fine mesh.  (Pairs in the dense case too cost
-     * 10-15 % more there: they double the table's share of the cache.) */
+     * held cells, not the fine mesh (use_lists).  (Pairs in the dense case
+     * cost 10-15 % more: they double the table's share of the cache.) */
     long long held = 0, tot = 0;
     for (int i = 0; i < n; ++i)
         held += c->cell[i].n;
-    const int dense = held >= nv;
+    const int dense = !use_lists(held, nv);
     if (!dense && !c->vt)
         c->vt = calloc((size_t)nv * 2, sizeof(int));
     int *vt = c->vt, *off = dense ? calloc((size_t)nv + 1, sizeof(int)) : NULL;

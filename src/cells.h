@@ -122,6 +122,9 @@ typedef struct ms_cell {
     int absent;
     int size;
     double sphere[4];
+    unsigned geo_epoch; /* the fine mesh's epoch at which the positions, masses and normals
+                           at this support were last brought up to date (finemesh.h,
+                           ms_finemesh_ensure; 0: never, as after a new support) */
 } ms_cell;
 
 /* |phi| beyond this is a failed step (cells.c) */

@@ -31,6 +31,7 @@ void ms_finemesh_free(ms_finemesh *fm)
     free(fm->vf_ptr);
     free(fm->vf_face);
     free(fm->vf_count);
+    free(fm->stamp);
     free(fm->macro_geo);
     memset(fm, 0, sizeof *fm);
 }
@@ -177,11 +178,12 @@ static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err
     return MS_OK;
 }
 
-int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
+/* 1. per macro triangle (fm->macro_geo and the totals) */
+static int macro_geometry(ms_finemesh *fm, ms_err *err)
 {
     ms_geom *g = &fm->geom;
     const ms_mesh *m = &fm->mesh;
-    const int L = fm->levels, nfm = fm->nf_macro, nv = m->nv;
+    const int L = fm->levels, nfm = fm->nf_macro;
     const double scale = ldexp(1.0, -2 * L); /* 4^-L, exact */
     double *mg = fm->macro_geo;
     /* 1. per macro triangle, from the fine positions of the macro vertices
@@ -229,39 +231,62 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
         if (o[MS_FG_ASPECT] > aspect)
             aspect = o[MS_FG_ASPECT];
     }
-    /* 2. per fine vertex: mass and normal from the incident macro triangles
-     * (the face quantities stay per macro triangle: ms_fine_face_area and
-     * friends); the lowest vertex without a normal is reported */
-    int bad = nv;
-#pragma omp parallel for schedule(static) reduction(min : bad) if (nv > 20000)
-    for (int v = 0; v < nv; ++v) {
-        double a = 0, om[3] = {0, 0, 0};
-        for (int p = fm->vf_ptr[v]; p < fm->vf_ptr[v + 1]; ++p) {
-            const double *o = mg + MS_FINE_GEO * fm->vf_face[p];
-            double ca = fm->vf_count[p] * o[MS_FG_AREA];
-            a += ca;
-            for (int d = 0; d < 3; ++d)
-                om[d] += ca * o[MS_FG_NORMAL + d];
-        }
-        g->mass[v] = a / 3.0;
-        double w[3]; /* the BGN vertex normal omega_v (geometry.h), not kept */
-        for (int d = 0; d < 3; ++d)
-            w[d] = om[d] / a;
-        double len = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-        if (!(len > 0)) {
-            if (v < bad)
-                bad = v;
-            continue;
-        }
-        for (int d = 0; d < 3; ++d)
-            g->normal[3 * v + d] = w[d] / len;
-    }
-    if (bad < nv)
-        return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", bad);
     g->area = area;
     g->volume = vol;
     g->min_face_area = amin;
     g->max_aspect = aspect;
+    return MS_OK;
+}
+
+/* mass and normal of fine vertex v from its incident macro triangles (the
+ * face quantities stay per macro triangle: ms_fine_face_area and friends);
+ * 0 where v has no normal */
+static int vertex_geometry(const ms_finemesh *fm, int v)
+{
+    const double *mg = fm->macro_geo;
+    double a = 0, om[3] = {0, 0, 0};
+    for (int p = fm->vf_ptr[v]; p < fm->vf_ptr[v + 1]; ++p) {
+        const double *o = mg + MS_FINE_GEO * fm->vf_face[p];
+        double ca = fm->vf_count[p] * o[MS_FG_AREA];
+        a += ca;
+        for (int d = 0; d < 3; ++d)
+            om[d] += ca * o[MS_FG_NORMAL + d];
+    }
+    fm->geom.mass[v] = a / 3.0;
+    double w[3]; /* the BGN vertex normal omega_v (geometry.h), not kept */
+    for (int d = 0; d < 3; ++d)
+        w[d] = om[d] / a;
+    double len = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    if (!(len > 0))
+        return 0;
+    for (int d = 0; d < 3; ++d)
+        fm->geom.normal[3 * v + d] = w[d] / len;
+    return 1;
+}
+
+/* the position of fine vertex v from the macro positions X */
+static inline void vertex_position(const ms_finemesh *fm, const double *X, int v)
+{
+    const int *p = fm->par + 3 * v;
+    const double *w = fm->w + 3 * v;
+    double *x = fm->mesh.x + 3 * v;
+    for (int d = 0; d < 3; ++d)
+        x[d] = w[0] * X[3 * p[0] + d] + w[1] * X[3 * p[1] + d] + w[2] * X[3 * p[2] + d];
+}
+
+int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
+{
+    MS_TRY(macro_geometry(fm, err));
+    /* 2. per fine vertex; the lowest vertex without a normal is reported */
+    const int nv = fm->mesh.nv;
+    int bad = nv;
+#pragma omp parallel for schedule(static) reduction(min : bad) if (nv > 20000)
+    for (int v = 0; v < nv; ++v)
+        if (!vertex_geometry(fm, v) && v < bad)
+            bad = v;
+    if (bad < nv)
+        return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", bad);
+    fm->all_current = 1;
     return MS_OK;
 }
 
@@ -347,7 +372,9 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
     fm->geom.lite = 1;
     fm->geom.mass = malloc((size_t)fm->mesh.nv * sizeof(double));
     fm->geom.normal = malloc((size_t)fm->mesh.nv * 3 * sizeof(double));
-    if (!fm->geom.mass || !fm->geom.normal) {
+    fm->stamp = calloc((size_t)fm->mesh.nv, sizeof(unsigned));
+    fm->epoch = 1;
+    if (!fm->geom.mass || !fm->geom.normal || !fm->stamp) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine geometry");
         goto fail;
     }
@@ -374,7 +401,63 @@ void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x)
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
     ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
+    fm->macro_x = macro->x;
     if (fm->geom.nv)
         return ms_finemesh_geometry(fm, err);
     return MS_OK;
+}
+
+int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+{
+    const int nvm = fm->nv_level[0], nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
+    for (int v = 0; v < nvm; ++v) /* what the macro geometry reads */
+        vertex_position(fm, macro->x, v);
+    MS_TRY(macro_geometry(fm, err));
+    fm->macro_x = macro->x;
+    fm->all_current = 0;
+    if (++fm->epoch == 0) { /* wrapped (after 2^32 moves): every stamp is stale again */
+        memset(fm->stamp, 0, (size_t)fm->mesh.nv * sizeof(unsigned));
+        fm->epoch = 1;
+    }
+    for (int v = 0; v < nprobe; ++v) { /* the macro vertices and one per macro edge */
+        vertex_position(fm, macro->x, v);
+        if (!vertex_geometry(fm, v))
+            return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", v);
+        fm->stamp[v] = fm->epoch;
+    }
+    return MS_OK;
+}
+
+void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n)
+{
+    if (fm->all_current)
+        return;
+    for (int k = 0; k < n; ++k) {
+        const int v = vid[k];
+        if (fm->stamp[v] == fm->epoch)
+            continue;
+        vertex_position(fm, fm->macro_x, v);
+        vertex_geometry(fm, v); /* nonzero: checked in the move */
+        fm->stamp[v] = fm->epoch;
+    }
+}
+
+void ms_finemesh_ensure_sweep(const ms_finemesh *fm)
+{
+    if (fm->all_current)
+        return;
+    const int nv = fm->mesh.nv;
+#pragma omp parallel for schedule(static) if (nv > 20000)
+    for (int v = 0; v < nv; ++v)
+        if (fm->stamp[v] != fm->epoch) {
+            vertex_position(fm, fm->macro_x, v);
+            vertex_geometry(fm, v);
+            fm->stamp[v] = fm->epoch;
+        }
+}
+
+void ms_finemesh_ensure_all(ms_finemesh *fm)
+{
+    ms_finemesh_ensure_sweep(fm);
+    fm->all_current = 1;
 }

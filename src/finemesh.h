@@ -70,6 +70,13 @@ typedef struct ms_finemesh {
     double *sub_scale;         /* [4^levels] sigma 2^-L */
     double *sub_bary;          /* [4^levels][3] centroid in T's barycentric coordinates */
     double *macro_geo;         /* [nf_macro][MS_FINE_GEO], offsets MS_FG_* */
+    /* lazy per-vertex data (ms_finemesh_move, ms_finemesh_ensure): the
+     * position, mass and normal of vertex v are those of the current macro
+     * positions where all_current or stamp[v] == epoch */
+    int all_current;
+    unsigned epoch;            /* advanced by every ms_finemesh_move */
+    unsigned *stamp;           /* [nv] */
+    const double *macro_x;     /* [nv_macro][3] the macro positions of this epoch (borrowed) */
 } ms_finemesh;
 
 /* per macro triangle T (ms_finemesh_geometry): the area of each of its fine
@@ -110,6 +117,27 @@ static inline double ms_fine_cot(const ms_finemesh *fm, int t, int k)
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+
+/*
+ * The same, lazily, for a rank that reads only part of the fine mesh (a
+ * distributed run, where it holds some of the cells): ms_finemesh_move
+ * updates what is O(macro) (the macro vertices, fm->macro_geo, the totals
+ * of fm->geom) and marks every other fine vertex stale; ms_finemesh_ensure
+ * brings the listed vertices up to date and ms_finemesh_ensure_all the
+ * rest, with the arithmetic of ms_finemesh_update, so the values are the
+ * same bitwise.  macro->x must stay unchanged until the next move.  The
+ * zero-normal check is made in the move, exactly: a fine vertex's normal is
+ * that of its macro vertex, of its macro edge's two triangles (the same for
+ * every vertex of the edge; level 1 holds one vertex per macro edge) or of
+ * its macro triangle (checked nondegenerate).
+ */
+int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n);
+void ms_finemesh_ensure_all(ms_finemesh *fm);
+/* every vertex up to date in one sweep of the mesh (cheaper than
+ * ms_finemesh_ensure over lists as long as the whole mesh), without
+ * marking the mesh all current */
+void ms_finemesh_ensure_sweep(const ms_finemesh *fm);
 /* The fine positions for macro positions X ([nv_macro][3]) into x
  * ([nv][3]): the ones ms_finemesh_update computes, bitwise. */
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x);

@@ -362,7 +362,11 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
          * only ones the transport reads (cells.h, mesh_velocity) */
         const int nvm = m->fm.nv_level[0];
         memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvm * 3 * sizeof(double));
-        rc = ms_finemesh_update(&m->fm, &m->surf.mesh, err);
+        /* distributed: lazily, each rank then updates only the fine vertices
+         * its cells read (finemesh.h, ms_finemesh_move; cells.c,
+         * ensure_geometry), rank 0 the rest when it writes them */
+        rc = ms_par_size() > 1 ? ms_finemesh_move(&m->fm, &m->surf.mesh, err)
+                               : ms_finemesh_update(&m->fm, &m->surf.mesh, err);
         if (rc < 0)
             return rc;
         m->fine_interpolated = 1;
@@ -491,9 +495,18 @@ static int top2_compute(const ms_model *m, top2_fields *f, ms_err *err)
     return rc;
 }
 
-int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err)
+/* rank 0 writes the whole fine mesh: every vertex up to date (the fine
+ * mesh of a distributed run follows the surface lazily, model_substep) */
+static void fine_complete(ms_model *m)
+{
+    if (ms_par_root())
+        ms_finemesh_ensure_all(&m->fm);
+}
+
+int ms_model_write_cells_vtp(ms_model *m, const char *path, ms_err *err)
 {
     top2_fields f = {0};
+    fine_complete(m);
     MS_TRY(top2_compute(m, &f, err));
     int rc = MS_OK;
     const int nv = m->fm.mesh.nv;
@@ -544,9 +557,10 @@ int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err)
     return rc;
 }
 
-int ms_model_write_png(const ms_model *m, const char *path, ms_err *err)
+int ms_model_write_png(ms_model *m, const char *path, ms_err *err)
 {
     top2_fields f = {0};
+    fine_complete(m);
     MS_TRY(top2_compute(m, &f, err));
     const int nv = m->fm.mesh.nv;
     double *id = ms_par_root() ? malloc((size_t)nv * sizeof(double)) : NULL;
@@ -736,6 +750,7 @@ static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells,
     }
     if (ms_par_size() > 1) {
         MS_TRY(ms_par_agree(rc, err));
+        fine_complete(m); /* /fine/x */
         rc = ms_checkpoint_write_dist(m, dir, scratch, err);
     } else if (rc >= 0) {
         rc = ms_checkpoint_write(m, dir, err);

@@ -136,7 +136,7 @@ int ms_model_run(ms_model *m, const char *outdir, int quiet, ms_err *err);
 void ms_model_neighbour_histogram(const ms_model *m, int hist[32]);
 
 /* A picture of the cells (coloured by cell, gaps grey) as PNG. */
-int ms_model_write_png(const ms_model *m, const char *path, ms_err *err);
+int ms_model_write_png(ms_model *m, const char *path, ms_err *err);
 
 /* The largest and the second largest phi_i at every fine vertex and their
  * cells: p1/c1 and p2/c2 ([nv_fine] each; -1 and cell -1 where no cell has
@@ -148,7 +148,7 @@ void ms_model_phi_top2(const ms_model *m, double *p1, int *c1, double *p2, int *
  * cell), phi_second / cell_second (the second largest: with the largest it
  * gives every phi_i wherever at most two cells overlap, enough for the
  * contours of the analysis). */
-int ms_model_write_cells_vtp(const ms_model *m, const char *path, ms_err *err);
+int ms_model_write_cells_vtp(ms_model *m, const char *path, ms_err *err);
 
 /* Write the surface as .vtp: H, kappa, v_n, K, normal, nearest_cell (the
  * cell whose centre of mass is nearest), n_neigh (its neighbour count).

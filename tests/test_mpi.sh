@@ -197,11 +197,22 @@ if MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "$
 else
   bad "halo: mpirun -n 4 failed"
 fi
+# the same with the lists of touched fine vertices forced (cells.c,
+# use_lists: the neighbours' vertex table and the lazy fine mesh, which at
+# this size would sweep the whole mesh)
+if MORPHOSURF_TEST_COSTS=3 MORPHOSURF_TEST_SPARSE=1 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -x MORPHOSURF_TEST_SPARSE \
+  -n 4 "$M" run "${HALO[@]}" --out "$T/halo3s" >/dev/null 2>&1; then
+  same "$T/halo1" "$T/halo3s" "halo, P = 4, vertex lists forced"
+else
+  bad "halo: mpirun -n 4 with MORPHOSURF_TEST_SPARSE failed"
+fi
 # stopped at the checkpoint of step 6 by P = 4 and continued by P = 3: each
 # rank reads only its cells and their halo from the checkpoint (checkpoint.c,
 # load_cells_dist), and the run ends in the serial state
 MORPHOSURF_TEST_COSTS=3 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 4 "$M" run "${HALO[@]}" --set time.max_steps=6 --out "$T/halo4r" >/dev/null 2>&1
-if MORPHOSURF_TEST_COSTS=4 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS -n 3 "$M" run --restart "$T/halo4r" \
+# (the continuation with the vertex lists forced, as above)
+if MORPHOSURF_TEST_COSTS=4 MORPHOSURF_TEST_SPARSE=1 "${MPI[@]}" -x MORPHOSURF_TEST_COSTS \
+  -x MORPHOSURF_TEST_SPARSE -n 3 "$M" run --restart "$T/halo4r" \
   --set time.max_steps=1000000 --quiet >/dev/null 2>&1; then
   same "$T/halo1" "$T/halo4r" "halo, P = 4 to step 6, then P = 3"
 else
