@@ -2476,17 +2476,19 @@ static void note_failure(int i, int r, const ms_err *e, int *bad, int *rc, char 
 }
 
 /* Lists of touched fine vertices (the neighbours' vertex table, the lazy
- * fine mesh) pay only where a rank's held supports are much smaller than
- * the fine mesh: their random access costs several times a sweep of the
- * mesh per vertex (N = 92, 4 ranks: the same time with supports of 0.8 of
- * the mesh).  So they are used below a quarter of it; the environment
+ * fine mesh) pay only where a rank's held supports are smaller than the
+ * fine mesh: an entry, at a random address and checked once per support
+ * that lists it, costs about what a sweep of the mesh costs per vertex
+ * (N = 368 on 2 ranks, supports 1.04 times the mesh: the same time).  So
+ * they are used below half of it (N = 368 on 8 ranks, 0.37 of the mesh:
+ * fine update and neighbours 30 % faster than by sweeps); the environment
  * variable MORPHOSURF_TEST_SPARSE forces them, for the tests (test_mpi) */
 static int use_lists(long long held, int nv)
 {
     static int forced = -1;
     if (forced < 0)
         forced = getenv("MORPHOSURF_TEST_SPARSE") != NULL;
-    return forced || held < nv / 4;
+    return forced || held < nv / 2;
 }
 
 /* The fine positions, masses and normals at every held support up to date
@@ -2503,7 +2505,7 @@ static void ensure_geometry(ms_cells *c)
     for (int i = 0; i < c->n; ++i)
         if (c->cell[i].geo_epoch != fm->epoch)
             pending += c->cell[i].n;
-    if (!use_lists(pending, fm->mesh.nv)) { /* a large part of the mesh: one sweep */
+    if (!use_lists(pending, fm->mesh.nv)) { /* half the mesh or more: one sweep */
         ms_finemesh_ensure_sweep(fm);
         for (int i = 0; i < c->n; ++i)
             c->cell[i].geo_epoch = fm->epoch;

@@ -410,15 +410,18 @@ int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
     const int nvm = fm->nv_level[0], nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
-    for (int v = 0; v < nvm; ++v) /* what the macro geometry reads */
-        vertex_position(fm, macro->x, v);
-    MS_TRY(macro_geometry(fm, err));
+    /* every vertex stale first, so that after a failure below the positions
+     * completed by ms_finemesh_ensure_all are the new ones, as after a
+     * failed ms_finemesh_update */
     fm->macro_x = macro->x;
     fm->all_current = 0;
     if (++fm->epoch == 0) { /* wrapped (after 2^32 moves): every stamp is stale again */
         memset(fm->stamp, 0, (size_t)fm->mesh.nv * sizeof(unsigned));
         fm->epoch = 1;
     }
+    for (int v = 0; v < nvm; ++v) /* what the macro geometry reads */
+        vertex_position(fm, macro->x, v);
+    MS_TRY(macro_geometry(fm, err));
     for (int v = 0; v < nprobe; ++v) { /* the macro vertices and one per macro edge */
         vertex_position(fm, macro->x, v);
         if (!vertex_geometry(fm, v))

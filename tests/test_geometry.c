@@ -319,6 +319,76 @@ static void test_finemesh_geometry_from_macro(void)
     }
 }
 
+/* The lazy fine mesh (ms_finemesh_move, ms_finemesh_ensure,
+ * ms_finemesh_ensure_all) against the full update, bitwise: positions,
+ * masses and normals of a listed subset after a move (the others untouched,
+ * still those before it), everything after ensure_all, the totals and the
+ * macro geometry right after the move, over two moves of a bumpy mesh. */
+static void test_finemesh_lazy(void)
+{
+    ms_mesh m;
+    ms_err e;
+    CHECK_INT_EQ(ms_mesh_icosphere(&m, 2, 1.0, &e), MS_OK);
+    for (int i = 0; i < m.nv; ++i) {
+        double *x = m.x + 3 * i, r = 1 + 0.1 * sin(3 * x[0] + 1) * cos(2 * x[1]);
+        for (int d = 0; d < 3; ++d)
+            x[d] *= r;
+    }
+    ms_finemesh lazy, full;
+    CHECK_INT_EQ(ms_finemesh_build(&lazy, &m, 3, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_build(&full, &m, 3, &e), MS_OK);
+    const int nv = full.mesh.nv;
+    int *sub = malloc((size_t)nv * sizeof(int)), ns = 0;
+    for (int v = 0; v < nv; v += 7) /* every seventh vertex, some listed twice */
+        sub[ns++] = v;
+    for (int v = 3; v < nv && ns < nv; v += 49)
+        sub[ns++] = v - 3;
+    double *before = malloc((size_t)nv * 3 * sizeof(double));
+    for (int move = 0; move < 2; ++move) {
+        for (int i = 0; i < 3 * m.nv; ++i)
+            m.x[i] *= 1 + 0.03 * cos(1.7 * i + move);
+        memcpy(before, lazy.mesh.x, (size_t)nv * 3 * sizeof(double));
+        CHECK_INT_EQ(ms_finemesh_update(&full, &m, &e), MS_OK);
+        CHECK_INT_EQ(ms_finemesh_move(&lazy, &m, &e), MS_OK);
+        CHECK(!lazy.all_current);
+        CHECK(memcmp(lazy.macro_geo, full.macro_geo,
+                     (size_t)full.nf_macro * MS_FINE_GEO * sizeof(double)) == 0);
+        CHECK(lazy.geom.area == full.geom.area && lazy.geom.volume == full.geom.volume);
+        ms_finemesh_ensure(&lazy, sub, ns);
+        int listed_ok = 1, others_kept = 1;
+        char *in = calloc((size_t)nv, 1);
+        for (int k = 0; k < ns; ++k)
+            in[sub[k]] = 1;
+        for (int v = 0; v < nv; ++v) {
+            const int same = memcmp(lazy.mesh.x + 3 * v, full.mesh.x + 3 * v, 24) == 0 &&
+                             lazy.geom.mass[v] == full.geom.mass[v] &&
+                             memcmp(lazy.geom.normal + 3 * v, full.geom.normal + 3 * v, 24) == 0;
+            if (in[v] || v < lazy.nv_level[1]) /* listed, or checked in the move */
+                listed_ok &= same;
+            else
+                others_kept &= memcmp(lazy.mesh.x + 3 * v, before + 3 * v, 24) == 0;
+        }
+        free(in);
+        CHECK(listed_ok);
+        CHECK(others_kept);
+        ms_finemesh_ensure_all(&lazy);
+        CHECK(lazy.all_current);
+        CHECK(memcmp(lazy.mesh.x, full.mesh.x, (size_t)nv * 3 * sizeof(double)) == 0);
+        CHECK(memcmp(lazy.geom.mass, full.geom.mass, (size_t)nv * sizeof(double)) == 0);
+        CHECK(memcmp(lazy.geom.normal, full.geom.normal, (size_t)nv * 3 * sizeof(double)) == 0);
+    }
+    /* a collapsed macro triangle is reported by the move too */
+    for (int d = 0; d < 3; ++d)
+        m.x[3 * m.f[1] + d] = m.x[3 * m.f[0] + d];
+    CHECK_INT_EQ(ms_finemesh_move(&lazy, &m, &e), MS_ERR_NUMERIC);
+    CHECK(strstr(e.msg, "degenerate") != NULL);
+    free(before);
+    free(sub);
+    ms_finemesh_free(&lazy);
+    ms_finemesh_free(&full);
+    ms_mesh_free(&m);
+}
+
 /* ms_nearest_points against the plain scan, index for index: cell-like
  * points on a sphere (with exact duplicates, so ties, and a NaN point),
  * queries on, inside and far outside it, and a handful of points (the scan
@@ -397,6 +467,7 @@ int main(void)
     RUN(test_convergence);
     RUN(test_vertex_sums_serial_order);
     RUN(test_finemesh_geometry_from_macro);
+    RUN(test_finemesh_lazy);
     RUN(test_validator);
     return ms_test_summary();
 }
