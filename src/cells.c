@@ -2491,6 +2491,14 @@ static int use_lists(long long held, int nv)
     return forced || held < nv / 2;
 }
 
+int ms_cells_read_part_of_fine(const ms_cells *c)
+{
+    long long held = 0;
+    for (int i = 0; i < c->n; ++i)
+        held += c->cell[i].n;
+    return use_lists(held, c->fm->mesh.nv);
+}
+
 /* The fine positions, masses and normals at every held support up to date
  * (a distributed run moves the fine mesh lazily, finemesh.h: each rank
  * then updates only what its cells read).  Called where supports may have

@@ -215,6 +215,10 @@ typedef struct ms_cells {
 } ms_cells;
 
 int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, ms_err *err);
+/* Whether the cells this rank holds read so small a part of the fine mesh
+ * that it pays to bring only that part up to date after a move (finemesh.h,
+ * ms_finemesh_move; under half of it, or MORPHOSURF_TEST_SPARSE set) */
+int ms_cells_read_part_of_fine(const ms_cells *c);
 void ms_cells_free(ms_cells *c);
 
 /* Add a cell whose initial field is phi_all[v] for every fine vertex v

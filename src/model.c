@@ -362,11 +362,13 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
          * only ones the transport reads (cells.h, mesh_velocity) */
         const int nvm = m->fm.nv_level[0];
         memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvm * 3 * sizeof(double));
-        /* distributed: lazily, each rank then updates only the fine vertices
-         * its cells read (finemesh.h, ms_finemesh_move; cells.c,
-         * ensure_geometry), rank 0 the rest when it writes them */
-        rc = ms_par_size() > 1 ? ms_finemesh_move(&m->fm, &m->surf.mesh, err)
-                               : ms_finemesh_update(&m->fm, &m->surf.mesh, err);
+        /* lazily where a rank's cells read a small part of the fine mesh (a
+         * distributed run): it then updates only the fine vertices they read
+         * (finemesh.h, ms_finemesh_move; cells.c, ensure_geometry), and rank
+         * 0 the rest when it writes them */
+        rc = ms_par_size() > 1 && ms_cells_read_part_of_fine(&m->cells)
+                 ? ms_finemesh_move(&m->fm, &m->surf.mesh, err)
+                 : ms_finemesh_update(&m->fm, &m->surf.mesh, err);
         if (rc < 0)
             return rc;
         m->fine_interpolated = 1;
