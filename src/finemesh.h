@@ -10,7 +10,9 @@
  * with at most three macro parents (those of one macro triangle; a vertex
  * on a macro edge has two nonzero weights, a macro vertex one).  After the
  * macro mesh moved, ms_finemesh_update recomputes all fine positions and
- * the fine geometry.  Mesh size: h_fine = h_macro / 2^levels.
+ * the fine geometry (or ms_finemesh_move marks them stale and
+ * ms_finemesh_ensure recomputes them vertex by vertex, for a rank that
+ * reads only part of the mesh).  Mesh size: h_fine = h_macro / 2^levels.
  *
  * Fine geometry from the macro triangles (ms_finemesh_geometry): the 4^L
  * fine triangles of macro triangle T (L = levels) are congruent copies of
