@@ -2491,34 +2491,31 @@ static int use_lists(long long held, int nv)
     return forced || held < nv / 2;
 }
 
-int ms_cells_read_part_of_fine(const ms_cells *c)
+/* the support vertices of the cells this rank holds, counted once per cell */
+static long long held_support(const ms_cells *c)
 {
     long long held = 0;
     for (int i = 0; i < c->n; ++i)
         held += c->cell[i].n;
-    return use_lists(held, c->fm->mesh.nv);
+    return held;
+}
+
+int ms_cells_read_part_of_fine(const ms_cells *c)
+{
+    return use_lists(held_support(c), c->fm->mesh.nv);
 }
 
 /* The fine positions, masses and normals at every held support up to date
- * (a distributed run moves the fine mesh lazily, finemesh.h: each rank
- * then updates only what its cells read).  Called where supports may have
- * changed or arrived, so that they are current whenever the cells are read:
- * at the start of a step, after the support updates, after the halo's. */
+ * (where the model moves the fine mesh lazily, ms_cells_read_part_of_fine:
+ * each rank then updates only what its cells read).  Called where supports
+ * may have changed or arrived, so that they are current whenever the cells
+ * are read: at the start of a step, after the support updates, after the
+ * halo's. */
 static void ensure_geometry(ms_cells *c)
 {
     const ms_finemesh *fm = c->fm;
     if (fm->all_current)
         return;
-    long long pending = 0;
-    for (int i = 0; i < c->n; ++i)
-        if (c->cell[i].geo_epoch != fm->epoch)
-            pending += c->cell[i].n;
-    if (!use_lists(pending, fm->mesh.nv)) { /* half the mesh or more: one sweep */
-        ms_finemesh_ensure_sweep(fm);
-        for (int i = 0; i < c->n; ++i)
-            c->cell[i].geo_epoch = fm->epoch;
-        return;
-    }
     for (int i = 0; i < c->n; ++i) {
         ms_cell *cl = &c->cell[i];
         if (cl->geo_epoch != fm->epoch) {
@@ -2727,9 +2724,8 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
      * in the persistent pairs c->vt (start, count), so the cost follows the
      * held cells, not the fine mesh (use_lists).  (Pairs in the dense case
      * cost 10-15 % more: they double the table's share of the cache.) */
-    long long held = 0, tot = 0;
-    for (int i = 0; i < n; ++i)
-        held += c->cell[i].n;
+    const long long held = held_support(c);
+    long long tot = 0;
     const int dense = !use_lists(held, nv);
     if (!dense && !c->vt)
         c->vt = calloc((size_t)nv * 2, sizeof(int));

@@ -445,7 +445,7 @@ void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n)
     }
 }
 
-void ms_finemesh_ensure_sweep(const ms_finemesh *fm)
+void ms_finemesh_ensure_all(ms_finemesh *fm)
 {
     if (fm->all_current)
         return;
@@ -455,12 +455,6 @@ void ms_finemesh_ensure_sweep(const ms_finemesh *fm)
         if (fm->stamp[v] != fm->epoch) {
             vertex_position(fm, fm->macro_x, v);
             vertex_geometry(fm, v);
-            fm->stamp[v] = fm->epoch;
         }
-}
-
-void ms_finemesh_ensure_all(ms_finemesh *fm)
-{
-    ms_finemesh_ensure_sweep(fm);
     fm->all_current = 1;
 }

@@ -136,10 +136,6 @@ int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
 void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n);
 void ms_finemesh_ensure_all(ms_finemesh *fm);
-/* every vertex up to date in one sweep of the mesh (cheaper than
- * ms_finemesh_ensure over lists as long as the whole mesh), without
- * marking the mesh all current */
-void ms_finemesh_ensure_sweep(const ms_finemesh *fm);
 /* The fine positions for macro positions X ([nv_macro][3]) into x
  * ([nv][3]): the ones ms_finemesh_update computes, bitwise. */
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x);
