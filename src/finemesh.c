@@ -423,7 +423,8 @@ int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
         vertex_position(fm, macro->x, v);
     MS_TRY(macro_geometry(fm, err));
     for (int v = 0; v < nprobe; ++v) { /* the macro vertices and one per macro edge */
-        vertex_position(fm, macro->x, v);
+        if (v >= nvm) /* the macro vertices' positions are set above */
+            vertex_position(fm, macro->x, v);
         if (!vertex_geometry(fm, v))
             return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", v);
         fm->stamp[v] = fm->epoch;
