@@ -134,7 +134,8 @@ static long mpi_bytes_sent;
 /* distributed runs: every rank's own timers (run_cells, before the summary),
  * RANK_FIELDS doubles per rank in rank order, for the load balance */
 enum { RANK_VERTICES, RANK_SOLVE, RANK_THREAD, RANK_EXCHANGE, RANK_SURFACE, RANK_OUTPUT,
-       RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_RSS_MB, RANK_FIELDS };
+       RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_RSS_MB,
+       RANK_PSS_MB, RANK_FIELDS };
 
 /* the peak resident memory of this process in MB (0 where unknown) */
 static double peak_rss_mb(void)
@@ -158,6 +159,23 @@ static double rss_mb(void)
     long psz = sysconf(_SC_PAGESIZE);
     return ok && psz > 0 ? (double)res * (double)psz / (1024.0 * 1024.0) : 0.0;
 }
+
+/* the proportional set size now in MB (Linux; 0 where unknown): resident
+ * memory with each page shared by k processes counted 1/k (the fine mesh's
+ * structure shared within a node, finemesh.h); call after rss_mb */
+static double pss_mb(void)
+{
+    FILE *fp = fopen("/proc/self/smaps_rollup", "r");
+    char line[256];
+    double kb = 0;
+    while (fp && fgets(line, sizeof line, fp))
+        if (sscanf(line, "Pss: %lf kB", &kb) == 1)
+            break;
+    if (fp)
+        fclose(fp);
+    return kb / 1024.0;
+}
+
 static double *rank_timers;
 
 static void gather_rank_timers(const ms_model *m)
@@ -180,7 +198,8 @@ static void gather_rank_timers(const ms_model *m)
         [RANK_HELD_MAX] = m->cells.held_max,
         [RANK_RECEIVED] = (double)m->cells.halo_cells_received,
         [RANK_PEAK_MB] = peak_rss_mb(),
-        [RANK_RSS_MB] = rss_mb()};
+        [RANK_RSS_MB] = rss_mb(),
+        [RANK_PSS_MB] = pss_mb()};
     double *all = malloc((size_t)P * RANK_FIELDS * sizeof(double));
     int *counts = malloc((size_t)P * sizeof(int)), *displs = malloc((size_t)P * sizeof(int));
     long ok = all && counts && displs;
@@ -245,6 +264,10 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
     ms_json_int(&j, "levels", m->fm.levels);
     ms_json_num(&j, "h", m->fm.h);
     ms_json_num(&j, "points_across_interface", 4.16 * m->cells.p.eps / m->fm.h);
+    /* rank 0's node: how many ranks hold one copy of the structure */
+    ms_json_num(&j, "structure_mb_per_copy",
+                (double)ms_finemesh_structure_bytes(&m->fm) / (1024.0 * 1024.0));
+    ms_json_int(&j, "structure_shared_by", m->fm.structure_shared ? ms_par_node_size() : 1);
     ms_json_end(&j, 0);
     long total = 0, convex = 0, nfac = 0, nsol = 0, nmg = 0, nfall = 0;
     for (int i = 0; i < m->cells.n; ++i) {
@@ -321,6 +344,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
             ms_json_int(&j, "cells_received", (long)v[RANK_RECEIVED]);
             ms_json_num(&j, "peak_rss_mb", v[RANK_PEAK_MB]);
             ms_json_num(&j, "rss_mb", v[RANK_RSS_MB]);
+            ms_json_num(&j, "pss_mb", v[RANK_PSS_MB]);
             ms_json_end(&j, 0);
         }
         ms_json_end(&j, 1);

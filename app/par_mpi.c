@@ -60,6 +60,22 @@ static void mpi_alltoallv(const double *send, const int *scounts, const int *sdi
                   MPI_COMM_WORLD);
 }
 
+/* the ranks of this node (MPI_COMM_TYPE_SHARED), for the memory they share */
+static MPI_Comm node_comm = MPI_COMM_NULL;
+
+static void mpi_node_bcast(void *buf, size_t n, void *ctx)
+{
+    (void)ctx;
+    MPI_Bcast(buf, (int)n, MPI_BYTE, 0, node_comm);
+}
+
+static void mpi_node_allreduce(long *v, int n, ms_par_op op, void *ctx)
+{
+    (void)ctx;
+    MPI_Op o = op == MS_PAR_MIN ? MPI_MIN : op == MS_PAR_MAX ? MPI_MAX : MPI_SUM;
+    MPI_Allreduce(MPI_IN_PLACE, v, n, MPI_LONG, o, node_comm);
+}
+
 /* in pieces of at most 2^30 doubles (MPI counts are int) */
 enum { P2P_PIECE = 1 << 30 };
 
@@ -99,6 +115,13 @@ int app_par_init(int *argc, char ***argv)
     o.alltoallv = mpi_alltoallv;
     o.send = mpi_send;
     o.recv = mpi_recv;
+    if (MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, o.rank, MPI_INFO_NULL,
+                            &node_comm) == MPI_SUCCESS) {
+        MPI_Comm_rank(node_comm, &o.node_rank);
+        MPI_Comm_size(node_comm, &o.node_size);
+        o.node_bcast = mpi_node_bcast;
+        o.node_allreduce = mpi_node_allreduce;
+    }
     ms_par_set(&o);
     return 0;
 }
@@ -107,6 +130,8 @@ void app_par_finalize(void)
 {
     if (started) {
         ms_par_set(NULL);
+        if (node_comm != MPI_COMM_NULL)
+            MPI_Comm_free(&node_comm);
         MPI_Finalize();
         started = 0;
     }

@@ -221,8 +221,6 @@ void ms_cells_free(ms_cells *c)
     free(c->nb_ptr);
     free(c->nb);
     free(c->vt);
-    free(c->vf_ptr);
-    free(c->vf);
     for (int t = 0; t < MS_CELLS_REBUILD_THREADS; ++t)
         scratch_free(&c->scr[t]);
     free(c->tri_geo);
@@ -256,20 +254,10 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     const int nv = fm->mesh.nv, nf = fm->mesh.nf;
     c->S1 = calloc((size_t)nv, sizeof(double));
     c->S2 = calloc((size_t)nv, sizeof(double));
-    c->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
-    c->vf = malloc((size_t)nf * 3 * sizeof(int));
-    if (!c->S1 || !c->S2 || !c->vf_ptr || !c->vf || !scratch_init(&c->scr[0], nv, nf)) {
+    if (!c->S1 || !c->S2 || !scratch_init(&c->scr[0], nv, nf)) {
         ms_cells_free(c);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cells");
     }
-    int *fill = c->scr[0].mark;
-    for (int i = 0; i < 3 * nf; ++i)
-        c->vf_ptr[fm->mesh.f[i] + 1]++;
-    for (int v = 0; v < nv; ++v)
-        c->vf_ptr[v + 1] += c->vf_ptr[v];
-    for (int i = 0; i < 3 * nf; ++i)
-        c->vf[c->vf_ptr[fm->mesh.f[i]] + fill[fm->mesh.f[i]]++] = i / 3;
-    memset(fill, 0, (size_t)nv * sizeof(int));
     return MS_OK;
 }
 
@@ -349,15 +337,15 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
      * vertex degrees bounds their number) */
     size_t bound = 1;
     for (int k = 0; k < n; ++k)
-        bound += (size_t)(c->vf_ptr[vid[k] + 1] - c->vf_ptr[vid[k]]);
+        bound += (size_t)(fm->face_ptr[vid[k] + 1] - fm->face_ptr[vid[k]]);
     tri = malloc(bound * sizeof(int));
     if (!tri)
         goto nomem;
     int nt = 0, tstamp = ++sc->stamp;
     for (int k = 0; k < n; ++k) {
         int v = vid[k];
-        for (int p = c->vf_ptr[v]; p < c->vf_ptr[v + 1]; ++p) {
-            int t = c->vf[p];
+        for (int p = fm->face_ptr[v]; p < fm->face_ptr[v + 1]; ++p) {
+            int t = fm->face_at[p];
             const int *q = fm->mesh.f + 3 * t;
             if (sc->tmark[t] != tstamp && sc->mark[q[0]] == stamp && sc->mark[q[1]] == stamp &&
                 sc->mark[q[2]] == stamp) {
@@ -392,8 +380,8 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
     for (int k = 0; k < n; ++k) {
         int v = vid[k], start = nu;
         pptr[k] = start;
-        for (int p = c->vf_ptr[v]; p < c->vf_ptr[v + 1]; ++p) {
-            int t = c->vf[p];
+        for (int p = fm->face_ptr[v]; p < fm->face_ptr[v + 1]; ++p) {
+            int t = fm->face_at[p];
             if (sc->tmark[t] != tstamp)
                 continue;
             const int *q = fm->mesh.f + 3 * t;

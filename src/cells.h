@@ -174,7 +174,6 @@ typedef struct ms_cells {
                                     a fixed surface (borrowed).  The transport takes it
                                     linear on every macro triangle, as the fine mesh's own
                                     motion is (ms_finemesh_update; cells.c) */
-    int *vf_ptr, *vf; /* fine vertex -> incident triangles */
     /* scratch of the support builds, one per thread that rebuilds supports
      * (scr[0] also for the serial set-up); allocated on first use */
     ms_support_scratch scr[MS_CELLS_REBUILD_THREADS];

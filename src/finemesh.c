@@ -12,12 +12,21 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "par.h"
 #include "status.h"
 
 void ms_finemesh_free(ms_finemesh *fm)
 {
     if (!fm)
         return;
+    if (fm->structure) { /* not fm's own allocations (finemesh.h) */
+        fm->mesh.f = fm->topo.adj_ptr = fm->topo.adj = fm->par = fm->edge_par = NULL;
+        fm->vf_ptr = fm->vf_face = fm->face_ptr = fm->face_at = NULL;
+        fm->w = NULL;
+        fm->vf_count = NULL;
+        if (fm->structure_shared)
+            ms_par_node_free(fm->structure, fm->structure_bytes);
+    }
     ms_mesh_free(&fm->mesh);
     ms_topo_free(&fm->topo);
     ms_geom_free(&fm->geom);
@@ -31,6 +40,8 @@ void ms_finemesh_free(ms_finemesh *fm)
     free(fm->vf_ptr);
     free(fm->vf_face);
     free(fm->vf_count);
+    free(fm->face_ptr);
+    free(fm->face_at);
     free(fm->stamp);
     free(fm->macro_geo);
     memset(fm, 0, sizeof *fm);
@@ -80,12 +91,12 @@ static int merge(const int *pa, const double *wa, const int *pb, const double *w
     return 1;
 }
 
-/* the tables of ms_finemesh_geometry (finemesh.h): the macro triangles,
- * the corner rotation of every fine face position within its macro
- * triangle, and the incident macro triangles of every fine vertex */
+/* the tables of ms_finemesh_geometry (finemesh.h) of size O(macro): the
+ * macro triangles and the corner rotation of every fine face position
+ * within its macro triangle */
 static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
-    const int nv = fm->mesh.nv, nf = fm->mesh.nf, L = fm->levels, nfm = macro->nf;
+    const int L = fm->levels, nfm = macro->nf;
     const size_t nsub = (size_t)1 << (2 * L);
     fm->nf_macro = nfm;
     fm->macro_f = malloc((size_t)nfm * 3 * sizeof(int));
@@ -93,13 +104,8 @@ static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err
     fm->sub_scale = malloc(nsub * sizeof(double));
     fm->sub_bary = malloc(nsub * 3 * sizeof(double));
     fm->macro_geo = malloc((size_t)nfm * MS_FINE_GEO * sizeof(double));
-    fm->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
-    int *last = malloc((size_t)nv * sizeof(int));
-    if (!fm->macro_f || !fm->sub_shift || !fm->sub_scale || !fm->sub_bary || !fm->macro_geo ||
-        !fm->vf_ptr || !last) {
-        free(last);
+    if (!fm->macro_f || !fm->sub_shift || !fm->sub_scale || !fm->sub_bary || !fm->macro_geo)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
-    }
     memcpy(fm->macro_f, macro->f, (size_t)nfm * 3 * sizeof(int));
     static const unsigned char child_shift[4] = {0, 1, 2, 2};
     for (size_t j = 0; j < nsub; ++j) {
@@ -136,6 +142,31 @@ static int build_macro_tables(ms_finemesh *fm, const ms_mesh *macro, ms_err *err
         for (int d = 0; d < 3; ++d)
             fm->sub_bary[3 * j + d] = (P[0][d] + P[1][d] + P[2][d]) / 3.0;
     }
+    return MS_OK;
+}
+
+/* the incidence tables of the fine vertices (part of the structure): their
+ * macro triangles with the counts c_vT, and their fine faces */
+static int build_vertex_tables(ms_finemesh *fm, ms_err *err)
+{
+    const int nv = fm->mesh.nv, nf = fm->mesh.nf, L = fm->levels;
+    fm->vf_ptr = calloc((size_t)nv + 1, sizeof(int));
+    fm->face_ptr = calloc((size_t)nv + 1, sizeof(int));
+    fm->face_at = malloc((size_t)(nf ? nf : 1) * 3 * sizeof(int));
+    int *last = malloc((size_t)(nv ? nv : 1) * sizeof(int));
+    if (!fm->vf_ptr || !fm->face_ptr || !fm->face_at || !last) {
+        free(last);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
+    }
+    /* the fine faces at each vertex, ascending (a counting sort) */
+    const int *f = fm->mesh.f;
+    for (int i = 0; i < 3 * nf; ++i)
+        fm->face_ptr[f[i] + 1]++;
+    for (int v = 0; v < nv; ++v)
+        fm->face_ptr[v + 1] += fm->face_ptr[v];
+    memcpy(last, fm->face_ptr, (size_t)nv * sizeof(int));
+    for (int i = 0; i < 3 * nf; ++i)
+        fm->face_at[last[f[i]]++] = i / 3;
     /* fine faces of one macro triangle are contiguous, so a vertex meets
      * its macro triangles in ascending order: count, then fill */
     for (int pass = 0; pass < 2; ++pass) {
@@ -290,6 +321,8 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
     return MS_OK;
 }
 
+static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err)
 {
     memset(fm, 0, sizeof *fm);
@@ -363,10 +396,31 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
     fm->levels = levels;
     if ((rc = ms_topo_build(&fm->topo, &fm->mesh, err)) < 0)
         goto fail;
-    if ((rc = build_macro_tables(fm, macro, err)) < 0)
+    if ((rc = build_vertex_tables(fm, err)) < 0)
         goto fail;
-    if ((rc = ms_finemesh_update(fm, macro, err)) < 0)
+    if ((rc = vertex_state(fm, macro, err)) < 0)
         goto fail;
+    /* h of the interpolated positions; then the edges, which nothing reads
+     * any more, go (3 ints per fine vertex each) */
+    fm->h = ms_mesh_mean_edge(&fm->mesh, &fm->topo);
+    free(fm->topo.edge);
+    free(fm->topo.face_edge);
+    free(fm->topo.edge_face);
+    fm->topo.edge = fm->topo.face_edge = fm->topo.edge_face = NULL;
+    fm->topo.ne = 0;
+    return MS_OK;
+fail:
+    ms_finemesh_free(fm);
+    return rc;
+}
+
+/* what every rank computes for itself from the structure and the macro
+ * mesh: the O(macro) tables, the positions and the geometry */
+static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+{
+    MS_TRY(build_macro_tables(fm, macro, err));
+    ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
+    fm->macro_x = macro->x;
     fm->geom.nv = fm->mesh.nv;
     fm->geom.nf = fm->mesh.nf;
     fm->geom.lite = 1;
@@ -374,17 +428,181 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
     fm->geom.normal = malloc((size_t)fm->mesh.nv * 3 * sizeof(double));
     fm->stamp = calloc((size_t)fm->mesh.nv, sizeof(unsigned));
     fm->epoch = 1;
-    if (!fm->geom.mass || !fm->geom.normal || !fm->stamp) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine geometry");
-        goto fail;
+    if (!fm->geom.mass || !fm->geom.normal || !fm->stamp)
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine geometry");
+    return ms_finemesh_geometry(fm, err);
+}
+
+/* ---- the structure in one block (shared by the ranks of a node) --------- */
+
+/* the block: a header, then the arrays, each at a multiple of 64 bytes */
+typedef struct {
+    int nv, nf, nadj, nvf, levels, nv_level[9];
+    double h;
+} structure_header;
+
+enum { S_F, S_ADJ_PTR, S_ADJ, S_PAR, S_EDGE_PAR, S_VF_PTR, S_VF_FACE, S_FACE_PTR, S_FACE_AT,
+       S_W, S_VF_COUNT, S_N };
+
+static size_t structure_layout(const structure_header *h, size_t off[S_N])
+{
+    const size_t n[S_N] = {
+        [S_F] = 3 * (size_t)h->nf * sizeof(int),
+        [S_ADJ_PTR] = ((size_t)h->nv + 1) * sizeof(int),
+        [S_ADJ] = (size_t)h->nadj * sizeof(int),
+        [S_PAR] = 3 * (size_t)h->nv * sizeof(int),
+        [S_EDGE_PAR] = 2 * (size_t)h->nv * sizeof(int),
+        [S_VF_PTR] = ((size_t)h->nv + 1) * sizeof(int),
+        [S_VF_FACE] = (size_t)h->nvf * sizeof(int),
+        [S_FACE_PTR] = ((size_t)h->nv + 1) * sizeof(int),
+        [S_FACE_AT] = 3 * (size_t)h->nf * sizeof(int),
+        [S_W] = 3 * (size_t)h->nv * sizeof(double),
+        [S_VF_COUNT] = (size_t)h->nvf,
+    };
+    size_t at = (sizeof *h + 63) / 64 * 64;
+    for (int k = 0; k < S_N; ++k) {
+        off[k] = at;
+        at += (n[k] + 63) / 64 * 64;
     }
-    if ((rc = ms_finemesh_geometry(fm, err)) < 0)
-        goto fail;
-    fm->h = ms_mesh_mean_edge(&fm->mesh, &fm->topo);
-    return MS_OK;
-fail:
-    ms_finemesh_free(fm);
+    return at;
+}
+
+static structure_header header_of(const ms_finemesh *fm)
+{
+    structure_header h;
+    memset(&h, 0, sizeof h);
+    h.nv = fm->mesh.nv;
+    h.nf = fm->mesh.nf;
+    h.nadj = fm->topo.adj_ptr[fm->mesh.nv];
+    h.nvf = fm->vf_ptr[fm->mesh.nv];
+    h.levels = fm->levels;
+    memcpy(h.nv_level, fm->nv_level, sizeof h.nv_level);
+    h.h = fm->h;
+    return h;
+}
+
+/* point fm's structure arrays into the block */
+static void structure_point(ms_finemesh *fm, void *block)
+{
+    const structure_header *h = block;
+    size_t off[S_N];
+    structure_layout(h, off);
+    char *b = block; /* read-only where shared: nothing writes the structure */
+    fm->mesh.f = (int *)(b + off[S_F]);
+    fm->topo.adj_ptr = (int *)(b + off[S_ADJ_PTR]);
+    fm->topo.adj = (int *)(b + off[S_ADJ]);
+    fm->par = (int *)(b + off[S_PAR]);
+    fm->edge_par = (int *)(b + off[S_EDGE_PAR]);
+    fm->vf_ptr = (int *)(b + off[S_VF_PTR]);
+    fm->vf_face = (int *)(b + off[S_VF_FACE]);
+    fm->face_ptr = (int *)(b + off[S_FACE_PTR]);
+    fm->face_at = (int *)(b + off[S_FACE_AT]);
+    fm->w = (double *)(b + off[S_W]);
+    fm->vf_count = (unsigned char *)(b + off[S_VF_COUNT]);
+    fm->structure = block;
+}
+
+size_t ms_finemesh_structure_bytes(const ms_finemesh *fm)
+{
+    structure_header h = header_of(fm);
+    size_t off[S_N];
+    return structure_layout(&h, off);
+}
+
+void ms_finemesh_structure_move(ms_finemesh *fm, void *block)
+{
+    structure_header h = header_of(fm);
+    size_t off[S_N];
+    size_t bytes = structure_layout(&h, off);
+    char *b = block;
+    memcpy(b, &h, sizeof h);
+    void *own[S_N] = {fm->mesh.f, fm->topo.adj_ptr, fm->topo.adj, fm->par, fm->edge_par,
+                      fm->vf_ptr, fm->vf_face, fm->face_ptr, fm->face_at, fm->w, fm->vf_count};
+    const size_t n[S_N] = {3 * (size_t)h.nf * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
+                           (size_t)h.nadj * sizeof(int), 3 * (size_t)h.nv * sizeof(int),
+                           2 * (size_t)h.nv * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
+                           (size_t)h.nvf * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
+                           3 * (size_t)h.nf * sizeof(int), 3 * (size_t)h.nv * sizeof(double),
+                           (size_t)h.nvf};
+    for (int k = 0; k < S_N; ++k) {
+        memcpy(b + off[k], own[k], n[k]);
+        free(own[k]);
+    }
+    structure_point(fm, block);
+    fm->structure_bytes = bytes;
+}
+
+int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro,
+                                 ms_err *err)
+{
+    memset(fm, 0, sizeof *fm);
+    const structure_header *h = block;
+    size_t off[S_N];
+    fm->structure_bytes = structure_layout(h, off);
+    fm->levels = h->levels;
+    memcpy(fm->nv_level, h->nv_level, sizeof fm->nv_level);
+    fm->h = h->h;
+    fm->mesh.nv = h->nv;
+    fm->mesh.nf = h->nf;
+    fm->topo.nv = h->nv;
+    fm->topo.nf = h->nf;
+    structure_point(fm, block);
+    int rc = macro->nv == h->nv_level[0] && macro->nf << (2 * h->levels) == h->nf
+                 ? MS_OK
+                 : ms_err_set(err, MS_ERR_ARG, "the shared fine mesh is not one of this surface");
+    if (rc >= 0 && !(fm->mesh.x = malloc((size_t)(h->nv ? h->nv : 1) * 3 * sizeof(double))))
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
+    if (rc >= 0)
+        rc = vertex_state(fm, macro, err);
+    if (rc < 0)
+        ms_finemesh_free(fm);
     return rc;
+}
+
+int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err)
+{
+    if (ms_par_node_size() <= 1)
+        return ms_finemesh_build(fm, macro, levels, err);
+    const int leader = ms_par_node_rank() == 0;
+    /* node rank 0 builds; its status (and its message) goes to the others,
+     * which would have met the same (the build is deterministic) */
+    struct {
+        int rc;
+        unsigned long long bytes;
+        char msg[sizeof err->msg];
+    } st;
+    memset(&st, 0, sizeof st);
+    if (leader) {
+        ms_err e;
+        st.rc = ms_finemesh_build(fm, macro, levels, &e);
+        if (st.rc < 0)
+            memcpy(st.msg, e.msg, sizeof st.msg);
+        else
+            st.bytes = ms_finemesh_structure_bytes(fm);
+    }
+    ms_par_node_bcast(&st, sizeof st);
+    if (st.rc < 0) {
+        if (!leader)
+            memset(fm, 0, sizeof *fm);
+        return ms_err_set(err, st.rc, "%s", st.msg);
+    }
+    void *block = ms_par_node_alloc((size_t)st.bytes);
+    if (!block) /* nothing to share: every rank its own copy */
+        return leader ? MS_OK : ms_finemesh_build(fm, macro, levels, err);
+    if (leader) {
+        ms_finemesh_structure_move(fm, block);
+        fm->structure_shared = 1;
+    }
+    ms_par_node_publish(block, (size_t)st.bytes);
+    if (leader)
+        return MS_OK;
+    int rc = ms_finemesh_structure_attach(fm, block, macro, err);
+    if (rc < 0) {
+        ms_par_node_free(block, (size_t)st.bytes);
+        return rc;
+    }
+    fm->structure_shared = 1;
+    return MS_OK;
 }
 
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x)

@@ -39,6 +39,14 @@
  * in T.  ms_fine_face_of / ms_fine_sub give T and the position within T;
  * the tables below give s, sigma 2^-L and the centroid.
  *
+ * Memory: the structure (faces, adjacency, parents and weights, the
+ * incidence tables) never changes after the build; the per-vertex state
+ * (positions, masses, normals, stamps) follows the surface.  The ranks of
+ * one node of a distributed run share one copy of the structure
+ * (ms_finemesh_build_shared: node rank 0 builds it into shared memory, the
+ * others map it read-only and compute their own state from it, bitwise
+ * the same); the edge list of the fine topology is dropped after the build.
+ *
  * The refinement hierarchy is kept for multigrid (multigrid.h): vertex
  * numbers nest, the vertices of level l are 0 .. nv_level[l] - 1 (level 0
  * the macro mesh, level `levels` the fine mesh), and a vertex created at
@@ -54,7 +62,8 @@
 typedef struct ms_finemesh {
     int levels;
     ms_mesh mesh;    /* fine triangles and current positions */
-    ms_topo topo;    /* fine topology; topo.adj is the P1 pattern */
+    ms_topo topo;    /* fine topology: only topo.adj_ptr / topo.adj (the P1 pattern);
+                        the edge arrays are freed after the build (topo.ne = 0) */
     ms_geom geom;    /* fine geometry: only mass, normal, area, volume, min_face_area and
                         max_aspect (the face arrays are NULL: ms_fine_face_area etc.) */
     int *par;        /* [nv][3] macro parent vertices (repeated where weight 0) */
@@ -69,6 +78,8 @@ typedef struct ms_finemesh {
     int *vf_ptr;               /* [nv + 1] incident macro triangles of a fine vertex */
     int *vf_face;              /* [vf_ptr[nv]] ... ascending */
     unsigned char *vf_count;   /* [vf_ptr[nv]] c_vT */
+    int *face_ptr;             /* [nv + 1] the fine faces at a fine vertex */
+    int *face_at;              /* [3 nf] ... ascending */
     double *sub_scale;         /* [4^levels] sigma 2^-L */
     double *sub_bary;          /* [4^levels][3] centroid in T's barycentric coordinates */
     double *macro_geo;         /* [nf_macro][MS_FINE_GEO], offsets MS_FG_* */
@@ -79,6 +90,15 @@ typedef struct ms_finemesh {
     unsigned epoch;            /* advanced by every ms_finemesh_move */
     unsigned *stamp;           /* [nv] */
     const double *macro_x;     /* [nv_macro][3] the macro positions of this epoch (borrowed) */
+    /* where it is not NULL, the structure's arrays (mesh.f, topo.adj_ptr,
+     * topo.adj, par, w, edge_par, vf_ptr, vf_face, vf_count, face_ptr,
+     * face_at) lie in this block of structure_bytes, not in allocations of
+     * their own; structure_shared: it is this rank's read-only mapping of
+     * the node's copy (ms_finemesh_build_shared), unmapped by
+     * ms_finemesh_free, which otherwise leaves the block to its owner */
+    void *structure;
+    size_t structure_bytes;
+    int structure_shared;
 } ms_finemesh;
 
 /* per macro triangle T (ms_finemesh_geometry): the area of each of its fine
@@ -117,6 +137,20 @@ static inline double ms_fine_cot(const ms_finemesh *fm, int t, int k)
 }
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
+/* The same, collective over the ranks of a node (par.h): one copy of the
+ * structure per node where the node can share memory (ms_par_node_alloc),
+ * else ms_finemesh_build on every rank.  The result is that of
+ * ms_finemesh_build bitwise. */
+int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
+/* The two halves of the sharing, usable without ranks: the bytes of the
+ * structure of a built fine mesh, its move into `block` (which then holds
+ * it; fm's own copies are freed), and the attachment of another fine mesh
+ * to such a block, with its own per-vertex state computed for the macro
+ * mesh. */
+size_t ms_finemesh_structure_bytes(const ms_finemesh *fm);
+void ms_finemesh_structure_move(ms_finemesh *fm, void *block);
+int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro,
+                                 ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
 

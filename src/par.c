@@ -4,7 +4,13 @@
  */
 #include "par.h"
 
+#include <errno.h>
+#include <fcntl.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include "status.h"
 
@@ -107,4 +113,93 @@ int ms_par_agree(int rc, ms_err *err)
         memcpy(err->msg, m.msg, sizeof m.msg);
     }
     return m.code;
+}
+
+/* ---- memory shared within a node ---------------------------------------- */
+
+int ms_par_node_rank(void) { return ops.size > 1 && ops.node_size > 1 ? ops.node_rank : 0; }
+int ms_par_node_size(void) { return ops.size > 1 && ops.node_size > 1 ? ops.node_size : 1; }
+
+void ms_par_node_bcast(void *buf, size_t n)
+{
+    if (ms_par_node_size() > 1 && ops.node_bcast)
+        ops.node_bcast(buf, n, ops.ctx);
+}
+
+static void node_allreduce(long *v, int n, ms_par_op op)
+{
+    if (ms_par_node_size() > 1 && ops.node_allreduce)
+        ops.node_allreduce(v, n, op, ops.ctx);
+}
+
+void *ms_par_node_alloc(size_t bytes)
+{
+    if (ms_par_node_size() <= 1 || !ops.node_bcast || !ops.node_allreduce)
+        return NULL;
+    const int leader = ops.node_rank == 0;
+    /* node rank 0 creates and reserves the object; its name and size go to
+     * the others, which map it; it is unlinked once every rank has it (or
+     * has failed), so nothing is left behind in /dev/shm */
+    static unsigned serial;
+    struct {
+        long ok;
+        unsigned long long bytes;
+        char name[64];
+    } h;
+    memset(&h, 0, sizeof h);
+    void *p = NULL;
+    if (leader && bytes > 0 && !getenv("MORPHOSURF_NO_NODE_SHARING")) {
+        snprintf(h.name, sizeof h.name, "/morphosurf-%ld-%u", (long)getpid(), serial++);
+        int fd = shm_open(h.name, O_CREAT | O_EXCL | O_RDWR, 0600);
+        if (fd >= 0) {
+            if (posix_fallocate(fd, 0, (off_t)bytes) == 0) {
+                p = mmap(NULL, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+                if (p == MAP_FAILED)
+                    p = NULL;
+            }
+            close(fd);
+            if (!p)
+                shm_unlink(h.name);
+        }
+        h.ok = p != NULL;
+        h.bytes = bytes;
+    }
+    ops.node_bcast(&h, sizeof h, ops.ctx);
+    if (!h.ok)
+        return NULL;
+    if (!leader) {
+        int fd = shm_open(h.name, O_RDONLY, 0);
+        if (fd >= 0) {
+            p = mmap(NULL, (size_t)h.bytes, PROT_READ, MAP_SHARED, fd, 0);
+            if (p == MAP_FAILED)
+                p = NULL;
+            close(fd);
+        }
+    }
+    long all = p != NULL;
+    node_allreduce(&all, 1, MS_PAR_MIN);
+    if (leader)
+        shm_unlink(h.name);
+    if (!all) {
+        if (p)
+            munmap(p, (size_t)h.bytes);
+        return NULL;
+    }
+    return p;
+}
+
+void ms_par_node_publish(void *block, size_t bytes)
+{
+    if (ms_par_node_size() <= 1)
+        return;
+    if (ops.node_rank == 0 && block)
+        mprotect(block, bytes, PROT_READ); /* from here on no rank writes */
+    long done = 1;
+    node_allreduce(&done, 1, MS_PAR_MIN); /* the others read only after this */
+}
+
+void ms_par_node_free(void *block, size_t bytes)
+{
+    if (block)
+        munmap(block, bytes);
 }

@@ -54,6 +54,13 @@ typedef struct ms_par_ops {
     /* point to point, blocking: n doubles to rank dest, from rank src */
     void (*send)(const double *buf, long n, int dest, void *ctx);
     void (*recv)(double *buf, long n, int src, void *ctx);
+    /* the ranks on this rank's node (sharing its memory), numbered from 0
+     * in the order of their ranks; node_size 0 or 1 means none to share
+     * with.  Collectives over them: n bytes from node rank 0, and an
+     * element-wise reduction of n longs in place */
+    int node_rank, node_size;
+    void (*node_bcast)(void *buf, size_t n, void *ctx);
+    void (*node_allreduce)(long *v, int n, ms_par_op op, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -80,6 +87,27 @@ void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls
  * Never called on one rank. */
 void ms_par_send(const double *buf, long n, int dest);
 void ms_par_recv(double *buf, long n, int src);
+
+/*
+ * Memory shared by the ranks of a node, for data that every rank would
+ * otherwise hold as identical copies (the fine mesh's structure,
+ * finemesh.h, ms_finemesh_build_shared).  ms_par_node_alloc is collective
+ * over the node: node rank 0 passes the size (the others' is ignored) and
+ * gets `bytes` of zeroed, writable memory; after ms_par_node_publish
+ * (collective: node rank 0 has filled it) it is read-only on every rank,
+ * the same bytes at possibly different addresses.  The block is a POSIX
+ * shared-memory object, reserved in full (posix_fallocate), so a small
+ * /dev/shm gives NULL on every rank of the node instead of a crash later;
+ * so does a serial run, a node of one rank, or the environment variable
+ * MORPHOSURF_NO_NODE_SHARING set on node rank 0.  ms_par_node_free is
+ * local (munmap).
+ */
+int ms_par_node_rank(void);
+int ms_par_node_size(void);
+void ms_par_node_bcast(void *buf, size_t n);
+void *ms_par_node_alloc(size_t bytes);
+void ms_par_node_publish(void *block, size_t bytes);
+void ms_par_node_free(void *block, size_t bytes);
 
 /* Agree on a status: every rank passes its own rc (and err); the result is
  * the first failing rank's rc with its message on every rank, or MS_OK.

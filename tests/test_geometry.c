@@ -409,6 +409,89 @@ static int scan_nearest(const double *x, int np, const double *p)
     return best;
 }
 
+/* the fine mesh's structure in one block (as the ranks of a node share
+ * it, ms_finemesh_build_shared): a mesh moved into the block and one
+ * attached to it have the arrays, positions and geometry of a mesh built
+ * on its own, bitwise, and follow a moving surface the same */
+static int same_ints(const int *a, const int *b, size_t n) { return !memcmp(a, b, n * sizeof(int)); }
+static int same_doubles(const double *a, const double *b, size_t n)
+{
+    return !memcmp(a, b, n * sizeof(double));
+}
+
+static void check_same_finemesh(const ms_finemesh *a, const ms_finemesh *r, const char *what)
+{
+    const size_t nv = (size_t)r->mesh.nv, nf = (size_t)r->mesh.nf;
+    int ok = a->mesh.nv == r->mesh.nv && a->mesh.nf == r->mesh.nf && a->levels == r->levels &&
+             a->h == r->h && !memcmp(a->nv_level, r->nv_level, sizeof a->nv_level);
+    ok = ok && same_ints(a->mesh.f, r->mesh.f, 3 * nf) &&
+         same_ints(a->topo.adj_ptr, r->topo.adj_ptr, nv + 1) &&
+         same_ints(a->topo.adj, r->topo.adj, (size_t)r->topo.adj_ptr[nv]) &&
+         same_ints(a->par, r->par, 3 * nv) && same_ints(a->edge_par, r->edge_par, 2 * nv) &&
+         same_ints(a->vf_ptr, r->vf_ptr, nv + 1) &&
+         same_ints(a->vf_face, r->vf_face, (size_t)r->vf_ptr[nv]) &&
+         !memcmp(a->vf_count, r->vf_count, (size_t)r->vf_ptr[nv]) &&
+         same_ints(a->face_ptr, r->face_ptr, nv + 1) && same_ints(a->face_at, r->face_at, 3 * nf) &&
+         same_doubles(a->w, r->w, 3 * nv);
+    if (!ok)
+        ms_test_fail(__FILE__, __LINE__, "%s: the structure differs", what);
+    int state = same_doubles(a->mesh.x, r->mesh.x, 3 * nv) &&
+                same_doubles(a->geom.mass, r->geom.mass, nv) &&
+                same_doubles(a->geom.normal, r->geom.normal, 3 * nv) &&
+                same_doubles(a->macro_geo, r->macro_geo, (size_t)r->nf_macro * MS_FINE_GEO) &&
+                a->geom.area == r->geom.area && a->geom.volume == r->geom.volume;
+    if (!state)
+        ms_test_fail(__FILE__, __LINE__, "%s: positions or geometry differ", what);
+}
+
+static void test_finemesh_structure_block(void)
+{
+    ms_mesh m;
+    ms_err e;
+    CHECK_INT_EQ(ms_mesh_icosphere(&m, 1, 1.0, &e), MS_OK);
+    for (int i = 0; i < m.nv; ++i)
+        m.x[3 * i] *= 1 + 0.1 * sin(2.0 * i);
+    ms_finemesh ref, own, att;
+    CHECK_INT_EQ(ms_finemesh_build(&ref, &m, 3, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_build(&own, &m, 3, &e), MS_OK);
+    CHECK(ref.topo.edge == NULL && ref.topo.ne == 0); /* dropped after the build */
+    size_t bytes = ms_finemesh_structure_bytes(&own);
+    /* the block holds one int per face corner twice, adjacency, parents
+     * (ints and doubles), edge parents and the incidence tables */
+    ms_test_note("structure of %d fine vertices: %zu bytes, %.1f per vertex", own.mesh.nv, bytes,
+                 (double)bytes / own.mesh.nv);
+    CHECK(bytes > 24 * (size_t)own.mesh.nv * 4 && bytes < 200 * (size_t)own.mesh.nv);
+    void *block = malloc(bytes);
+    CHECK(block != NULL);
+    if (!block)
+        return;
+    memset(block, 0xff, bytes);
+    ms_finemesh_structure_move(&own, block);
+    CHECK(own.structure == block && (void *)own.mesh.f > block);
+    check_same_finemesh(&own, &ref, "moved into the block");
+    CHECK_INT_EQ(ms_finemesh_structure_attach(&att, block, &m, &e), MS_OK);
+    check_same_finemesh(&att, &ref, "attached to the block");
+    for (int i = 0; i < 3 * m.nv; ++i) /* the surface moves */
+        m.x[i] *= 1 + 0.03 * cos(0.7 * i);
+    CHECK_INT_EQ(ms_finemesh_update(&ref, &m, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_update(&own, &m, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_move(&att, &m, &e), MS_OK);
+    ms_finemesh_ensure_all(&att);
+    check_same_finemesh(&own, &ref, "moved into the block, after a surface move");
+    check_same_finemesh(&att, &ref, "attached, after a lazy surface move");
+    /* a block of another refinement is refused */
+    ms_mesh m2;
+    ms_finemesh bad;
+    CHECK_INT_EQ(ms_mesh_icosphere(&m2, 2, 1.0, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_structure_attach(&bad, block, &m2, &e), MS_ERR_ARG);
+    ms_mesh_free(&m2);
+    ms_finemesh_free(&att);
+    ms_finemesh_free(&own); /* the block stays its owner's */
+    ms_finemesh_free(&ref);
+    free(block);
+    ms_mesh_free(&m);
+}
+
 static void test_nearest_points(void)
 {
     const int np = 700, nq = 6000;
@@ -468,6 +551,7 @@ int main(void)
     RUN(test_vertex_sums_serial_order);
     RUN(test_finemesh_geometry_from_macro);
     RUN(test_finemesh_lazy);
+    RUN(test_finemesh_structure_block);
     RUN(test_validator);
     return ms_test_summary();
 }

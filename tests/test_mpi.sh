@@ -23,6 +23,9 @@
 #     and continued by P = 3, each rank reading only the cells it needs;
 #  7. more ranks than cells (ranks without cells), owners changed by
 #     pseudo-random cell costs, bitwise the serial results;
+#  1b. the fine mesh's structure held once for the node (the summary says
+#     by how many ranks), and the serial results also when every rank
+#     builds its own (MORPHOSURF_NO_NODE_SHARING);
 #  8. a full disk while rank 0 writes the streamed checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted).
@@ -75,6 +78,23 @@ if [ "${n:-0}" -eq 1 ] && [ "${b:-0}" -gt 0 ]; then
 else
   bad "P = 3: summary.json lacks mpi_ranks / mpi_bytes_sent"
 fi
+# one copy of the fine mesh's structure per node (finemesh.h,
+# ms_finemesh_build_shared): all ranks here are on one node; with sharing
+# turned off every rank builds its own, and the results stay the serial ones
+for np in 2 3 4; do
+  sb=$(sed -n 's/.*"structure_shared_by": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
+  if [ "${sb:-0}" = "$np" ]; then ok "P = $np: the fine mesh's structure shared by $sb ranks"; else bad "P = $np: structure_shared_by '${sb}'"; fi
+done
+if MORPHOSURF_NO_NODE_SHARING=1 "${MPI[@]}" -x MORPHOSURF_NO_NODE_SHARING -n 2 "$M" run "${COUPLED[@]}" \
+  --out "$T/p2own" >/dev/null 2>&1; then
+  same "$T/serial" "$T/p2own" "P = 2, a fine mesh of its own on every rank"
+  sb=$(sed -n 's/.*"structure_shared_by": \([0-9]*\).*/\1/p' "$T/p2own/summary.json" 2>/dev/null)
+  if [ "${sb:-0}" = 1 ]; then ok "P = 2 without sharing: structure_shared_by 1"; else bad "P = 2 without sharing: structure_shared_by '${sb}'"; fi
+else
+  bad "mpirun -n 2 with MORPHOSURF_NO_NODE_SHARING failed"
+fi
+left=$(ls /dev/shm 2>/dev/null | grep -c '^morphosurf-')
+if [ "$left" -eq 0 ]; then ok "nothing left in /dev/shm"; else bad "$left morphosurf objects left in /dev/shm"; fi
 for np in 2 3 4; do
   mv=$(sed -n 's/.*"cell_moves": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
   if [ "${mv:-0}" -gt 0 ]; then ok "P = $np: $mv cell moves, results bitwise the serial ones (above)"; else bad "P = $np: no cell moved (cell_moves '${mv}')"; fi
