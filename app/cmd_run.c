@@ -135,7 +135,7 @@ static long mpi_bytes_sent;
  * RANK_FIELDS doubles per rank in rank order, for the load balance */
 enum { RANK_VERTICES, RANK_SOLVE, RANK_THREAD, RANK_EXCHANGE, RANK_SURFACE, RANK_OUTPUT,
        RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_RSS_MB,
-       RANK_PSS_MB, RANK_FIELDS };
+       RANK_PSS_MB, RANK_SURFACE_LU_MB, RANK_FIELDS };
 
 /* the peak resident memory of this process in MB (0 where unknown) */
 static double peak_rss_mb(void)
@@ -199,7 +199,8 @@ static void gather_rank_timers(const ms_model *m)
         [RANK_RECEIVED] = (double)m->cells.halo_cells_received,
         [RANK_PEAK_MB] = peak_rss_mb(),
         [RANK_RSS_MB] = rss_mb(),
-        [RANK_PSS_MB] = pss_mb()};
+        [RANK_PSS_MB] = pss_mb(),
+        [RANK_SURFACE_LU_MB] = m->surf.lu_bytes_max / (1024.0 * 1024.0)};
     double *all = malloc((size_t)P * RANK_FIELDS * sizeof(double));
     int *counts = malloc((size_t)P * sizeof(int)), *displs = malloc((size_t)P * sizeof(int));
     long ok = all && counts && displs;
@@ -345,6 +346,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
             ms_json_num(&j, "peak_rss_mb", v[RANK_PEAK_MB]);
             ms_json_num(&j, "rss_mb", v[RANK_RSS_MB]);
             ms_json_num(&j, "pss_mb", v[RANK_PSS_MB]);
+            ms_json_num(&j, "surface_lu_mb_max", v[RANK_SURFACE_LU_MB]);
             ms_json_end(&j, 0);
         }
         ms_json_end(&j, 1);

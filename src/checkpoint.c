@@ -2002,6 +2002,7 @@ int ms_checkpoint_surface_load(ms_helfrich *h, ms_relax_state *st, const char *p
     /* as after every checkpoint of the continuing run (simulation.c) */
     ms_helfrich_reset_solver(h);
     ms_lu_free(&h->lu);
+    h->lu_valid = 0;
     st->restarted = 1;
     return MS_OK;
 }

@@ -9,8 +9,11 @@
 #include "finemesh.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include "par.h"
 #include "status.h"
@@ -625,6 +628,31 @@ int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
     return MS_OK;
 }
 
+/* hand back the whole pages of bytes [from, to) of array p: they read as
+ * zeros until written again (private anonymous memory, as malloc's) */
+static void release_pages(void *p, size_t from, size_t to)
+{
+    const long pg = sysconf(_SC_PAGESIZE);
+    if (pg <= 0 || !p)
+        return;
+    uintptr_t a = (uintptr_t)p + from, e = (uintptr_t)p + to;
+    a = (a + (uintptr_t)pg - 1) / (uintptr_t)pg * (uintptr_t)pg;
+    e = e / (uintptr_t)pg * (uintptr_t)pg;
+    if (e > a)
+        madvise((void *)a, e - a, MADV_DONTNEED);
+}
+
+/* every vertex from `first` on is stale: its position, mass and normal
+ * are written before they are read again (ms_finemesh_ensure), so their
+ * memory can go; the pages come back, zeroed, where a rank ensures them */
+static void release_stale(ms_finemesh *fm, int first)
+{
+    const size_t nv = (size_t)fm->mesh.nv, f = (size_t)first;
+    release_pages(fm->mesh.x, 3 * f * sizeof(double), 3 * nv * sizeof(double));
+    release_pages(fm->geom.mass, f * sizeof(double), nv * sizeof(double));
+    release_pages(fm->geom.normal, 3 * f * sizeof(double), 3 * nv * sizeof(double));
+}
+
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
     const int nvm = fm->nv_level[0], nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
@@ -637,6 +665,8 @@ int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
         memset(fm->stamp, 0, (size_t)fm->mesh.nv * sizeof(unsigned));
         fm->epoch = 1;
     }
+    if (fm->release_stale && fm->epoch % MS_FINE_RELEASE_EVERY == 2)
+        release_stale(fm, nprobe); /* the first move after the build (epoch 2), and so on */
     for (int v = 0; v < nvm; ++v) /* what the macro geometry reads */
         vertex_position(fm, macro->x, v);
     MS_TRY(macro_geometry(fm, err));

@@ -90,6 +90,10 @@ typedef struct ms_finemesh {
     unsigned epoch;            /* advanced by every ms_finemesh_move */
     unsigned *stamp;           /* [nv] */
     const double *macro_x;     /* [nv_macro][3] the macro positions of this epoch (borrowed) */
+    int release_stale;         /* 1: a move hands the memory of stale positions, masses and
+                                  normals back to the system (at the first move and every
+                                  MS_FINE_RELEASE_EVERY-th), so that a rank that brings only
+                                  part of the mesh up to date keeps only that part resident */
     /* where it is not NULL, the structure's arrays (mesh.f, topo.adj_ptr,
      * topo.adj, par, w, edge_par, vf_ptr, vf_face, vf_count, face_ptr,
      * face_at) lie in this block of structure_bytes, not in allocations of
@@ -168,6 +172,7 @@ int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
  * its macro triangle (checked nondegenerate).
  */
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+enum { MS_FINE_RELEASE_EVERY = 64 };
 void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n);
 void ms_finemesh_ensure_all(ms_finemesh *fm);
 /* The fine positions for macro positions X ([nv_macro][3]) into x

@@ -103,6 +103,7 @@ void ms_helfrich_free(ms_helfrich *s)
     free(s->hx);
     free(s->xh);
     ms_lu_free(&s->lu);
+    s->lu_valid = 0;
     ms_gmres_ws_free(&s->gmres);
     ms_gmres_ws_free(&s->gmres_more[0]);
     ms_gmres_ws_free(&s->gmres_more[1]);
@@ -362,17 +363,36 @@ static int rescaled_lu_apply(void *ctx, double *z, const double *v, ms_err *err)
 /* would a step of size dt factorise afresh? */
 static int refactor_due(const ms_helfrich *s, double dt)
 {
-    return !s->lu.numeric || s->lu_dt != dt || s->lu_age >= s->max_lu_age;
+    return !s->lu_valid || s->lu_dt != dt || s->lu_age >= s->max_lu_age;
+}
+
+static int solver_rank(int r, int P);
+
+/* 1 on a rank that solves none of a distributed step's three right-hand
+ * sides (from P = 4 on, ranks 0 .. P - 4): it needs no factors, only the
+ * bookkeeping that decides when to factorise, which it keeps like the
+ * others (the factorisation's cost, known only from its flop counts, comes
+ * with the shared solutions, share_solves).  At level 5 the factors are
+ * about 130 MB per rank, at level 6 about four times that. */
+static int solves_none(const ms_helfrich *s)
+{
+    const int P = s->distributed ? ms_par_size() : 1;
+    return P > 3 && ms_par_rank() < solver_rank(2, P);
 }
 
 /* factorise s->L, assembled for dt, and start the renewal rule's count */
 static int factorise(ms_helfrich *s, double dt, ms_err *e)
 {
-    MS_TRY(ms_lu_factor(&s->lu, &s->L, e));
+    s->lu_valid = 0;
+    if (!solves_none(s)) {
+        MS_TRY(ms_lu_factor(&s->lu, &s->L, e));
+        s->lu_bytes_max = fmax(s->lu_bytes_max, ms_lu_bytes(&s->lu));
+    }
+    s->lu_valid = 1;
     memcpy(s->lu_kappa, s->kappa, (size_t)s->mesh.nv * sizeof(double));
     s->lu_dt = dt;
     s->lu_age = 0;
-    s->lu_cost = s->lu.factor_over_solve;
+    s->lu_cost = solves_none(s) ? 0 : s->lu.factor_over_solve; /* shared after the solves */
     s->n_factor++;
     return MS_OK;
 }
@@ -382,7 +402,8 @@ int ms_helfrich_prefactor(ms_helfrich *s, double dt)
     if (!(dt > 0) || !isfinite(dt) || !refactor_due(s, dt))
         return 0;
     double t0 = now();
-    assemble_system(s, dt);
+    if (!solves_none(s)) /* the step assembles its own system anyway */
+        assemble_system(s, dt);
     ms_err e;
     int rc = factorise(s, dt, &e);
     s->timers.prefactor += now() - t0;
@@ -420,7 +441,7 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
                         ms_gmres_ws *ws3[3], long solves0, ms_err e3[3], ms_err *err)
 {
     const int P = ms_par_size(), me = ms_par_rank(), nv = s->mesh.nv;
-    const int per = 4 * nv + 3;
+    const int per = 4 * nv + 6;
     int *counts = calloc((size_t)P, sizeof(int)), *displs = calloc((size_t)P, sizeof(int));
     double *buf = malloc(3 * (size_t)per * sizeof(double));
     if (!counts || !displs || !buf) {
@@ -442,6 +463,11 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
         p[4 * nv] = rc3[r];
         p[4 * nv + 1] = its3[r];
         p[4 * nv + 2] = (double)(r == 0 ? ws3[0]->n_solves - solves0 : ws3[r]->n_solves);
+        /* what only a rank with the factors knows (solves_none): the same
+         * on every rank that solves */
+        p[4 * nv + 3] = s->lu_cost;
+        p[4 * nv + 4] = (double)s->n_prefactor;
+        p[4 * nv + 5] = (double)s->n_factor;
     }
     ms_par_allgatherv(buf + displs[me], counts[me], buf, counts, displs);
     for (int r = 0; r < 3; ++r) {
@@ -455,6 +481,11 @@ static int share_solves(ms_helfrich *s, double *sols[3], int rc3[3], int its3[3]
             ws3[0]->n_solves = solves0 + (long)p[4 * nv + 2];
         else
             ws3[r]->n_solves = (long)p[4 * nv + 2];
+        if (r == 0) { /* as the ranks with factors have them */
+            s->lu_cost = p[4 * nv + 3];
+            s->n_prefactor = (long)p[4 * nv + 4];
+            s->n_factor = (long)p[4 * nv + 5];
+        }
     }
     free(buf);
     free(counts);
@@ -507,6 +538,15 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
      * max_lu_age steps.  Previous solutions are the initial guesses. */
     double *sols[3] = {sol0, solA, solV};
     int need = refactor_due(s, dt);
+    const int P_all = s->distributed ? ms_par_size() : 1;
+    if (P_all > 3) {
+        /* a rank without factors assumed that a factorisation ahead
+         * succeeded (ms_helfrich_prefactor): if it failed on the ranks with
+         * factors, all factorise now */
+        long nd = need;
+        ms_par_allreduce(&nd, 1, MS_PAR_MAX);
+        need = (int)nd;
+    }
     int rc = MS_OK;
     double step_solves = 0;
     for (int attempt = 0; attempt < 2; ++attempt) {
@@ -514,6 +554,8 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
         if (need) {
             double tf = now();
             rc = factorise(s, dt, &e);
+            if (P_all > 3) /* the failure of the ranks with factors, on every rank */
+                rc = ms_par_agree(rc, &e);
             s->timers.factor += now() - tf;
             if (rc < 0)
                 return solver_error(s, dt, rc, "factorisation", &e, err);
@@ -729,7 +771,7 @@ int ms_helfrich_step(ms_helfrich *s, double dt, ms_err *err)
 
 void ms_helfrich_reset_solver(ms_helfrich *s)
 {
-    if (s->lu.numeric)
+    if (s->lu_valid)
         s->lu_age = s->max_lu_age; /* refactor at the next step */
     s->lu_cost = 0;
 }

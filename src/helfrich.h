@@ -51,7 +51,12 @@ typedef struct ms_helfrich {
     ms_csr L;              /* the (H, X) system, 4 unknowns per vertex */
     int *hh, *xx;          /* per adjacency entry p: slot of (H_i,H_j), (X_i,d X_j,d)[3] */
     int *hx, *xh;          /* per vertex: slots (H_i, X_i,d)[3], (X_i,d, H_i)[3] */
-    ms_lu lu;              /* factorisation of L at an earlier step */
+    ms_lu lu;              /* factorisation of L at an earlier step (its numeric factors
+                              only on a rank that solves: see lu_valid) */
+    int lu_valid;          /* a factorisation is in use.  In a distributed step with more
+                              than three ranks, the ranks that solve no right-hand side
+                              keep its bookkeeping (lu_dt, lu_age, lu_cost, lu_kappa,
+                              the counts) but no factors (helfrich.c, solves_none) */
     double lu_dt;          /* time step the factorised matrix was built with */
     double *lu_kappa;      /* [nv] the rigidity the factorised matrix was built with */
     double *kappa_ratio;   /* [nv] lu_kappa / kappa of the current step (scratch) */
@@ -64,6 +69,7 @@ typedef struct ms_helfrich {
     int gmres_iters;       /* largest GMRES iteration count of the last step */
     long n_factor;         /* factorisations so far (also those of ms_helfrich_prefactor) */
     long n_prefactor;      /* of them, done ahead by ms_helfrich_prefactor */
+    double lu_bytes_max;   /* the largest factors held on this rank (ms_lu_bytes) */
     ms_gmres_ws gmres;     /* GMRES of the first right-hand side; n_solves counts all three */
     ms_gmres_ws gmres_more[2]; /* the other two, solved concurrently */
     int distributed;       /* 1: every MPI rank steps this surface alike (the coupled model,

@@ -207,6 +207,9 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
         ms_model_free(m);
         return rc;
     }
+    /* a rank that moves the fine mesh lazily (model_substep) keeps resident
+     * only what it brings up to date; rank 0 completes it for the outputs */
+    m->fm.release_stale = ms_par_size() > 1 && !ms_par_root();
     ms_mesh_free(&mesh);
     ms_cell_params p;
     ms_cell_params_default(&p);
@@ -681,6 +684,7 @@ void ms_model_reset_solvers(ms_model *m)
     /* also the symbolic analyses (UMFPACK may look at the values when it
      * orders), so that both runs start from nothing */
     ms_lu_free(&m->surf.lu);
+    m->surf.lu_valid = 0;
     ms_lu_free(&m->smooth_lu);
 }
 

@@ -214,6 +214,11 @@ int ms_lu_factor(ms_lu *lu, const ms_csr *A, ms_err *err)
     return MS_OK;
 }
 
+double ms_lu_bytes(const ms_lu *lu)
+{
+    return lu->numeric ? lu->info[UMFPACK_NUMERIC_SIZE] * lu->info[UMFPACK_SIZE_OF_UNIT] : 0.0;
+}
+
 int ms_lu_solve(ms_lu *lu, const ms_csr *A, double *x, const double *b, ms_err *err)
 {
     if (!lu->numeric)

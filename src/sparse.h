@@ -55,6 +55,8 @@ int ms_lu_factor(ms_lu *lu, const ms_csr *A, ms_err *err);
 /* Solve A x = b with the last factorisation (x and b must differ). */
 int ms_lu_solve(ms_lu *lu, const ms_csr *A, double *x, const double *b, ms_err *err);
 void ms_lu_free(ms_lu *lu);
+/* The bytes of the numeric factors (UMFPACK's count; 0 without them). */
+double ms_lu_bytes(const ms_lu *lu);
 
 /*
  * Right-preconditioned restarted GMRES for A x = b, preconditioned by a

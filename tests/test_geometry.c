@@ -10,6 +10,8 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <unistd.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -324,7 +326,23 @@ static void test_finemesh_geometry_from_macro(void)
  * masses and normals of a listed subset after a move (the others untouched,
  * still those before it), everything after ensure_all, the totals and the
  * macro geometry right after the move, over two moves of a bumpy mesh. */
-static void test_finemesh_lazy(void)
+/* resident pages of n bytes at p (mincore), and all of them */
+static void resident_pages(const void *p, size_t n, size_t *res, size_t *all)
+{
+    const size_t pg = (size_t)sysconf(_SC_PAGESIZE);
+    uintptr_t a = (uintptr_t)p / pg * pg, e = ((uintptr_t)p + n + pg - 1) / pg * pg;
+    size_t np = (e - a) / pg;
+    unsigned char *vec = malloc(np ? np : 1);
+    *res = 0;
+    *all = np;
+    if (vec && mincore((void *)a, e - a, vec) == 0)
+        for (size_t i = 0; i < np; ++i)
+            *res += vec[i] & 1;
+    free(vec);
+}
+
+/* the lazy move, without and with the release of stale memory */
+static void finemesh_lazy(int release)
 {
     ms_mesh m;
     ms_err e;
@@ -344,6 +362,7 @@ static void test_finemesh_lazy(void)
     for (int v = 3; v < nv && ns < nv; v += 49)
         sub[ns++] = v - 3;
     double *before = malloc((size_t)nv * 3 * sizeof(double));
+    lazy.release_stale = release;
     for (int move = 0; move < 2; ++move) {
         for (int i = 0; i < 3 * m.nv; ++i)
             m.x[i] *= 1 + 0.03 * cos(1.7 * i + move);
@@ -351,6 +370,13 @@ static void test_finemesh_lazy(void)
         CHECK_INT_EQ(ms_finemesh_update(&full, &m, &e), MS_OK);
         CHECK_INT_EQ(ms_finemesh_move(&lazy, &m, &e), MS_OK);
         CHECK(!lazy.all_current);
+        if (release && move == 0) { /* the first move hands the stale pages back */
+            size_t res, all;
+            resident_pages(lazy.mesh.x, (size_t)nv * 3 * sizeof(double), &res, &all);
+            ms_test_note("after the first move: %zu of %zu pages of the positions resident", res,
+                         all);
+            CHECK(res * 5 < all);
+        }
         CHECK(memcmp(lazy.macro_geo, full.macro_geo,
                      (size_t)full.nf_macro * MS_FINE_GEO * sizeof(double)) == 0);
         CHECK(lazy.geom.area == full.geom.area && lazy.geom.volume == full.geom.volume);
@@ -365,7 +391,7 @@ static void test_finemesh_lazy(void)
                              memcmp(lazy.geom.normal + 3 * v, full.geom.normal + 3 * v, 24) == 0;
             if (in[v] || v < lazy.nv_level[1]) /* listed, or checked in the move */
                 listed_ok &= same;
-            else
+            else if (!release) /* with the release: zeros, or what a page kept */
                 others_kept &= memcmp(lazy.mesh.x + 3 * v, before + 3 * v, 24) == 0;
         }
         free(in);
@@ -387,6 +413,12 @@ static void test_finemesh_lazy(void)
     ms_finemesh_free(&lazy);
     ms_finemesh_free(&full);
     ms_mesh_free(&m);
+}
+
+static void test_finemesh_lazy(void)
+{
+    finemesh_lazy(0);
+    finemesh_lazy(1);
 }
 
 /* ms_nearest_points against the plain scan, index for index: cell-like
