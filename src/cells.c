@@ -1168,6 +1168,14 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         need = 1;
         initial_guess(cl, x);
     }
+    /* the factors of a step that multigrid left to the LU path go at once:
+     * in every run measured a cell's next fallback found its support
+     * rebuilt or its factors otherwise stale (factorisations = fallbacks),
+     * so keeping them only added one LU per such cell to the start-up's
+     * memory peak (about 28 MB per cell at the N = 92 cell size and 4
+     * points) */
+    if (p->solver == MS_CELL_SOLVER_MULTIGRID)
+        ms_lu_free(&cl->lu);
 solved:
     /* The exact discrete solution conserves sum_k m_k (phi_k + 1) (the
      * stiffness columns sum to zero, and so do the transport rows): the

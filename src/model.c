@@ -348,6 +348,13 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
     if (hold) {
         MS_TRY(update_kappa(m, err));
         m->cells.mesh_velocity = NULL;
+        /* the surface holds still, so no move would release the fine state
+         * that this rank does not read (finemesh.h, release_stale): one
+         * move to the same positions marks it stale; the cells bring their
+         * part up to date, bitwise as it was */
+        if (m->fm.release_stale && m->fm.all_current && ms_par_size() > 1 &&
+            ms_cells_read_part_of_fine(&m->cells))
+            MS_TRY(ms_finemesh_move(&m->fm, &m->surf.mesh, err));
     } else if (m->cfg.surface.evolve) {
         double t0 = wall();
         MS_TRY(update_kappa(m, err));

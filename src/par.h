@@ -9,8 +9,10 @@
  * "MPI"): a replicated surface and fine mesh, distributed cells.  Every rank
  * holds the whole surface and the fine mesh and does the surface step (whose
  * three linear solves are shared out over the ranks, helfrich.c) and kappa
- * identically.  The cells are split into compact patches, one per rank
- * (recursive coordinate bisection of their centres, balanced by support
+ * identically; the ranks of a node share one read-only copy of the fine
+ * mesh's structure (ms_par_node_alloc below, finemesh.h).  The cells are
+ * split into compact patches, one per rank (recursive coordinate
+ * bisection of their centres, balanced by support
  * size, later by measured cost); a rank solves its own cells and holds the
  * fields only of those and of the cells whose supports may meet them (its
  * halo, cells.c "Halo"), on which it does the interaction sums and support
