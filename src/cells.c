@@ -305,19 +305,17 @@ static double core_level(const ms_cell *cl, int margin)
 /*
  * The arrays of a support whose vertices are sc->queue[0 .. n) (ascending),
  * marked with stamp in sc->mark, with their hop distances in sc->loc:
- * local triangles, lumped mass, the matrix pattern and slots; phi and mu
- * from phi_all, mu_all (NULL: -1 and 0).  They replace the cell's arrays
- * (and drop its solver state).
+ * local triangles and lumped mass; phi and mu from phi_all, mu_all (NULL:
+ * -1 and 0).  They replace the cell's arrays (and drop its solver state,
+ * the system's pattern included: system_pattern).
  */
 static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, int stamp,
                           int n, const double *phi_all, const double *mu_all, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     int rc = MS_OK;
-    int *vid = NULL, *hop = NULL, *tri = NULL, *ltri = NULL, *rowcnt = NULL, *hasdiag = NULL;
-    int *ptr = NULL, *col = NULL;
+    int *vid = NULL, *hop = NULL, *tri = NULL, *ltri = NULL;
     double *phi = NULL, *mu = NULL, *mloc = NULL;
-    int *pptr = NULL, *pcol = NULL;
     vid = malloc((size_t)n * sizeof(int));
     hop = malloc((size_t)n * sizeof(int));
     phi = malloc((size_t)n * sizeof(double));
@@ -355,9 +353,7 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
         }
     }
     ltri = malloc((size_t)(nt ? nt : 1) * 3 * sizeof(int));
-    pcol = malloc(3 * bound * sizeof(int));
-    pptr = malloc(((size_t)n + 1) * sizeof(int));
-    if (!ltri || !pcol || !pptr)
+    if (!ltri)
         goto nomem;
     ms_sort_ints(tri, nt);
     for (int j = 0; j < nt; ++j) {
@@ -367,152 +363,43 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
         for (int a = 0; a < 3; ++a)
             mloc[ltri[3 * j + a]] += ms_fine_face_area(fm, tri[j]) / 3.0;
     }
-    /* pattern of the 2n system: (k, l) whenever a local triangle has both
-     * corners, every pair as a 2x2 block; row k gathers the corners of the
-     * local triangles around vertex k (marked with tstamp above), sorted
-     * and unique.  Isolated vertices (no local triangle) get a diagonal
-     * block below. */
-    rowcnt = calloc((size_t)n, sizeof(int));
-    hasdiag = calloc((size_t)n, sizeof(int));
-    if (!rowcnt || !hasdiag)
+    /* replace the cell's arrays; the system's pattern follows at its first
+     * solve on this rank (system_pattern), so a cell held only for its
+     * fields (the halo of another rank's cells) has none */
+    double *phi_old = malloc((size_t)n * sizeof(double)), *mu_old = malloc((size_t)n * sizeof(double));
+    double *mold = malloc((size_t)n * sizeof(double));
+    if (!phi_old || !mu_old || !mold) {
+        free(phi_old);
+        free(mu_old);
+        free(mold);
         goto nomem;
-    int nu = 0;
-    for (int k = 0; k < n; ++k) {
-        int v = vid[k], start = nu;
-        pptr[k] = start;
-        for (int p = fm->face_ptr[v]; p < fm->face_ptr[v + 1]; ++p) {
-            int t = fm->face_at[p];
-            if (sc->tmark[t] != tstamp)
-                continue;
-            const int *q = fm->mesh.f + 3 * t;
-            for (int a = 0; a < 3; ++a) {
-                int l = sc->loc[q[a]], m = nu++;
-                while (m > start && pcol[m - 1] > l) { /* insertion sort of a short row */
-                    pcol[m] = pcol[m - 1];
-                    m--;
-                }
-                pcol[m] = l;
-            }
-        }
-        int w = start;
-        for (int r = start; r < nu; ++r)
-            if (r == start || pcol[r] != pcol[w - 1])
-                pcol[w++] = pcol[r];
-        nu = w;
-        rowcnt[k] = nu - start;
-        hasdiag[k] = rowcnt[k] > 0; /* k is a corner of each of its triangles */
     }
-    pptr[n] = nu;
-    int extra = 0;
-    for (int k = 0; k < n; ++k)
-        extra += !hasdiag[k];
-    int N2 = 2 * n;
-    ptr = malloc(((size_t)N2 + 1) * sizeof(int));
-    col = malloc(((size_t)nu + (size_t)extra) * 4 * sizeof(int));
-    if (!ptr || !col) {
-        goto nomem;
-    } else {
-        ptr[0] = 0;
-        for (int k = 0; k < n; ++k) {
-            int cnt = rowcnt[k] + !hasdiag[k];
-            for (int r = 0; r < 2; ++r) {
-                int row = 2 * k + r, q = ptr[row], diag_done = hasdiag[k];
-                for (int jj = pptr[k]; jj < pptr[k + 1]; ++jj) {
-                    int l = pcol[jj];
-                    if (!diag_done && l > k) {
-                        col[q++] = 2 * k;
-                        col[q++] = 2 * k + 1;
-                        diag_done = 1;
-                    }
-                    col[q++] = 2 * l;
-                    col[q++] = 2 * l + 1;
-                }
-                if (!diag_done) {
-                    col[q++] = 2 * k;
-                    col[q++] = 2 * k + 1;
-                }
-                ptr[row + 1] = q;
-                (void)cnt;
-            }
-        }
-        ms_csr A;
-        rc = ms_csr_init(&A, N2, ptr, col, err);
-        if (rc == MS_OK) {
-            int *slot = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int));
-            int *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
-            if (!slot || !dslot) {
-                free(slot);
-                free(dslot);
-                ms_csr_free(&A);
-                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell matrix");
-            } else {
-                for (int k = 0; k < n; ++k)
-                    dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
-                /* the (phi row, phi col) entry of corners (a, b); rows 2k and
-                 * 2k + 1 share their column list, so the (mu row, phi col)
-                 * entry is the same position in row 2k + 1 */
-                for (int t = 0; t < nt; ++t)
-                    for (int a = 0; a < 3; ++a)
-                        for (int b = 0; b < 3; ++b) {
-                            int k = ltri[3 * t + a], l = ltri[3 * t + b];
-                            slot[9 * t + 3 * a + b] = ms_csr_slot(&A, 2 * k, 2 * l);
-                        }
-                /* replace the cell's arrays */
-                free(cl->vid);
-                free(cl->hop);
-                free(cl->phi);
-                free(cl->mu);
-                free(cl->mloc);
-                free(cl->tri);
-                free(cl->ltri);
-                free(cl->slot);
-                free(cl->dslot);
-                ms_csr_free(&cl->A);
-                ms_lu_free(&cl->lu);
-                ms_mg_free(&cl->mg);
-                cl->n = cl->size = n;
-                cl->absent = 0;
-                cl->vid = vid;
-                cl->geo_epoch = 0; /* a new support: its fine geometry is checked again */
-                cl->hop = hop;
-                cl->phi = phi;
-                cl->mu = mu;
-                cl->mloc = mloc;
-                free(cl->phi_old);
-                free(cl->mu_old);
-                cl->phi_old = malloc((size_t)n * sizeof(double));
-                cl->mu_old = malloc((size_t)n * sizeof(double));
-                cl->have_old = 0;
-                if (!cl->phi_old || !cl->mu_old)
-                    rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell support");
-                free(cl->mold);
-                cl->mold = malloc((size_t)n * sizeof(double));
-                if (cl->mold)
-                    memcpy(cl->mold, mloc, (size_t)n * sizeof(double));
-                else
-                    rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell support");
-                cl->nt = nt;
-                cl->tri = tri;
-                cl->ltri = ltri;
-                cl->slot = slot;
-                cl->dslot = dslot;
-                cl->A = A;
-                vid = hop = NULL;
-                phi = mu = mloc = NULL;
-                tri = ltri = NULL;
-            }
-        }
-    }
+    memcpy(mold, mloc, (size_t)n * sizeof(double));
+    cell_arrays_free(cl);
+    ms_lu_free(&cl->lu);
+    ms_mg_free(&cl->mg);
+    cl->n = cl->size = n;
+    cl->absent = 0;
+    cl->vid = vid;
+    cl->geo_epoch = 0; /* a new support: its fine geometry is checked again */
+    cl->hop = hop;
+    cl->phi = phi;
+    cl->mu = mu;
+    cl->mloc = mloc;
+    cl->phi_old = phi_old;
+    cl->mu_old = mu_old;
+    cl->have_old = 0;
+    cl->mold = mold;
+    cl->nt = nt;
+    cl->tri = tri;
+    cl->ltri = ltri;
+    vid = hop = NULL;
+    phi = mu = mloc = NULL;
+    tri = ltri = NULL;
     goto done;
 nomem:
     rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell support");
 done:
-    free(ptr);
-    free(col);
-    free(rowcnt);
-    free(hasdiag);
-    free(pptr);
-    free(pcol);
     free(vid);
     free(hop);
     free(phi);
@@ -930,6 +817,108 @@ static void initial_guess(const ms_cell *cl, double *x)
     }
 }
 
+/*
+ * The pattern of the cell's 2n system and the slots of its triangles, from
+ * the local triangles alone: (k, l) whenever a local triangle has both
+ * corners, every pair as a 2x2 block; row k holds the corners of the local
+ * triangles around vertex k, sorted and unique, and a vertex without a
+ * local triangle gets a diagonal block.  Built by the rank that solves the
+ * cell, at its first solve after a support update: about 420 bytes per
+ * support vertex that the halo of another rank's cells does not need.
+ */
+static int system_pattern(ms_cell *cl, ms_err *err)
+{
+    const int n = cl->n, nt = cl->nt, *ltri = cl->ltri;
+    int rc = MS_OK;
+    int *tptr = calloc((size_t)n + 1, sizeof(int)), *tat = malloc((size_t)(nt ? nt : 1) * 3 * sizeof(int));
+    int *pptr = malloc(((size_t)n + 1) * sizeof(int)), *pcol = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int));
+    int *ptr = malloc(((size_t)2 * n + 1) * sizeof(int)), *col = NULL;
+    int *slot = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int)), *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
+    if (!tptr || !tat || !pptr || !pcol || !ptr || !slot || !dslot)
+        goto nomem;
+    /* the local triangles at each local vertex, ascending */
+    for (int i = 0; i < 3 * nt; ++i)
+        tptr[ltri[i] + 1]++;
+    for (int k = 0; k < n; ++k)
+        tptr[k + 1] += tptr[k];
+    for (int i = 0; i < 3 * nt; ++i)
+        tat[tptr[ltri[i]]++] = i / 3;
+    for (int k = n; k > 0; --k)
+        tptr[k] = tptr[k - 1];
+    tptr[0] = 0;
+    int nu = 0, extra = 0;
+    for (int k = 0; k < n; ++k) {
+        const int start = nu;
+        pptr[k] = start;
+        for (int p = tptr[k]; p < tptr[k + 1]; ++p)
+            for (int a = 0; a < 3; ++a) {
+                int l = ltri[3 * tat[p] + a], m = nu++;
+                while (m > start && pcol[m - 1] > l) { /* insertion sort of a short row */
+                    pcol[m] = pcol[m - 1];
+                    m--;
+                }
+                pcol[m] = l;
+            }
+        int w = start;
+        for (int r = start; r < nu; ++r)
+            if (r == start || pcol[r] != pcol[w - 1])
+                pcol[w++] = pcol[r];
+        nu = w;
+        extra += nu == start; /* no local triangle: the diagonal block alone */
+    }
+    pptr[n] = nu;
+    if (!(col = malloc(((size_t)nu + (size_t)extra) * 4 * sizeof(int))))
+        goto nomem;
+    ptr[0] = 0;
+    for (int k = 0; k < n; ++k) {
+        const int hasdiag = pptr[k + 1] > pptr[k]; /* k is a corner of each of its triangles */
+        for (int r = 0; r < 2; ++r) {
+            int row = 2 * k + r, q = ptr[row];
+            if (!hasdiag) {
+                col[q++] = 2 * k;
+                col[q++] = 2 * k + 1;
+            }
+            for (int jj = pptr[k]; jj < pptr[k + 1]; ++jj) {
+                col[q++] = 2 * pcol[jj];
+                col[q++] = 2 * pcol[jj] + 1;
+            }
+            ptr[row + 1] = q;
+        }
+    }
+    ms_csr A;
+    if ((rc = ms_csr_init(&A, 2 * n, ptr, col, err)) < 0)
+        goto done;
+    for (int k = 0; k < n; ++k)
+        dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
+    /* the (phi row, phi col) entry of corners (a, b); rows 2k and 2k + 1
+     * share their column list, so the (mu row, phi col) entry is the same
+     * position in row 2k + 1 */
+    for (int t = 0; t < nt; ++t)
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b)
+                slot[9 * t + 3 * a + b] = ms_csr_slot(&A, 2 * ltri[3 * t + a], 2 * ltri[3 * t + b]);
+    ms_csr_free(&cl->A);
+    free(cl->slot);
+    free(cl->dslot);
+    cl->A = A;
+    cl->slot = slot;
+    cl->dslot = dslot;
+    slot = dslot = NULL;
+    goto done;
+nomem:
+    rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell matrix");
+done:
+    free(tptr);
+    free(tat);
+    free(pptr);
+    free(pcol);
+    free(ptr);
+    free(col);
+    free(slot);
+    free(dslot);
+    return rc;
+}
+
 static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
                       ms_gmres_ws *ws, ms_mg_compact *cq, ms_err *err)
 {
@@ -953,6 +942,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         lin[k] = f;
     }
     const int mult = p->mu_form == MS_MU_MULTIPLIED;
+    if (cl->A.n != 2 * n)
+        MS_TRY(system_pattern(cl, err));
     ms_csr *A = &cl->A;
     double ta = now();
     ms_csr_zero(A);

@@ -447,7 +447,8 @@ typedef struct {
 enum { S_F, S_ADJ_PTR, S_ADJ, S_PAR, S_EDGE_PAR, S_VF_PTR, S_VF_FACE, S_FACE_PTR, S_FACE_AT,
        S_W, S_VF_COUNT, S_N };
 
-static size_t structure_layout(const structure_header *h, size_t off[S_N])
+/* the offset and the length in bytes of every array; returns the total */
+static size_t structure_layout(const structure_header *h, size_t off[S_N], size_t len[S_N])
 {
     const size_t n[S_N] = {
         [S_F] = 3 * (size_t)h->nf * sizeof(int),
@@ -465,6 +466,7 @@ static size_t structure_layout(const structure_header *h, size_t off[S_N])
     size_t at = (sizeof *h + 63) / 64 * 64;
     for (int k = 0; k < S_N; ++k) {
         off[k] = at;
+        len[k] = n[k];
         at += (n[k] + 63) / 64 * 64;
     }
     return at;
@@ -488,8 +490,8 @@ static structure_header header_of(const ms_finemesh *fm)
 static void structure_point(ms_finemesh *fm, void *block)
 {
     const structure_header *h = block;
-    size_t off[S_N];
-    structure_layout(h, off);
+    size_t off[S_N], len[S_N];
+    structure_layout(h, off, len);
     char *b = block; /* read-only where shared: nothing writes the structure */
     fm->mesh.f = (int *)(b + off[S_F]);
     fm->topo.adj_ptr = (int *)(b + off[S_ADJ_PTR]);
@@ -508,27 +510,25 @@ static void structure_point(ms_finemesh *fm, void *block)
 size_t ms_finemesh_structure_bytes(const ms_finemesh *fm)
 {
     structure_header h = header_of(fm);
-    size_t off[S_N];
-    return structure_layout(&h, off);
+    size_t off[S_N], len[S_N];
+    return structure_layout(&h, off, len);
 }
 
 void ms_finemesh_structure_move(ms_finemesh *fm, void *block)
 {
     structure_header h = header_of(fm);
-    size_t off[S_N];
-    size_t bytes = structure_layout(&h, off);
+    size_t off[S_N], len[S_N];
+    size_t bytes = structure_layout(&h, off, len);
     char *b = block;
     memcpy(b, &h, sizeof h);
-    void *own[S_N] = {fm->mesh.f, fm->topo.adj_ptr, fm->topo.adj, fm->par, fm->edge_par,
-                      fm->vf_ptr, fm->vf_face, fm->face_ptr, fm->face_at, fm->w, fm->vf_count};
-    const size_t n[S_N] = {3 * (size_t)h.nf * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
-                           (size_t)h.nadj * sizeof(int), 3 * (size_t)h.nv * sizeof(int),
-                           2 * (size_t)h.nv * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
-                           (size_t)h.nvf * sizeof(int), ((size_t)h.nv + 1) * sizeof(int),
-                           3 * (size_t)h.nf * sizeof(int), 3 * (size_t)h.nv * sizeof(double),
-                           (size_t)h.nvf};
+    void *own[S_N] = {[S_F] = fm->mesh.f,         [S_ADJ_PTR] = fm->topo.adj_ptr,
+                      [S_ADJ] = fm->topo.adj,     [S_PAR] = fm->par,
+                      [S_EDGE_PAR] = fm->edge_par, [S_VF_PTR] = fm->vf_ptr,
+                      [S_VF_FACE] = fm->vf_face,  [S_FACE_PTR] = fm->face_ptr,
+                      [S_FACE_AT] = fm->face_at,  [S_W] = fm->w,
+                      [S_VF_COUNT] = fm->vf_count};
     for (int k = 0; k < S_N; ++k) {
-        memcpy(b + off[k], own[k], n[k]);
+        memcpy(b + off[k], own[k], len[k]);
         free(own[k]);
     }
     structure_point(fm, block);
@@ -540,8 +540,8 @@ int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *ma
 {
     memset(fm, 0, sizeof *fm);
     const structure_header *h = block;
-    size_t off[S_N];
-    fm->structure_bytes = structure_layout(h, off);
+    size_t off[S_N], len[S_N];
+    fm->structure_bytes = structure_layout(h, off, len);
     fm->levels = h->levels;
     memcpy(fm->nv_level, h->nv_level, sizeof fm->nv_level);
     fm->h = h->h;

@@ -373,7 +373,7 @@ static int solver_rank(int r, int P);
  * bookkeeping that decides when to factorise, which it keeps like the
  * others (the factorisation's cost, known only from its flop counts, comes
  * with the shared solutions, share_solves).  At level 5 the factors are
- * about 130 MB per rank, at level 6 about four times that. */
+ * 83 MB per rank (docs/performance.md, session 16). */
 static int solves_none(const ms_helfrich *s)
 {
     const int P = s->distributed ? ms_par_size() : 1;

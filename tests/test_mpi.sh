@@ -81,9 +81,13 @@ fi
 # one copy of the fine mesh's structure per node (finemesh.h,
 # ms_finemesh_build_shared): all ranks here are on one node; with sharing
 # turned off every rank builds its own, and the results stay the serial ones
+# (where /dev/shm cannot take it, every rank builds its own: expected then)
+shm_kb=$(df -Pk /dev/shm 2>/dev/null | awk 'NR == 2 {print $4}')
 for np in 2 3 4; do
+  want=$np
+  if [ ! -w /dev/shm ] || [ "${shm_kb:-0}" -lt 65536 ]; then want=1; fi
   sb=$(sed -n 's/.*"structure_shared_by": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
-  if [ "${sb:-0}" = "$np" ]; then ok "P = $np: the fine mesh's structure shared by $sb ranks"; else bad "P = $np: structure_shared_by '${sb}'"; fi
+  if [ "${sb:-0}" = "$want" ]; then ok "P = $np: the fine mesh's structure shared by $sb ranks (/dev/shm: ${shm_kb:-no} kB free)"; else bad "P = $np: structure_shared_by '${sb}', expected $want"; fi
 done
 if MORPHOSURF_NO_NODE_SHARING=1 "${MPI[@]}" -x MORPHOSURF_NO_NODE_SHARING -n 2 "$M" run "${COUPLED[@]}" \
   --out "$T/p2own" >/dev/null 2>&1; then
