@@ -202,7 +202,9 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
                           "radius 8 eps: too many cells for this surface",
                           cc->n, area_each);
     }
-    if ((rc = ms_finemesh_build_shared(&m->fm, &mesh, k, err)) < 0) {
+    /* every rank goes on, or none (a rank without memory for its own state
+     * must not leave the others in the collectives below) */
+    if ((rc = ms_par_agree(ms_finemesh_build_shared(&m->fm, &mesh, k, err), err)) < 0) {
         ms_mesh_free(&mesh);
         ms_model_free(m);
         return rc;
