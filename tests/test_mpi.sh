@@ -16,7 +16,8 @@
 #  4. refusals under mpirun, with every rank exiting (no hang): existing
 #     results without --force (exit 2), a run without cells (exit 2);
 #  5. a blow-up: the serial diagnosis, and last_good.h5 written from the
-#     cells every rank recorded (streamed to rank 0) equals the serial one;
+#     cells every rank recorded (streamed to rank 0) equals the serial one,
+#     with P = 2 and P = 4;
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
 #     pseudo-random cell costs, bitwise the serial results; stopped by P = 4
@@ -198,6 +199,14 @@ else
   bad "blow-up: last_good.h5 differs from the serial one or is missing"
 fi
 if [ -s "$T/fail2/cells_failed.vtp" ]; then ok "blow-up: cells_failed.vtp"; else bad "blow-up: no cells_failed.vtp"; fi
+# the same on 4 ranks, one of them without surface factors (helfrich.c,
+# solves_none), through the halved surface steps before the blow-up
+s4=$("${MPI[@]}" -n 4 "$M" run - "${FAIL[@]}" --out "$T/fail4" </dev/null 2>&1 | grep -m1 '^morphosurf:')
+if [ -n "$s1" ] && [ "$s1" = "$s4" ] && h5diff --exclude-path /config_ini "$T/fail1/last_good.h5" "$T/fail4/last_good.h5" >/dev/null 2>&1; then
+  ok "blow-up, P = 4: the serial diagnosis and last_good.h5"
+else
+  bad "blow-up, P = 4: '$s4' against '$s1', or last_good.h5 differs"
+fi
 
 # 6. the halo (cells.c): 48 cells over 4 ranks, where a rank holds only
 # some of them and receives the others whole when their supports come near
