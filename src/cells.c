@@ -836,16 +836,7 @@ static int system_pattern(ms_cell *cl, ms_err *err)
     int *slot = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int)), *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
     if (!tptr || !tat || !pptr || !pcol || !ptr || !slot || !dslot)
         goto nomem;
-    /* the local triangles at each local vertex, ascending */
-    for (int i = 0; i < 3 * nt; ++i)
-        tptr[ltri[i] + 1]++;
-    for (int k = 0; k < n; ++k)
-        tptr[k + 1] += tptr[k];
-    for (int i = 0; i < 3 * nt; ++i)
-        tat[tptr[ltri[i]]++] = i / 3;
-    for (int k = n; k > 0; --k)
-        tptr[k] = tptr[k - 1];
-    tptr[0] = 0;
+    ms_vertex_faces(n, ltri, nt, tptr, tat); /* the local triangles at each local vertex */
     int nu = 0, extra = 0;
     for (int k = 0; k < n; ++k) {
         const int start = nu;

@@ -161,15 +161,7 @@ static int build_vertex_tables(ms_finemesh *fm, ms_err *err)
         free(last);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
     }
-    /* the fine faces at each vertex, ascending (a counting sort) */
-    const int *f = fm->mesh.f;
-    for (int i = 0; i < 3 * nf; ++i)
-        fm->face_ptr[f[i] + 1]++;
-    for (int v = 0; v < nv; ++v)
-        fm->face_ptr[v + 1] += fm->face_ptr[v];
-    memcpy(last, fm->face_ptr, (size_t)nv * sizeof(int));
-    for (int i = 0; i < 3 * nf; ++i)
-        fm->face_at[last[f[i]]++] = i / 3;
+    ms_vertex_faces(nv, fm->mesh.f, nf, fm->face_ptr, fm->face_at);
     /* fine faces of one macro triangle are contiguous, so a vertex meets
      * its macro triangles in ascending order: count, then fill */
     for (int pass = 0; pass < 2; ++pass) {

@@ -123,6 +123,19 @@ void ms_topo_free(ms_topo *t)
     memset(t, 0, sizeof *t);
 }
 
+void ms_vertex_faces(int nv, const int *f, int nf, int *ptr, int *at)
+{
+    for (int i = 0; i < 3 * nf; ++i)
+        ptr[f[i] + 1]++;
+    for (int v = 0; v < nv; ++v)
+        ptr[v + 1] += ptr[v];
+    for (int i = 0; i < 3 * nf; ++i) /* ptr[v] is v's fill position meanwhile */
+        at[ptr[f[i]]++] = i / 3;
+    for (int v = nv; v > 0; --v) /* ... and ends at v's end: shift back */
+        ptr[v] = ptr[v - 1];
+    ptr[0] = 0;
+}
+
 int ms_topo_build(ms_topo *t, const ms_mesh *m, ms_err *err)
 {
     memset(t, 0, sizeof *t);
@@ -384,36 +397,25 @@ int ms_mesh_validate(const ms_mesh *m, ms_err *err)
         if (!vf_ptr || !vf || !seen) {
             rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory validating mesh");
         } else {
-            for (int i = 0; i < 3 * m->nf; ++i)
-                vf_ptr[m->f[i] + 1]++;
-            for (int v = 0; v < m->nv; ++v)
-                vf_ptr[v + 1] += vf_ptr[v];
-            int *fill = calloc((size_t)m->nv, sizeof(int));
-            if (!fill) {
-                rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory validating mesh");
-            } else {
-                for (int i = 0; i < 3 * m->nf; ++i)
-                    vf[vf_ptr[m->f[i]] + fill[m->f[i]]++] = i / 3;
-                free(fill);
-                for (int v = 0; v < m->nv && rc == MS_OK; ++v) {
-                    int n = vf_ptr[v + 1] - vf_ptr[v], f = vf[vf_ptr[v]], visited = 0;
-                    /* walk: from face f, leave through the side that starts at v */
-                    for (int step = 0; step <= n; ++step) {
-                        if (seen[f] == v + 1)
-                            break;
-                        seen[f] = v + 1;
-                        visited++;
-                        int k = 0;
-                        while (m->f[3 * f + k] != v)
-                            k++;
-                        int e = t.face_edge[3 * f + k];
-                        f = t.edge_face[2 * e] == f ? t.edge_face[2 * e + 1] : t.edge_face[2 * e];
-                    }
-                    if (visited != n)
-                        rc = ms_err_set(err, MS_ERR_MESH,
-                                        "non-manifold vertex %d: its faces form more than one fan",
-                                        v);
+            ms_vertex_faces(m->nv, m->f, m->nf, vf_ptr, vf);
+            for (int v = 0; v < m->nv && rc == MS_OK; ++v) {
+                int n = vf_ptr[v + 1] - vf_ptr[v], f = vf[vf_ptr[v]], visited = 0;
+                /* walk: from face f, leave through the side that starts at v */
+                for (int step = 0; step <= n; ++step) {
+                    if (seen[f] == v + 1)
+                        break;
+                    seen[f] = v + 1;
+                    visited++;
+                    int k = 0;
+                    while (m->f[3 * f + k] != v)
+                        k++;
+                    int e = t.face_edge[3 * f + k];
+                    f = t.edge_face[2 * e] == f ? t.edge_face[2 * e + 1] : t.edge_face[2 * e];
                 }
+                if (visited != n)
+                    rc = ms_err_set(err, MS_ERR_MESH,
+                                    "non-manifold vertex %d: its faces form more than one fan",
+                                    v);
             }
         }
         free(vf_ptr);

@@ -42,4 +42,9 @@ int ms_mesh_subdivide(ms_mesh *out, const ms_mesh *in, double radius, ms_err *er
 double ms_mesh_volume(const ms_mesh *m);
 double ms_mesh_area(const ms_mesh *m);
 
+/* The faces at each vertex, ascending: faces f[3 t .. 3 t + 2] (t < nf,
+ * corners < nv); ptr [nv + 1] (zeroed by the caller), at [3 nf].  A
+ * counting sort, O(nv + nf). */
+void ms_vertex_faces(int nv, const int *f, int nf, int *ptr, int *at);
+
 #endif
