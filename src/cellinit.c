@@ -213,26 +213,154 @@ int ms_nearest_vertices(const ms_mesh *m, const double *q, int nq, int *out, ms_
 
 /* The seeding's state, cell by cell (seed_region, seed_phi): the Voronoi
  * regions (owner, and by_owner[owner_start[i] ..] the vertices of region
- * i ascending), the distance field sd and nearest boundary point src of the
- * current cell, its vertices touched[0 .. nt), its phi (-1 elsewhere). */
+ * i ascending; private, or the node's copy in a distributed run), and the
+ * current cell's scratch in local numbering: touched[j] the j-th vertex
+ * its distance field reached, sd[j] its signed distance, src[3j ..] the
+ * nearest boundary point, phi[j] its field, found through an open-address
+ * table (hkey: vertex or -1, hval: j; hpos[j] where touched[j] sits), so
+ * that nothing here is an array over the fine mesh. */
 typedef struct seeder {
     ms_cells *c;
     double area, eps, band;
-    int *owner, *by_owner, *owner_start, *touched;
-    double *sd, *phi, *src;
+    const int *owner, *by_owner, *owner_start;
+    int nt, cap;
+    int *touched;
+    double *sd, *src, *phi;
+    int hcap, *hkey, *hval, *hpos;
+    long long *order; /* sorting the touched vertices (cell_values) */
+    int *vid;
+    double *val;
     heap h;
 } seeder;
 
+static void seeder_free(seeder *z)
+{
+    free(z->touched);
+    free(z->sd);
+    free(z->src);
+    free(z->phi);
+    free(z->hkey);
+    free(z->hval);
+    free(z->hpos);
+    free(z->order);
+    free(z->vid);
+    free(z->val);
+    free(z->h.key);
+    free(z->h.val);
+}
+
+static unsigned slot_hash(int v, int hcap)
+{
+    return ((unsigned)v * 2654435761u) & (unsigned)(hcap - 1);
+}
+
+/* the local index of vertex v, or -1 where the field has not reached it */
+static int slot_of(const seeder *z, int v)
+{
+    if (!z->hcap)
+        return -1;
+    for (unsigned p = slot_hash(v, z->hcap);; p = (p + 1) & (unsigned)(z->hcap - 1)) {
+        if (z->hkey[p] == v)
+            return z->hval[p];
+        if (z->hkey[p] < 0)
+            return -1;
+    }
+}
+
+static void slot_put(seeder *z, int v, int j)
+{
+    unsigned p = slot_hash(v, z->hcap);
+    while (z->hkey[p] >= 0)
+        p = (p + 1) & (unsigned)(z->hcap - 1);
+    z->hkey[p] = v;
+    z->hval[p] = j;
+    z->hpos[j] = (int)p;
+}
+
+/* a new local index for vertex v (not yet reached), at distance +inf;
+ * -1 without memory */
+static int slot_add(seeder *z, int v)
+{
+    if (z->nt == z->cap) {
+        const int cap = z->cap ? 2 * z->cap : 4096;
+        int *t = realloc(z->touched, (size_t)cap * sizeof(int));
+        if (t)
+            z->touched = t;
+        double *a = realloc(z->sd, (size_t)cap * sizeof(double));
+        if (a)
+            z->sd = a;
+        double *b = realloc(z->src, (size_t)cap * 3 * sizeof(double));
+        if (b)
+            z->src = b;
+        double *f = realloc(z->phi, (size_t)cap * sizeof(double));
+        if (f)
+            z->phi = f;
+        int *hp = realloc(z->hpos, (size_t)cap * sizeof(int));
+        if (hp)
+            z->hpos = hp;
+        if (!t || !a || !b || !f || !hp)
+            return -1;
+        z->cap = cap;
+    }
+    if (2 * (z->nt + 1) > z->hcap) { /* at most half full: a new table */
+        const int hcap = z->hcap ? 2 * z->hcap : 8192;
+        int *k = malloc((size_t)hcap * sizeof(int)), *w = malloc((size_t)hcap * sizeof(int));
+        if (!k || !w) {
+            free(k);
+            free(w);
+            return -1;
+        }
+        free(z->hkey);
+        free(z->hval);
+        z->hkey = k;
+        z->hval = w;
+        z->hcap = hcap;
+        for (int p = 0; p < hcap; ++p)
+            k[p] = -1;
+        for (int j = 0; j < z->nt; ++j)
+            slot_put(z, z->touched[j], j);
+    }
+    const int j = z->nt++;
+    z->touched[j] = v;
+    z->sd[j] = INFINITY;
+    slot_put(z, v, j);
+    return j;
+}
+
+/* forget the current cell's vertices */
+static void seed_reset(seeder *z)
+{
+    for (int j = 0; j < z->nt; ++j)
+        z->hkey[z->hpos[j]] = -1;
+    z->nt = 0;
+}
+
+/* the position of fine vertex v, brought up to date first where the fine
+ * mesh follows the surface lazily (a distributed run: finemesh.h) */
+static const double *fine_x(const ms_finemesh *fm, int v)
+{
+    ms_finemesh_ensure(fm, &v, 1);
+    return fm->mesh.x + 3 * v;
+}
+
+static double dist3(const double *p, const double *q)
+{
+    return sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
+                (p[2] - q[2]) * (p[2] - q[2]));
+}
+
+static int seed_nomem(ms_err *err)
+{
+    return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+}
+
 /* cell i's signed distances: the vertices of its region and of the band
- * outside it, touched[0 .. *nt) */
-static int seed_region(seeder *z, int i, int *ntp, ms_err *err)
+ * outside it (every one of them brought up to date: fine_x) */
+static int seed_region(seeder *z, int i, ms_err *err)
 {
     const ms_finemesh *fm = z->c->fm;
-    const ms_mesh *m = &fm->mesh;
     const ms_topo *t = &fm->topo;
     const int *owner = z->owner;
-    double *sd = z->sd, *src = z->src;
-    int *touched = z->touched, nt = 0;
     const double band = z->band;
     heap *hp = &z->h;
     hp->n = 0;
@@ -243,85 +371,78 @@ static int seed_region(seeder *z, int i, int *ntp, ms_err *err)
             if (owner[u] == i)
                 continue;
             /* boundary at the edge midpoint */
-            double half = 0.5 * edge_len(m, v, u), mid[3];
+            const double *xv = fine_x(fm, v), *xu = fine_x(fm, u);
+            double half = 0.5 * dist3(xv, xu), mid[3];
             for (int d = 0; d < 3; ++d)
-                mid[d] = 0.5 * (m->x[3 * v + d] + m->x[3 * u + d]);
+                mid[d] = 0.5 * (xv[d] + xu[d]);
             for (int s = 0; s < 2; ++s) {
-                int w = s ? u : v;
-                if (isnan(sd[w])) {
-                    sd[w] = INFINITY;
-                    touched[nt++] = w;
-                }
-                if (half < sd[w]) {
-                    sd[w] = half;
-                    memcpy(src + 3 * w, mid, sizeof mid);
-                    if (heap_push(hp, half, w) < 0) {
-                        *ntp = nt;
-                        return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-                    }
+                int w = s ? u : v, j = slot_of(z, w);
+                if (j < 0 && (j = slot_add(z, w)) < 0)
+                    return seed_nomem(err);
+                if (half < z->sd[j]) {
+                    z->sd[j] = half;
+                    memcpy(z->src + 3 * j, mid, sizeof mid);
+                    if (heap_push(hp, half, j) < 0)
+                        return seed_nomem(err);
                 }
             }
         }
     }
     double k;
-    int v;
-    while (heap_pop(hp, &k, &v)) {
-        if (k > sd[v])
+    int j;
+    while (heap_pop(hp, &k, &j)) {
+        if (k > z->sd[j])
             continue;
+        const int v = z->touched[j];
         for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
             int u = t->adj[p];
             /* stay inside the region, or within the band outside; never
              * cross the boundary (both sides start from it) */
             if ((owner[u] == i) != (owner[v] == i))
                 continue;
-            const double *xu = m->x + 3 * u, *f = src + 3 * v;
-            double d = sqrt((xu[0] - f[0]) * (xu[0] - f[0]) + (xu[1] - f[1]) * (xu[1] - f[1]) +
-                            (xu[2] - f[2]) * (xu[2] - f[2]));
+            double d = dist3(fine_x(fm, u), z->src + 3 * j);
             if (owner[u] != i && d > band)
                 continue;
-            if (isnan(sd[u])) {
-                sd[u] = INFINITY;
-                touched[nt++] = u;
-            }
-            if (d < sd[u]) {
-                sd[u] = d;
-                memcpy(src + 3 * u, f, 3 * sizeof(double));
-                if (heap_push(hp, d, u) < 0) {
-                    *ntp = nt;
-                    return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-                }
+            int ju = slot_of(z, u);
+            if (ju < 0 && (ju = slot_add(z, u)) < 0)
+                return seed_nomem(err);
+            if (d < z->sd[ju]) {
+                z->sd[ju] = d;
+                memcpy(z->src + 3 * ju, z->src + 3 * j, 3 * sizeof(double));
+                if (heap_push(hp, d, ju) < 0)
+                    return seed_nomem(err);
             }
         }
     }
-    *ntp = nt;
     return MS_OK;
+}
+
+/* the signed distance of local vertex j of cell i: positive inside */
+static double seed_s(const seeder *z, int i, int j)
+{
+    return z->owner[z->touched[j]] == i ? z->sd[j] : -z->sd[j];
 }
 
 /* cell i's profile on its touched vertices: phi = tanh((s - s0)/(sqrt 2
  * eps)) with the shift s0 that gives the cell its area (full = 0: only the
- * check that the region can hold it) */
-static int seed_phi(seeder *z, int i, int nt, int full, ms_err *err)
+ * check that the region can hold it).  The masses read are current: every
+ * touched vertex was brought up to date in seed_region. */
+static int seed_phi(seeder *z, int i, int full, ms_err *err)
 {
     const ms_finemesh *fm = z->c->fm;
-    const double eps = z->eps, area = z->area;
-    const int *owner = z->owner, *touched = z->touched;
-    const double *sd = z->sd;
+    const double eps = z->eps, area = z->area, *mass = fm->geom.mass;
+    const int nt = z->nt, *touched = z->touched;
     /* bisection on the shrink distance s0 for the area; s0 may be slightly
      * negative (down to -2 eps: the cell reaches over its region's edge)
      * for regions a little smaller than the cell area (the five-fold
      * regions of N = 92 at 94 % packing) */
     double lo = -2 * eps, hi = 0;
-    for (int j = 0; j < nt; ++j) {
-        int w = touched[j];
-        if (owner[w] == i && sd[w] > hi)
-            hi = sd[w];
-    }
+    for (int j = 0; j < nt; ++j)
+        if (z->owner[touched[j]] == i && z->sd[j] > hi)
+            hi = z->sd[j];
     double a0 = 0;
-    for (int j = 0; j < nt; ++j) {
-        int w = touched[j];
-        double s = owner[w] == i ? sd[w] : -sd[w];
-        a0 += fm->geom.mass[w] * 0.5 * (tanh((s + 2 * eps) / (sqrt(2) * eps)) + 1);
-    }
+    for (int j = 0; j < nt; ++j)
+        a0 += mass[touched[j]] * 0.5 * (tanh((seed_s(z, i, j) + 2 * eps) / (sqrt(2) * eps)) + 1);
     if (a0 < area)
         return ms_err_set(err, MS_ERR_ARG,
                           "cell %d cannot fit: its Voronoi region holds area %.4g but each "
@@ -333,44 +454,62 @@ static int seed_phi(seeder *z, int i, int nt, int full, ms_err *err)
         double s0 = 0.5 * (lo + hi), a = 0;
         if (s0 == lo || s0 == hi)
             break; /* adjacent doubles: the bisection would not move again */
-        for (int j = 0; j < nt; ++j) {
-            int w = touched[j];
-            double s = owner[w] == i ? sd[w] : -sd[w];
-            a += fm->geom.mass[w] * 0.5 * (tanh((s - s0) / (sqrt(2) * eps)) + 1);
-        }
+        for (int j = 0; j < nt; ++j)
+            a += mass[touched[j]] * 0.5 * (tanh((seed_s(z, i, j) - s0) / (sqrt(2) * eps)) + 1);
         if (a > area)
             lo = s0;
         else
             hi = s0;
     }
     double s0 = 0.5 * (lo + hi);
-    for (int j = 0; j < nt; ++j) {
-        int w = touched[j];
-        double s = owner[w] == i ? sd[w] : -sd[w];
-        z->phi[w] = tanh((s - s0) / (sqrt(2) * eps));
-    }
+    for (int j = 0; j < nt; ++j)
+        z->phi[j] = tanh((seed_s(z, i, j) - s0) / (sqrt(2) * eps));
     return MS_OK;
 }
 
-static void seed_reset(seeder *z, int nt)
+static int cmp_ll(const void *a, const void *b)
 {
-    for (int j = 0; j < nt; ++j) {
-        z->phi[z->touched[j]] = -1;
-        z->sd[z->touched[j]] = NAN;
+    long long x = *(const long long *)a, y = *(const long long *)b;
+    return (x > y) - (x < y);
+}
+
+/* the current cell's field as ascending vertices z->vid and values z->val */
+static int cell_values(seeder *z)
+{
+    const int nt = z->nt;
+    long long *o = realloc(z->order, (size_t)(nt ? nt : 1) * sizeof(long long));
+    if (o)
+        z->order = o;
+    int *vid = realloc(z->vid, (size_t)(nt ? nt : 1) * sizeof(int));
+    if (vid)
+        z->vid = vid;
+    double *val = realloc(z->val, (size_t)(nt ? nt : 1) * sizeof(double));
+    if (val)
+        z->val = val;
+    if (!o || !vid || !val)
+        return -1;
+    for (int j = 0; j < nt; ++j)
+        o[j] = (long long)z->touched[j] << 32 | j;
+    qsort(o, (size_t)nt, sizeof *o, cmp_ll);
+    for (int k = 0; k < nt; ++k) {
+        vid[k] = (int)(o[k] >> 32);
+        val[k] = z->phi[o[k] & 0xffffffffLL];
     }
+    return 0;
 }
 
 /* distributed runs (ms_cells_distribute_loading): cell i built as a pack */
 static int seed_load(void *ctx, int i, double **pack, ms_err *err)
 {
     seeder *z = ctx;
-    int nt = 0;
-    int rc = seed_region(z, i, &nt, err);
+    int rc = seed_region(z, i, err);
     if (rc >= 0)
-        rc = seed_phi(z, i, nt, 1, err);
+        rc = seed_phi(z, i, 1, err);
+    if (rc >= 0 && cell_values(z) < 0)
+        rc = seed_nomem(err);
     if (rc >= 0)
-        rc = ms_cells_pack_new(z->c, i, z->phi, z->touched, nt, pack, err);
-    seed_reset(z, nt);
+        rc = ms_cells_pack_new(z->c, i, z->vid, z->val, z->nt, pack, err);
+    seed_reset(z);
     return rc;
 }
 
@@ -380,26 +519,23 @@ static int seed_load(void *ctx, int i, double **pack, ms_err *err)
  * s0 >= -2 eps (seed_phi) exceeds -1 + 1e-3 only where s > s0 - 5.374 eps
  * (atanh(0.999) = 3.8002), so the core lies among the touched vertices
  * with s > -7.5 eps. */
-static void seed_ball(const seeder *z, int i, int nt, double hmax, double ball[4])
+static void seed_ball(const seeder *z, int i, double hmax, double ball[4])
 {
     const double *x = z->c->fm->mesh.x;
     double m[3] = {0, 0, 0}, r2 = 0;
     int nc = 0;
-    for (int j = 0; j < nt; ++j) {
-        const int w = z->touched[j];
-        if ((z->owner[w] == i ? z->sd[w] : -z->sd[w]) > -7.5 * z->eps) {
+    for (int j = 0; j < z->nt; ++j)
+        if (seed_s(z, i, j) > -7.5 * z->eps) {
             for (int d = 0; d < 3; ++d)
-                m[d] += x[3 * w + d];
+                m[d] += x[3 * z->touched[j] + d];
             nc++;
         }
-    }
     for (int d = 0; d < 3; ++d)
         m[d] /= nc > 0 ? nc : 1;
-    for (int j = 0; j < nt; ++j) {
-        const int w = z->touched[j];
-        if ((z->owner[w] == i ? z->sd[w] : -z->sd[w]) <= -7.5 * z->eps)
+    for (int j = 0; j < z->nt; ++j) {
+        if (seed_s(z, i, j) <= -7.5 * z->eps)
             continue;
-        const double *p = x + 3 * w;
+        const double *p = x + 3 * z->touched[j];
         double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
         r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
     }
@@ -407,38 +543,46 @@ static void seed_ball(const seeder *z, int i, int nt, double hmax, double ball[4
     ball[3] = sqrt(r2) * (1 + 1e-12) + (z->c->p.margin + 1) * hmax;
 }
 
-int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err)
+/* The regions (read by every rank, so in a distributed run shared by the
+ * ranks of a node): owner[nv], by_owner[nv], owner_start[n + 2], and for a
+ * distributed run every cell's placeholder place[5i ..] (its touched
+ * vertices, a ball that holds its support). */
+typedef struct regions {
+    int *owner, *by_owner, *owner_start;
+    double *place;
+} regions;
+
+static size_t regions_bytes(int nv, int n, size_t off[4])
 {
-    const ms_finemesh *fm = c->fm;
+    off[0] = 0;
+    off[1] = off[0] + (size_t)nv * sizeof(int);
+    off[2] = off[1] + (size_t)nv * sizeof(int);
+    off[3] = (off[2] + ((size_t)n + 2) * sizeof(int) + 7) / 8 * 8;
+    return off[3] + (size_t)n * 5 * sizeof(double);
+}
+
+/* multi-source Dijkstra from the snapped seeds into r->owner; the regions'
+ * vertex lists (whole fine mesh: the positions must be current) */
+static int find_regions(const ms_finemesh *fm, const double *pts, int n, regions *r, heap *h,
+                        ms_err *err)
+{
     const ms_mesh *m = &fm->mesh;
     const ms_topo *t = &fm->topo;
     const int nv = m->nv;
-    const double eps = c->p.eps, band = 12 * eps;
-    if (n < 1 || !(area > 0))
-        return ms_err_set(err, MS_ERR_ARG, "need at least one cell and a positive cell area");
-    int *owner = malloc((size_t)nv * sizeof(int));
+    int *owner = r->owner, rc = MS_OK;
     double *dist = malloc((size_t)nv * sizeof(double));
-    double *sd = malloc((size_t)nv * sizeof(double));
-    double *phi = malloc((size_t)nv * sizeof(double));
-    int *touched = malloc((size_t)nv * sizeof(int));
-    double *src = malloc((size_t)nv * 3 * sizeof(double));
-    int *by_owner = NULL, *owner_start = NULL; /* vertices of region i, ascending */
     int *snap = malloc((size_t)n * sizeof(int));
-    heap h = {0};
-    int rc = MS_OK;
-    if (!owner || !dist || !sd || !phi || !touched || !src || !snap) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+    if (!dist || !snap) {
+        rc = seed_nomem(err);
         goto done;
     }
-    /* Voronoi regions by multi-source Dijkstra from the snapped seeds */
     for (int v = 0; v < nv; ++v) {
         owner[v] = -1;
         dist[v] = INFINITY;
-        sd[v] = NAN;
-        phi[v] = -1;
     }
     if ((rc = ms_nearest_vertices(m, pts, n, snap, err)) < 0)
         goto done;
+    h->n = 0;
     for (int i = 0; i < n; ++i) {
         int best = snap[i];
         if (owner[best] >= 0) {
@@ -450,106 +594,218 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
         }
         owner[best] = i;
         dist[best] = 0;
-        if (heap_push(&h, 0, best) < 0) {
-            rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
+        if (heap_push(h, 0, best) < 0) {
+            rc = seed_nomem(err);
             goto done;
         }
     }
-    {
-        double k;
-        int v;
-        while (heap_pop(&h, &k, &v)) {
-            if (k > dist[v])
-                continue;
-            for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
-                int u = t->adj[p];
-                double d = k + edge_len(m, v, u);
-                if (d < dist[u]) {
-                    dist[u] = d;
-                    owner[u] = owner[v];
-                    if (heap_push(&h, d, u) < 0) {
-                        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-                        goto done;
-                    }
+    double k;
+    int v;
+    while (heap_pop(h, &k, &v)) {
+        if (k > dist[v])
+            continue;
+        for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p) {
+            int u = t->adj[p];
+            double d = k + edge_len(m, v, u);
+            if (d < dist[u]) {
+                dist[u] = d;
+                owner[u] = owner[v];
+                if (heap_push(h, d, u) < 0) {
+                    rc = seed_nomem(err);
+                    goto done;
                 }
             }
         }
     }
     /* the vertices of each region, in increasing index (counting sort) */
-    by_owner = malloc((size_t)nv * sizeof(int));
-    owner_start = calloc((size_t)n + 2, sizeof(int));
-    if (!by_owner || !owner_start) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
-        goto done;
-    }
-    for (int v = 0; v < nv; ++v)
-        if (owner[v] >= 0)
-            owner_start[owner[v] + 2]++;
+    int *start = r->owner_start;
+    memset(start, 0, ((size_t)n + 2) * sizeof(int));
+    for (int u = 0; u < nv; ++u)
+        if (owner[u] >= 0)
+            start[owner[u] + 2]++;
     for (int i = 0; i < n; ++i)
-        owner_start[i + 2] += owner_start[i + 1];
-    for (int v = 0; v < nv; ++v)
-        if (owner[v] >= 0)
-            by_owner[owner_start[owner[v] + 1]++] = v;
-    /* one cell at a time: signed distance to its region's boundary, then
-     * the profile.  A distributed run builds only the cells each rank
-     * needs: every cell first as a placeholder (its seed point for the
-     * centre, its touched vertices for the size, a ball that holds its
-     * support for the halo; the area check of every cell, as a serial
-     * run makes it), then the distribution builds each rank's own cells
-     * and their halo (seed_load), and the owners' values replace the
-     * estimates (ms_cells_share_values). */
-    {
-        seeder z = {c, area, eps, band, owner, by_owner, owner_start, touched, sd, phi, src, h};
-        const int distributed = ms_par_size() > 1;
-        double hmax = 0;
-        for (int v = 0; distributed && v < nv; ++v)
-            for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p)
-                hmax = fmax(hmax, edge_len(m, v, t->adj[p]));
-        for (int i = 0; i < n && rc == MS_OK; ++i) {
-            int nt = 0;
-            rc = seed_region(&z, i, &nt, err);
-            if (rc >= 0)
-                rc = seed_phi(&z, i, nt, !distributed, err);
-            if (rc >= 0 && !distributed)
-                rc = ms_cells_add_from(c, phi, touched, nt, err);
-            if (rc >= 0 && distributed) {
-                ms_cell_packed v;
-                memset(&v, 0, sizeof v);
-                v.index = i;
-                v.n = nt;
-                memcpy(v.com, pts + 3 * i, sizeof v.com);
-                double ball[4];
-                seed_ball(&z, i, nt, hmax, ball);
-                rc = ms_cells_add_absent(c, &v, ball, err);
-            }
-            seed_reset(&z, nt);
-        }
-        if (distributed) {
-            rc = ms_par_agree(rc, err); /* the same verdict on every rank */
-            if (rc >= 0)
-                rc = ms_cells_distribute_loading(c, seed_load, &z, err);
-            if (rc >= 0)
-                rc = ms_cells_share_values(c, err);
-        }
-        h = z.h; /* grown meanwhile */
-        goto out;
-    }
+        start[i + 2] += start[i + 1];
+    for (int u = 0; u < nv; ++u)
+        if (owner[u] >= 0)
+            r->by_owner[start[owner[u] + 1]++] = u;
 done:
-    /* a failure before the cells (every rank passes here or at the agreement
-     * above, never both) */
-    if (ms_par_size() > 1)
-        rc = ms_par_agree(rc, err);
-out:
-    free(by_owner);
-    free(owner_start);
-    free(snap);
-    free(owner);
     free(dist);
-    free(sd);
-    free(phi);
-    free(touched);
-    free(src);
-    free(h.key);
-    free(h.val);
+    free(snap);
+    return rc;
+}
+
+/* the regions, and in a distributed run every cell's placeholder with the
+ * area check of every cell, as a serial run makes it; hmax: the longest
+ * fine edge */
+static int scan_regions(seeder *z, const double *pts, int n, regions *r, double hmax, ms_err *err)
+{
+    MS_TRY(find_regions(z->c->fm, pts, n, r, &z->h, err));
+    z->owner = r->owner;
+    z->by_owner = r->by_owner;
+    z->owner_start = r->owner_start;
+    int rc = MS_OK;
+    for (int i = 0; r->place && i < n && rc == MS_OK; ++i) {
+        rc = seed_region(z, i, err);
+        if (rc >= 0)
+            rc = seed_phi(z, i, 0, err);
+        if (rc >= 0) {
+            r->place[5 * i] = z->nt;
+            seed_ball(z, i, hmax, r->place + 5 * i + 1);
+        }
+        seed_reset(z);
+    }
+    return rc;
+}
+
+static double longest_edge(const ms_finemesh *fm)
+{
+    const ms_topo *t = &fm->topo;
+    double hmax = 0;
+    for (int v = 0; v < fm->mesh.nv; ++v)
+        for (int p = t->adj_ptr[v]; p < t->adj_ptr[v + 1]; ++p)
+            hmax = fmax(hmax, edge_len(&fm->mesh, v, t->adj[p]));
+    return hmax;
+}
+
+static int regions_alloc(regions *r, int nv, int n, int distributed)
+{
+    r->owner = malloc((size_t)nv * sizeof(int));
+    r->by_owner = malloc((size_t)nv * sizeof(int));
+    r->owner_start = malloc(((size_t)n + 2) * sizeof(int));
+    r->place = distributed ? malloc((size_t)n * 5 * sizeof(double)) : NULL;
+    return r->owner && r->by_owner && r->owner_start && (r->place || !distributed) ? 0 : -1;
+}
+
+static void regions_free(regions *r)
+{
+    free(r->owner);
+    free(r->by_owner);
+    free(r->owner_start);
+    free(r->place);
+    memset(r, 0, sizeof *r);
+}
+
+/* A distributed run: node rank 0 scans the regions (it holds the whole fine
+ * mesh: ms_finemesh_build_shared) into memory shared by the node's ranks,
+ * which only read them; without such memory every rank scans for itself.
+ * *block: the shared block (NULL: r is private). */
+static int shared_regions(seeder *z, const double *pts, int n, regions *r, void **block,
+                          size_t *bytes, ms_err *err)
+{
+    const ms_finemesh *fm = z->c->fm;
+    const int nv = fm->mesh.nv, leader = ms_par_node_rank() == 0;
+    size_t off[4];
+    *bytes = regions_bytes(nv, n, off);
+    *block = NULL;
+    struct {
+        int rc;
+        double hmax;
+        char msg[sizeof err->msg];
+    } st;
+    memset(&st, 0, sizeof st);
+    if (leader) {
+        ms_err e;
+        st.hmax = longest_edge(fm);
+        st.rc = regions_alloc(r, nv, n, 1) < 0 ? seed_nomem(&e)
+                                                : scan_regions(z, pts, n, r, st.hmax, &e);
+        if (st.rc < 0)
+            memcpy(st.msg, e.msg, sizeof st.msg);
+    }
+    if (ms_par_node_size() > 1)
+        ms_par_node_bcast(&st, sizeof st);
+    if (st.rc < 0) {
+        regions_free(r);
+        return ms_err_set(err, st.rc, "%s", st.msg);
+    }
+    char *b = ms_par_node_size() > 1 ? ms_par_node_alloc(*bytes) : NULL;
+    if (b) {
+        if (leader) {
+            memcpy(b + off[0], r->owner, (size_t)nv * sizeof(int));
+            memcpy(b + off[1], r->by_owner, (size_t)nv * sizeof(int));
+            memcpy(b + off[2], r->owner_start, ((size_t)n + 2) * sizeof(int));
+            memcpy(b + off[3], r->place, (size_t)n * 5 * sizeof(double));
+            regions_free(r);
+        }
+        ms_par_node_publish(b, *bytes);
+        r->owner = (int *)(b + off[0]);
+        r->by_owner = (int *)(b + off[1]);
+        r->owner_start = (int *)(b + off[2]);
+        r->place = (double *)(b + off[3]);
+        z->owner = r->owner;
+        z->by_owner = r->by_owner;
+        z->owner_start = r->owner_start;
+        *block = b;
+        return MS_OK;
+    }
+    if (leader)
+        return MS_OK;
+    /* a copy per rank: the whole fine mesh current first */
+    ms_finemesh_ensure_range(fm, 0, nv);
+    if (regions_alloc(r, nv, n, 1) < 0)
+        return seed_nomem(err);
+    return scan_regions(z, pts, n, r, st.hmax, err);
+}
+
+int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms_err *err)
+{
+    const ms_finemesh *fm = c->fm;
+    const int nv = fm->mesh.nv;
+    if (n < 1 || !(area > 0))
+        return ms_err_set(err, MS_ERR_ARG, "need at least one cell and a positive cell area");
+    const int distributed = ms_par_size() > 1;
+    seeder z;
+    memset(&z, 0, sizeof z);
+    z.c = c;
+    z.area = area;
+    z.eps = c->p.eps;
+    z.band = 12 * c->p.eps;
+    regions r = {0};
+    void *block = NULL;
+    size_t bytes = 0;
+    int rc;
+    if (!distributed) {
+        /* one cell at a time: signed distance to its region's boundary,
+         * then the profile */
+        rc = regions_alloc(&r, nv, n, 0) < 0 ? seed_nomem(err) : scan_regions(&z, pts, n, &r, 0, err);
+        for (int i = 0; i < n && rc == MS_OK; ++i) {
+            rc = seed_region(&z, i, err);
+            if (rc >= 0)
+                rc = seed_phi(&z, i, 1, err);
+            if (rc >= 0 && cell_values(&z) < 0)
+                rc = seed_nomem(err);
+            if (rc >= 0)
+                rc = ms_cells_add_values(c, z.vid, z.val, z.nt, err);
+            seed_reset(&z);
+        }
+        regions_free(&r);
+        seeder_free(&z);
+        return rc;
+    }
+    /* A distributed run builds only the cells each rank needs: every cell
+     * first as a placeholder (its seed point for the centre, its touched
+     * vertices for the size, a ball that holds its support for the halo;
+     * the area check of every cell, as a serial run makes it), then the
+     * distribution builds each rank's own cells and their halo (seed_load,
+     * which brings up to date only the fine vertices it reads), and the
+     * owners' values replace the estimates (ms_cells_share_values). */
+    rc = shared_regions(&z, pts, n, &r, &block, &bytes, err);
+    for (int i = 0; i < n && rc == MS_OK; ++i) {
+        ms_cell_packed v;
+        memset(&v, 0, sizeof v);
+        v.index = i;
+        v.n = (int)r.place[5 * i];
+        memcpy(v.com, pts + 3 * i, sizeof v.com);
+        rc = ms_cells_add_absent(c, &v, r.place + 5 * i + 1, err);
+    }
+    rc = ms_par_agree(rc, err); /* the same verdict on every rank */
+    if (rc >= 0)
+        rc = ms_cells_distribute_loading(c, seed_load, &z, err);
+    if (rc >= 0)
+        rc = ms_cells_share_values(c, err);
+    if (block)
+        ms_par_node_free(block, bytes);
+    else
+        regions_free(&r);
+    seeder_free(&z);
     return rc;
 }

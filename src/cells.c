@@ -306,11 +306,14 @@ static double core_level(const ms_cell *cl, int margin)
  * The arrays of a support whose vertices are sc->queue[0 .. n) (ascending),
  * marked with stamp in sc->mark, with their hop distances in sc->loc:
  * local triangles and lumped mass; phi and mu from phi_all, mu_all (NULL:
- * -1 and 0).  They replace the cell's arrays (and drop its solver state,
- * the system's pattern included: system_pattern).
+ * -1 and 0), or where vals is not NULL phi from vals[s] at the ascending
+ * vertices vals_at[s] (s < nvals) and -1 elsewhere.  They replace the
+ * cell's arrays (and drop its solver state, the system's pattern included:
+ * system_pattern).
  */
 static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, int stamp,
-                          int n, const double *phi_all, const double *mu_all, ms_err *err)
+                          int n, const double *phi_all, const double *mu_all, const int *vals_at,
+                          const double *vals, int nvals, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     int rc = MS_OK;
@@ -323,11 +326,17 @@ static int support_arrays(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl
     mloc = calloc((size_t)n, sizeof(double));
     if (!vid || !hop || !phi || !mu || !mloc)
         goto nomem;
-    for (int k = 0; k < n; ++k) {
+    for (int k = 0, s = 0; k < n; ++k) {
         int v = sc->queue[k];
         vid[k] = v;
         hop[k] = sc->loc[v];
-        phi[k] = phi_all && phi_all[v] > -1 ? phi_all[v] : -1.0;
+        if (vals) { /* both ascending: a merge */
+            while (s < nvals && vals_at[s] < v)
+                s++;
+            phi[k] = s < nvals && vals_at[s] == v && vals[s] > -1 ? vals[s] : -1.0;
+        } else {
+            phi[k] = phi_all && phi_all[v] > -1 ? phi_all[v] : -1.0;
+        }
         mu[k] = mu_all ? mu_all[v] : 0.0;
         sc->loc[v] = k; /* from here on: local index */
     }
@@ -414,14 +423,16 @@ done:
  * (Re)build the support of a cell from the field values phi_all (global,
  * one per fine vertex, -1 outside; cand[0..ncand) lists the vertices where
  * phi_all may exceed -1 + level, or NULL for all of them, which costs a
- * scan of the whole mesh): core = {phi > -1 + level}, dilated by
+ * scan of the whole mesh; or, where vals is not NULL, the values vals[s]
+ * at the ascending vertices cand[s] and -1 elsewhere): core = {phi > -1 +
+ * level}, dilated by
  * margin hops; vertices outside are dropped (the caller restores the mass
  * they carried).  Builds local triangles, lumped mass, the matrix pattern
  * and slots.
  */
 static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
                          const double *phi_all, const double *mu_all, double level,
-                         const int *cand, int ncand, ms_err *err)
+                         const int *cand, const double *vals, int ncand, ms_err *err)
 {
     const ms_finemesh *fm = c->fm;
     const ms_topo *tp = &fm->topo;
@@ -436,7 +447,7 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
     const int nscan = cand ? ncand : fm->mesh.nv;
     for (int s = 0; s < nscan; ++s) {
         int v = cand ? cand[s] : s;
-        if (phi_all[v] > -1 + level && sc->mark[v] != stamp) {
+        if ((vals ? vals[s] : phi_all[v]) > -1 + level && sc->mark[v] != stamp) {
             sc->mark[v] = stamp;
             sc->loc[v] = 0;
             sc->queue[nq++] = v;
@@ -459,7 +470,7 @@ static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
         }
     }
     ms_sort_ints(sc->queue, nq);
-    return support_arrays(c, sc, cl, stamp, nq, phi_all, mu_all, err);
+    return support_arrays(c, sc, cl, stamp, nq, phi_all, mu_all, cand, vals, ncand, err);
 }
 
 /* lumped mass of the cell's support triangles (after the surface moved) */
@@ -561,13 +572,16 @@ int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err)
     return ms_cells_add_from(c, phi_all, NULL, 0, err);
 }
 
-/* a new cell number index from phi_all: its support, centre, random
- * stream and direction */
+/* a new cell number index from phi_all or vals (build_support): its
+ * support, centre, random stream and direction */
 static int new_cell(ms_cells *c, ms_cell *cl, int index, const double *phi_all, const int *cand,
-                    int ncand, ms_err *err)
+                    const double *vals, int ncand, ms_err *err)
 {
     memset(cl, 0, sizeof *cl);
-    MS_TRY(build_support(c, &c->scr[0], cl, phi_all, NULL, 1e-3, cand, ncand, err));
+    MS_TRY(build_support(c, &c->scr[0], cl, phi_all, NULL, 1e-3, cand, vals, ncand, err));
+    /* the fine mesh may follow the surface lazily (finemesh.h): the
+     * centre below reads the support's positions and normals */
+    ms_finemesh_ensure(c->fm, cl->vid, cl->n);
     ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)index);
     double nrm[3];
     cell_centre(c, cl, nrm);
@@ -596,7 +610,15 @@ static int room_for_one(ms_cells *c, ms_err *err)
 int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err)
 {
     MS_TRY(room_for_one(c, err));
-    MS_TRY(new_cell(c, &c->cell[c->n], c->n, phi_all, cand, ncand, err));
+    MS_TRY(new_cell(c, &c->cell[c->n], c->n, phi_all, cand, NULL, ncand, err));
+    c->n++;
+    return MS_OK;
+}
+
+int ms_cells_add_values(ms_cells *c, const int *vid, const double *phi, int n, ms_err *err)
+{
+    MS_TRY(room_for_one(c, err));
+    MS_TRY(new_cell(c, &c->cell[c->n], c->n, NULL, vid, phi, n, err));
     c->n++;
     return MS_OK;
 }
@@ -1231,7 +1253,7 @@ static int rebuild(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, ms_er
         phi_all[old[k]] = cl->phi[k];
         mu_all[old[k]] = cl->mu[k];
     }
-    int rc = build_support(c, sc, cl, phi_all, mu_all, level, old, n_old, err);
+    int rc = build_support(c, sc, cl, phi_all, mu_all, level, old, NULL, n_old, err);
     for (int k = 0; k < n_old; ++k) {
         phi_all[old[k]] = -1.0;
         mu_all[old[k]] = 0.0;
@@ -1946,7 +1968,7 @@ static int unpack_cell(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl, c
         sc->loc[u] = (int)q[n + k];
         sc->queue[k] = u;
     }
-    MS_TRY(support_arrays(c, sc, cl, stamp, n, NULL, NULL, err));
+    MS_TRY(support_arrays(c, sc, cl, stamp, n, NULL, NULL, NULL, NULL, 0, err));
     unpack_fields(cl, v);
     cl->mass0 = v[15]; /* not shared with the centres: a placeholder of the set-up lacks it */
     cell_reset_solver(cl);
@@ -1990,11 +2012,11 @@ double *ms_cells_pack_make(const ms_cell_packed *v)
     return q;
 }
 
-int ms_cells_pack_new(ms_cells *c, int index, const double *phi_all, const int *cand, int ncand,
+int ms_cells_pack_new(ms_cells *c, int index, const int *vid, const double *phi, int n,
                       double **pack, ms_err *err)
 {
     ms_cell cl;
-    int rc = new_cell(c, &cl, index, phi_all, cand, ncand, err);
+    int rc = new_cell(c, &cl, index, NULL, vid, phi, n, err);
     if (rc >= 0 && !(*pack = malloc((size_t)pack_doubles(cl.n) * sizeof(double))))
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a new cell");
     if (rc >= 0)

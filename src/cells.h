@@ -227,6 +227,9 @@ int ms_cells_add(ms_cells *c, const double *phi_all, ms_err *err);
 /* The same, where phi_all > -1 + 1e-3 only at the ncand vertices cand[]
  * (any order, repeats allowed): O(support) instead of a scan of the mesh. */
 int ms_cells_add_from(ms_cells *c, const double *phi_all, const int *cand, int ncand, ms_err *err);
+/* The same from the values phi[k] at the ascending fine vertices vid[k]
+ * (-1 elsewhere): no array over the fine mesh. */
+int ms_cells_add_values(ms_cells *c, const int *vid, const double *phi, int n, ms_err *err);
 
 /* The fine mesh moved (its geometry was refreshed): update the cells'
  * lumped masses (the previous ones are kept for the time derivative).
@@ -311,11 +314,12 @@ int ms_cells_add_absent(ms_cells *c, const ms_cell_packed *v, const double ball[
 void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4]);
 double *ms_cells_pack_make(const ms_cell_packed *v);
 /* A fresh start without any rank building every cell (cellinit.c): cell
- * number index built from phi_all as ms_cells_add_from would (its random
- * stream from index), returned as a pack; and after the distribution the
+ * number index built from the values phi at the ascending vertices vid as
+ * ms_cells_add_values would (its random stream from index), returned as a
+ * pack; and after the distribution the
  * owners' per-cell values (centres, directions, random streams, balls) on
  * every rank, in place of the placeholders' estimates (collective). */
-int ms_cells_pack_new(ms_cells *c, int index, const double *phi_all, const int *cand, int ncand,
+int ms_cells_pack_new(ms_cells *c, int index, const int *vid, const double *phi, int n,
                       double **pack, ms_err *err);
 int ms_cells_share_values(ms_cells *c, ms_err *err);
 int ms_cells_distribute_loading(ms_cells *c,

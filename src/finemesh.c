@@ -316,7 +316,8 @@ int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
     return MS_OK;
 }
 
-static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, int lazy, ms_err *err);
+static int macro_part(ms_finemesh *fm, const double *X, ms_err *err);
 
 int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err)
 {
@@ -393,7 +394,7 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
         goto fail;
     if ((rc = build_vertex_tables(fm, err)) < 0)
         goto fail;
-    if ((rc = vertex_state(fm, macro, err)) < 0)
+    if ((rc = vertex_state(fm, macro, 0, err)) < 0)
         goto fail;
     /* h of the interpolated positions; then the edges, which nothing reads
      * any more, go (3 ints per fine vertex each) */
@@ -410,11 +411,15 @@ fail:
 }
 
 /* what every rank computes for itself from the structure and the macro
- * mesh: the O(macro) tables, the positions and the geometry */
-static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+ * mesh: the O(macro) tables, the positions and the geometry (lazy: only
+ * what a move computes, every other vertex stale for ms_finemesh_ensure;
+ * the arrays are allocated but not written, so they take no memory where
+ * nothing ensures them) */
+static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, int lazy, ms_err *err)
 {
     MS_TRY(build_macro_tables(fm, macro, err));
-    ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
+    if (!lazy)
+        ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
     fm->macro_x = macro->x;
     fm->geom.nv = fm->mesh.nv;
     fm->geom.nf = fm->mesh.nf;
@@ -425,7 +430,7 @@ static int vertex_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
     fm->epoch = 1;
     if (!fm->geom.mass || !fm->geom.normal || !fm->stamp)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine geometry");
-    return ms_finemesh_geometry(fm, err);
+    return lazy ? macro_part(fm, macro->x, err) : ms_finemesh_geometry(fm, err);
 }
 
 /* ---- the structure in one block (shared by the ranks of a node) --------- */
@@ -527,7 +532,7 @@ void ms_finemesh_structure_move(ms_finemesh *fm, void *block)
     fm->structure_bytes = bytes;
 }
 
-int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro,
+int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro, int lazy,
                                  ms_err *err)
 {
     memset(fm, 0, sizeof *fm);
@@ -548,13 +553,14 @@ int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *ma
     if (rc >= 0 && !(fm->mesh.x = malloc((size_t)(h->nv ? h->nv : 1) * 3 * sizeof(double))))
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the fine mesh");
     if (rc >= 0)
-        rc = vertex_state(fm, macro, err);
+        rc = vertex_state(fm, macro, lazy, err);
     if (rc < 0)
         ms_finemesh_free(fm);
     return rc;
 }
 
-int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err)
+int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, int lazy,
+                             ms_err *err)
 {
     if (ms_par_node_size() <= 1)
         return ms_finemesh_build(fm, macro, levels, err);
@@ -591,7 +597,7 @@ int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, 
     ms_par_node_publish(block, (size_t)st.bytes);
     if (leader)
         return MS_OK;
-    int rc = ms_finemesh_structure_attach(fm, block, macro, err);
+    int rc = ms_finemesh_structure_attach(fm, block, macro, lazy, err);
     if (rc < 0) {
         ms_par_node_free(block, (size_t)st.bytes);
         return rc;
@@ -647,7 +653,7 @@ static void release_stale(ms_finemesh *fm, int first)
 
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
-    const int nvm = fm->nv_level[0], nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
+    const int nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
     /* every vertex stale first, so that after a failure below the positions
      * completed by ms_finemesh_ensure_all are the new ones, as after a
      * failed ms_finemesh_update */
@@ -659,12 +665,22 @@ int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
     }
     if (fm->release_stale && fm->epoch % MS_FINE_RELEASE_EVERY == 2)
         release_stale(fm, nprobe); /* the first move after the build (epoch 2), and so on */
+    return macro_part(fm, macro->x, err);
+}
+
+/* what a move computes at once from the macro positions X: the macro
+ * vertices, the per-macro-triangle geometry and the totals, and the probe
+ * vertices (the macro vertices and one per macro edge), on which the check
+ * for a zero normal is exact */
+static int macro_part(ms_finemesh *fm, const double *X, ms_err *err)
+{
+    const int nvm = fm->nv_level[0], nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
     for (int v = 0; v < nvm; ++v) /* what the macro geometry reads */
-        vertex_position(fm, macro->x, v);
+        vertex_position(fm, X, v);
     MS_TRY(macro_geometry(fm, err));
-    for (int v = 0; v < nprobe; ++v) { /* the macro vertices and one per macro edge */
+    for (int v = 0; v < nprobe; ++v) {
         if (v >= nvm) /* the macro vertices' positions are set above */
-            vertex_position(fm, macro->x, v);
+            vertex_position(fm, X, v);
         if (!vertex_geometry(fm, v))
             return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %d has a zero normal", v);
         fm->stamp[v] = fm->epoch;
@@ -686,16 +702,21 @@ void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n)
     }
 }
 
-void ms_finemesh_ensure_all(ms_finemesh *fm)
+void ms_finemesh_ensure_range(const ms_finemesh *fm, int from, int to)
 {
     if (fm->all_current)
         return;
-    const int nv = fm->mesh.nv;
-#pragma omp parallel for schedule(static) if (nv > 20000)
-    for (int v = 0; v < nv; ++v)
+#pragma omp parallel for schedule(static) if (to - from > 20000)
+    for (int v = from; v < to; ++v)
         if (fm->stamp[v] != fm->epoch) {
             vertex_position(fm, fm->macro_x, v);
             vertex_geometry(fm, v);
+            fm->stamp[v] = fm->epoch;
         }
+}
+
+void ms_finemesh_ensure_all(ms_finemesh *fm)
+{
+    ms_finemesh_ensure_range(fm, 0, fm->mesh.nv);
     fm->all_current = 1;
 }

@@ -144,16 +144,19 @@ int ms_finemesh_build(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err 
 /* The same, collective over the ranks of a node (par.h): one copy of the
  * structure per node where the node can share memory (ms_par_node_alloc),
  * else ms_finemesh_build on every rank.  The result is that of
- * ms_finemesh_build bitwise. */
-int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, ms_err *err);
+ * ms_finemesh_build bitwise; lazy: on the ranks that attach to the node's
+ * copy, only as after ms_finemesh_move (below): every vertex but the probes
+ * is stale until ms_finemesh_ensure, and takes no memory until then. */
+int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, int lazy,
+                             ms_err *err);
 /* The two halves of the sharing, usable without ranks: the bytes of the
  * structure of a built fine mesh, its move into `block` (which then holds
  * it; fm's own copies are freed), and the attachment of another fine mesh
  * to such a block, with its own per-vertex state computed for the macro
- * mesh. */
+ * mesh (lazy: as ms_finemesh_move leaves it). */
 size_t ms_finemesh_structure_bytes(const ms_finemesh *fm);
 void ms_finemesh_structure_move(ms_finemesh *fm, void *block);
-int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro,
+int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *macro, int lazy,
                                  ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
@@ -175,6 +178,8 @@ int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
 enum { MS_FINE_RELEASE_EVERY = 64 };
 void ms_finemesh_ensure(const ms_finemesh *fm, const int *vid, int n);
 void ms_finemesh_ensure_all(ms_finemesh *fm);
+/* vertices from .. to - 1 */
+void ms_finemesh_ensure_range(const ms_finemesh *fm, int from, int to);
 /* The fine positions for macro positions X ([nv_macro][3]) into x
  * ([nv][3]): the ones ms_finemesh_update computes, bitwise. */
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x);

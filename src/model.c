@@ -204,7 +204,12 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
     }
     /* every rank goes on, or none (a rank without memory for its own state
      * must not leave the others in the collectives below) */
-    if ((rc = ms_par_agree(ms_finemesh_build_shared(&m->fm, &mesh, k, err), err)) < 0) {
+    /* lazy: the ranks other than the node's first compute the fine
+     * positions and geometry only where their cells read them (finemesh.h,
+     * ms_finemesh_ensure), from the start on; node rank 0 builds the whole
+     * mesh (and global rank 0 keeps it whole for the outputs) */
+    const int lazy = ms_par_size() > 1;
+    if ((rc = ms_par_agree(ms_finemesh_build_shared(&m->fm, &mesh, k, lazy, err), err)) < 0) {
         ms_mesh_free(&mesh);
         ms_model_free(m);
         return rc;
@@ -212,6 +217,7 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
     /* a rank that moves the fine mesh lazily (model_substep) keeps resident
      * only what it brings up to date; rank 0 completes it for the outputs */
     m->fm.release_stale = ms_par_size() > 1 && !ms_par_root();
+    m->fm.macro_x = m->surf.mesh.x; /* the same positions as mesh's, which goes */
     ms_mesh_free(&mesh);
     ms_cell_params p;
     ms_cell_params_default(&p);

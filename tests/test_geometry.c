@@ -501,8 +501,31 @@ static void test_finemesh_structure_block(void)
     ms_finemesh_structure_move(&own, block);
     CHECK(own.structure == block && (void *)own.mesh.f > block);
     check_same_finemesh(&own, &ref, "moved into the block");
-    CHECK_INT_EQ(ms_finemesh_structure_attach(&att, block, &m, &e), MS_OK);
+    CHECK_INT_EQ(ms_finemesh_structure_attach(&att, block, &m, 0, &e), MS_OK);
     check_same_finemesh(&att, &ref, "attached to the block");
+    /* attached lazily (the ranks of a distributed run but the node's
+     * first): the totals at once, a vertex when ensured, bitwise; the
+     * others not computed */
+    ms_finemesh lz;
+    CHECK_INT_EQ(ms_finemesh_structure_attach(&lz, block, &m, 1, &e), MS_OK);
+    CHECK(!lz.all_current && lz.geom.area == ref.geom.area && lz.geom.volume == ref.geom.volume);
+    const int nv = ref.mesh.nv, probe = ref.nv_level[1];
+    int some[3] = {nv - 1, probe + 7, nv / 2}, fresh = 0, right = 0;
+    for (int k = 0; k < 3; ++k)
+        fresh += lz.stamp[some[k]] == lz.epoch;
+    ms_finemesh_ensure(&lz, some, 3);
+    for (int k = 0; k < 3; ++k) {
+        const int v = some[k];
+        right += lz.stamp[v] == lz.epoch && same_doubles(lz.mesh.x + 3 * v, ref.mesh.x + 3 * v, 3) &&
+                 lz.geom.mass[v] == ref.geom.mass[v] &&
+                 same_doubles(lz.geom.normal + 3 * v, ref.geom.normal + 3 * v, 3);
+    }
+    CHECK_INT_EQ(fresh, 0);
+    CHECK_INT_EQ(right, 3);
+    ms_finemesh_ensure_range(&lz, 0, nv / 3);
+    ms_finemesh_ensure_all(&lz);
+    check_same_finemesh(&lz, &ref, "attached lazily, then ensured");
+    ms_finemesh_free(&lz);
     for (int i = 0; i < 3 * m.nv; ++i) /* the surface moves */
         m.x[i] *= 1 + 0.03 * cos(0.7 * i);
     CHECK_INT_EQ(ms_finemesh_update(&ref, &m, &e), MS_OK);
@@ -515,7 +538,7 @@ static void test_finemesh_structure_block(void)
     ms_mesh m2;
     ms_finemesh bad;
     CHECK_INT_EQ(ms_mesh_icosphere(&m2, 2, 1.0, &e), MS_OK);
-    CHECK_INT_EQ(ms_finemesh_structure_attach(&bad, block, &m2, &e), MS_ERR_ARG);
+    CHECK_INT_EQ(ms_finemesh_structure_attach(&bad, block, &m2, 0, &e), MS_ERR_ARG);
     ms_mesh_free(&m2);
     ms_finemesh_free(&att);
     ms_finemesh_free(&own); /* the block stays its owner's */
