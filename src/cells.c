@@ -1718,18 +1718,22 @@ static void centre_unpack(ms_cell *cl, const double *v)
 }
 
 /* a ball around the vertices of the cell's support: their mean and the
- * largest distance from it (halo) */
+ * largest distance from it (halo); the positions as they are current,
+ * where the fine mesh follows the surface lazily without bringing them up
+ * to date (a restart reads every cell's ball: ms_finemesh_position) */
 void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball[4])
 {
-    const double *x = c->fm->mesh.x;
-    double m[3] = {0, 0, 0}, r2 = 0;
-    for (int k = 0; k < n; ++k)
+    const ms_finemesh *fm = c->fm;
+    double m[3] = {0, 0, 0}, r2 = 0, p[3];
+    for (int k = 0; k < n; ++k) {
+        ms_finemesh_position(fm, vid[k], p);
         for (int d = 0; d < 3; ++d)
-            m[d] += x[3 * vid[k] + d];
+            m[d] += p[d];
+    }
     for (int d = 0; d < 3; ++d)
         m[d] /= n > 0 ? n : 1;
     for (int k = 0; k < n; ++k) {
-        const double *p = x + 3 * vid[k];
+        ms_finemesh_position(fm, vid[k], p);
         double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
         r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
     }

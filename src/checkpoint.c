@@ -1564,6 +1564,51 @@ done:
     return rc;
 }
 
+/* 1 where /fine/x holds the interpolation of the loaded surface, bitwise
+ * (every checkpoint this code writes: the fine positions always are),
+ * read in slices of 64 k vertices; 0 where it differs or cannot be read as
+ * slices (the whole read then says why) */
+static int fine_is_interpolated(hid_t g, const ms_model *m)
+{
+    const ms_finemesh *fm = &m->fm;
+    const int nv = fm->mesh.nv, chunk = 65536;
+    hid_t d = H5Dopen2(g, "x", H5P_DEFAULT);
+    if (d < 0)
+        return 0;
+    hid_t fs = H5Dget_space(d);
+    hsize_t dims[2] = {0, 0};
+    int same = fs >= 0 && H5Sget_simple_extent_ndims(fs) == 2 &&
+               H5Sget_simple_extent_dims(fs, dims, NULL) >= 0 && dims[0] == (hsize_t)nv &&
+               dims[1] == 3;
+    double *got = same ? malloc((size_t)chunk * 3 * sizeof(double)) : NULL;
+    double *want = same ? malloc((size_t)chunk * 3 * sizeof(double)) : NULL;
+    same = same && got && want;
+    for (int v0 = 0; same && v0 < nv; v0 += chunk) {
+        const int n = nv - v0 < chunk ? nv - v0 : chunk;
+        hsize_t off[2] = {(hsize_t)v0, 0}, cnt[2] = {(hsize_t)n, 3};
+        hid_t ms = H5Screate_simple(2, cnt, NULL);
+        same = ms >= 0 && H5Sselect_hyperslab(fs, H5S_SELECT_SET, off, NULL, cnt, NULL) >= 0 &&
+               H5Dread(d, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, got) >= 0;
+        if (ms >= 0)
+            H5Sclose(ms);
+        if (same) {
+            ms_finemesh_interpolate_range(fm, m->surf.mesh.x, v0, v0 + n, want);
+            same = !memcmp(got, want, (size_t)n * 3 * sizeof(double));
+        }
+    }
+    free(got);
+    free(want);
+    if (fs >= 0)
+        H5Sclose(fs);
+    H5Dclose(d);
+    return same;
+}
+
+/* /fine: the positions and the geometry.  A rank that follows the surface
+ * lazily (a distributed run's ranks but each node's first, model.c) only
+ * checks that the positions are those of the surface, slice by slice, and
+ * keeps the per-vertex state for its cells to bring up to date
+ * (ms_finemesh_move), so it holds none of the whole fine mesh */
 static int load_fine(const rctx *r, hid_t f, ms_model *m)
 {
     hid_t g = H5Gopen2(f, "fine", H5P_DEFAULT);
@@ -1573,9 +1618,15 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     int rc = r_ai(r, g, "/fine", "levels", &levels);
     if (rc >= 0 && levels != m->fm.levels)
         rc = r_fail(r, "/fine", "levels", "differs from the configuration's fine mesh");
+    ms_err e;
+    if (rc >= 0 && !m->fm.all_current && fine_is_interpolated(g, m)) {
+        if (ms_finemesh_move(&m->fm, &m->surf.mesh, &e) < 0)
+            rc = r_fail(r, "/fine", "x", e.msg);
+        H5Gclose(g);
+        return rc;
+    }
     if (rc >= 0)
         rc = r_d2(r, g, "/fine", "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
-    ms_err e;
     if (rc >= 0 && ms_finemesh_geometry(&m->fm, &e) < 0)
         rc = r_fail(r, "/fine", "x", e.msg);
     H5Gclose(g);

@@ -290,14 +290,9 @@ static int vertex_geometry(const ms_finemesh *fm, int v)
     return 1;
 }
 
-/* the position of fine vertex v from the macro positions X */
 static inline void vertex_position(const ms_finemesh *fm, const double *X, int v)
 {
-    const int *p = fm->par + 3 * v;
-    const double *w = fm->w + 3 * v;
-    double *x = fm->mesh.x + 3 * v;
-    for (int d = 0; d < 3; ++d)
-        x[d] = w[0] * X[3 * p[0] + d] + w[1] * X[3 * p[1] + d] + w[2] * X[3 * p[2] + d];
+    ms_finemesh_interpolate_one(fm, X, v, fm->mesh.x + 3 * v);
 }
 
 int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
@@ -609,12 +604,15 @@ int ms_finemesh_build_shared(ms_finemesh *fm, const ms_mesh *macro, int levels, 
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x)
 {
 #pragma omp parallel for schedule(static) if (fm->mesh.nv > 20000)
-    for (int v = 0; v < fm->mesh.nv; ++v) {
-        const int *p = fm->par + 3 * v;
-        const double *w = fm->w + 3 * v;
-        for (int d = 0; d < 3; ++d)
-            x[3 * v + d] = w[0] * X[3 * p[0] + d] + w[1] * X[3 * p[1] + d] + w[2] * X[3 * p[2] + d];
-    }
+    for (int v = 0; v < fm->mesh.nv; ++v)
+        ms_finemesh_interpolate_one(fm, X, v, x + 3 * v);
+}
+
+void ms_finemesh_interpolate_range(const ms_finemesh *fm, const double *X, int from, int to,
+                                   double *x)
+{
+    for (int v = from; v < to; ++v)
+        ms_finemesh_interpolate_one(fm, X, v, x + 3 * (v - from));
 }
 
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)

@@ -183,6 +183,29 @@ void ms_finemesh_ensure_range(const ms_finemesh *fm, int from, int to);
 /* The fine positions for macro positions X ([nv_macro][3]) into x
  * ([nv][3]): the ones ms_finemesh_update computes, bitwise. */
 void ms_finemesh_interpolate(const ms_finemesh *fm, const double *X, double *x);
+/* The position x[0 .. 2] of fine vertex v from the macro positions X: the
+ * one formula of every fine position (build, update, move, restart) */
+static inline void ms_finemesh_interpolate_one(const ms_finemesh *fm, const double *X, int v,
+                                               double *x)
+{
+    const int *p = fm->par + 3 * v;
+    const double *w = fm->w + 3 * v;
+    for (int d = 0; d < 3; ++d)
+        x[d] = w[0] * X[3 * p[0] + d] + w[1] * X[3 * p[1] + d] + w[2] * X[3 * p[2] + d];
+}
+/* The current position of fine vertex v, computed where it is stale
+ * without bringing it up to date (reads only: nothing becomes resident) */
+static inline void ms_finemesh_position(const ms_finemesh *fm, int v, double *x)
+{
+    if (fm->all_current || fm->stamp[v] == fm->epoch)
+        for (int d = 0; d < 3; ++d)
+            x[d] = fm->mesh.x[3 * v + d];
+    else
+        ms_finemesh_interpolate_one(fm, fm->macro_x, v, x);
+}
+/* The same for the vertices from .. to - 1, into x[3 (v - from) ..] */
+void ms_finemesh_interpolate_range(const ms_finemesh *fm, const double *X, int from, int to,
+                                   double *x);
 /* The fine geometry (fm->macro_geo per macro triangle; fm->geom: lumped
  * masses, vertex normals, total area and volume, smallest face and largest
  * aspect) from the current fine positions of the macro vertices,
