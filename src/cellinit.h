@@ -14,7 +14,14 @@
  * Cost: O(nv log nv) for the regions plus O(region + band) per cell; the
  * seeds are snapped through a uniform grid (ms_nearest_vertices), and each
  * cell's support is built from the vertices its distance field touched, so
- * no step scans the whole mesh once per cell.
+ * no step scans the whole mesh once per cell.  The per-cell scratch is in
+ * local numbering (a hash of the touched vertices), so apart from the
+ * regions (two ints per fine vertex) nothing is an array over the fine
+ * mesh.  In a distributed run node rank 0 finds the regions and every
+ * cell's placeholder into memory the node's ranks share (par.h); the
+ * other ranks only build their own cells and halo, reading the fine
+ * positions and masses there alone (the fine mesh follows the surface
+ * lazily on them from the start: finemesh.h).
  */
 #ifndef MS_CELLINIT_H
 #define MS_CELLINIT_H

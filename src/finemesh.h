@@ -45,7 +45,8 @@
  * one node of a distributed run share one copy of the structure
  * (ms_finemesh_build_shared: node rank 0 builds it into shared memory, the
  * others map it read-only and compute their own state from it, bitwise
- * the same); the edge list of the fine topology is dropped after the build.
+ * the same, only where they read it: lazily from the start); the edge list
+ * of the fine topology is dropped after the build.
  *
  * The refinement hierarchy is kept for multigrid (multigrid.h): vertex
  * numbers nest, the vertices of level l are 0 .. nv_level[l] - 1 (level 0
