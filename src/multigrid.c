@@ -205,7 +205,8 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
          * array and sorted (rows hold ~7-20 blocks), so the pattern costs
          * O(fine blocks) instead of a sort of all pairs.  Each pair keeps
          * its origin (fine block, p, r), which receives the pair's block
-         * index within row I: the rap slots of ms_mg_numeric. */
+         * index within row I: the rap slots of ms_mg_numeric, one byte each
+         * (four ints had been 16 % of a cell's solver memory). */
         long nbf = Af->ptr[2 * nf] / 4;
         int *rowstart = calloc((size_t)nc + 2, sizeof(int));
         int *pj = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));    /* J of each pair */
@@ -214,7 +215,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         int *ucol = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int)); /* unique J per row */
         int *blkcount = malloc((size_t)(nc ? nc : 1) * sizeof(int));
         int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
-        F->rap = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));
+        F->rap = malloc((size_t)(nbf ? nbf : 1) * 4);
         if (!rowstart || !pj || !porig || !mark || !ucol || !blkcount || !ptr || !F->rap) {
             free(rowstart);
             free(pj);
@@ -229,11 +230,11 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         for (int i = 0; i < nf; ++i)
             for (int b = 0; b < nblk(Af, i); ++b) {
                 int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
-                int *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
+                unsigned char *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
                 for (int p = 0; p < 2; ++p)
                     for (int r = 0; r < 2; ++r) {
                         int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
-                        slot[2 * p + r] = -1;
+                        slot[2 * p + r] = MS_MG_NO_PAIR;
                         if (I >= 0 && J >= 0)
                             rowstart[I + 2]++;
                     }
@@ -257,7 +258,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         /* now the pairs of row I are pj[rowstart[I] .. rowstart[I + 1]) */
         for (int J = 0; J < nc; ++J)
             mark[J] = -1;
-        int ntot = 0;
+        int ntot = 0, wide = 0;
         for (int I = 0; I < nc; ++I) {
             int nu = 0, e0 = rowstart[I], e1 = rowstart[I + 1];
             int *row = ucol + ntot;
@@ -272,8 +273,9 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
                     }
                     row[q] = J;
                 }
-            for (int e = e0; e < e1; ++e)
-                F->rap[porig[e]] = find_int(row, nu, pj[e]);
+            wide |= nu >= MS_MG_NO_PAIR;
+            for (int e = e0; e < e1 && !wide; ++e)
+                F->rap[porig[e]] = (unsigned char)find_int(row, nu, pj[e]);
             blkcount[I] = nu;
             ntot += nu;
         }
@@ -281,6 +283,16 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         free(porig);
         free(mark);
         free(rowstart);
+        if (wide) {
+            free(ucol);
+            free(blkcount);
+            free(ptr);
+            free(cg);
+            free(gid);
+            ms_mg_free(mg);
+            return ms_err_set(err, MS_ERR_INTERNAL,
+                              "multigrid: a coarse row with %d or more blocks", MS_MG_NO_PAIR);
+        }
         int *col = malloc((size_t)(ntot ? ntot : 1) * 4 * sizeof(int));
         if (!col) {
             free(ucol);
@@ -370,14 +382,14 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
                 int j = Af->col[r0 + 2 * b] / 2;
                 double a00 = Af->val[r0 + 2 * b], a01 = Af->val[r0 + 2 * b + 1];
                 double a10 = Af->val[r1 + 2 * b], a11 = Af->val[r1 + 2 * b + 1];
-                const int *slot = F->rap + 4 * ((long)r0 / 4 + b);
+                const unsigned char *slot = F->rap + 4 * ((long)r0 / 4 + b);
                 for (int p = 0; p < 2; ++p) {
                     int I = F->cp[2 * i + p];
                     if (I < 0)
                         continue;
                     for (int r = 0; r < 2; ++r) {
                         int pos = slot[2 * p + r];
-                        if (pos < 0)
+                        if (pos == MS_MG_NO_PAIR)
                             continue;
                         double w = F->cw[2 * i + p] * F->cw[2 * j + r];
                         double *c0 = Ac->val + Ac->ptr[2 * I] + 2 * pos;

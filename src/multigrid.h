@@ -21,6 +21,7 @@
 #include "sparse.h"
 
 #define MS_MG_MAX_LEVELS 8
+#define MS_MG_NO_PAIR 255
 
 typedef struct ms_mg_level {
     int n;           /* vertices of this level (2 n unknowns) */
@@ -29,7 +30,9 @@ typedef struct ms_mg_level {
     double *dinv;    /* [n][4] inverse of the diagonal 2x2 block, row-major */
     int *cp;         /* [n][2] parents on the next coarser level (-1: none) */
     double *cw;      /* [n][2] their interpolation weights */
-    int *rap;        /* [blocks][2][2] block index in the coarse row of each parent pair */
+    unsigned char *rap; /* [blocks][2][2] block index in the coarse row of each parent
+                           pair (MS_MG_NO_PAIR: none); a coarse row has at most 255
+                           blocks (checked), about 20 on these meshes */
     double *x, *b, *r; /* [2 n] work */
 } ms_mg_level;
 
