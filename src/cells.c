@@ -152,14 +152,18 @@ void ms_cell_params_default(ms_cell_params *p)
 /* the support arrays, fields and matrix of a cell (NULL afterwards) */
 static void cell_arrays_free(ms_cell *cl)
 {
-    int **ia[6] = {&cl->vid, &cl->tri, &cl->ltri, &cl->hop, &cl->slot, &cl->dslot};
+    int **ia[6] = {&cl->vid, &cl->tri, &cl->ltri, &cl->hop, &cl->dslot, NULL};
     double **da[6] = {&cl->phi, &cl->mu, &cl->mloc, &cl->mold, &cl->phi_old, &cl->mu_old};
     for (int k = 0; k < 6; ++k) {
-        free(*ia[k]);
-        *ia[k] = NULL;
+        if (ia[k]) {
+            free(*ia[k]);
+            *ia[k] = NULL;
+        }
         free(*da[k]);
         *da[k] = NULL;
     }
+    free(cl->slot);
+    cl->slot = NULL;
     ms_csr_free(&cl->A);
 }
 
@@ -855,7 +859,8 @@ static int system_pattern(ms_cell *cl, ms_err *err)
     int *tptr = calloc((size_t)n + 1, sizeof(int)), *tat = malloc((size_t)(nt ? nt : 1) * 3 * sizeof(int));
     int *pptr = malloc(((size_t)n + 1) * sizeof(int)), *pcol = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int));
     int *ptr = malloc(((size_t)2 * n + 1) * sizeof(int)), *col = NULL;
-    int *slot = malloc((size_t)(nt ? nt : 1) * 9 * sizeof(int)), *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
+    unsigned char *slot = malloc((size_t)(nt ? nt : 1) * 9);
+    int *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
     if (!tptr || !tat || !pptr || !pcol || !ptr || !slot || !dslot)
         goto nomem;
     ms_vertex_faces(n, ltri, nt, tptr, tat); /* the local triangles at each local vertex */
@@ -903,20 +908,34 @@ static int system_pattern(ms_cell *cl, ms_err *err)
         goto done;
     for (int k = 0; k < n; ++k)
         dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
-    /* the (phi row, phi col) entry of corners (a, b); rows 2k and 2k + 1
+    /* the block of corners (a, b) within corner a's vertex row (its
+     * (phi row, phi col) entry at ptr[2 la] + 2 q); rows 2k and 2k + 1
      * share their column list, so the (mu row, phi col) entry is the same
-     * position in row 2k + 1 */
+     * position in row 2k + 1.  A byte each: a vertex row holds a block per
+     * neighbour and itself, about 7 (checked below 256) */
+    int wide = 0;
     for (int t = 0; t < nt; ++t)
-        for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b)
-                slot[9 * t + 3 * a + b] = ms_csr_slot(&A, 2 * ltri[3 * t + a], 2 * ltri[3 * t + b]);
+        for (int a = 0; a < 3; ++a) {
+            const int row = 2 * ltri[3 * t + a];
+            for (int b = 0; b < 3; ++b) {
+                const int q = (ms_csr_slot(&A, row, 2 * ltri[3 * t + b]) - A.ptr[row]) / 2;
+                wide |= q > 255;
+                slot[9 * t + 3 * a + b] = (unsigned char)q;
+            }
+        }
+    if (wide) {
+        ms_csr_free(&A);
+        rc = ms_err_set(err, MS_ERR_INTERNAL, "a cell's fine vertex with more than 255 neighbours");
+        goto done;
+    }
     ms_csr_free(&cl->A);
     free(cl->slot);
     free(cl->dslot);
     cl->A = A;
     cl->slot = slot;
     cl->dslot = dslot;
-    slot = dslot = NULL;
+    slot = NULL;
+    dslot = NULL;
     goto done;
 nomem:
     rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell matrix");
@@ -974,7 +993,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
     for (int t = 0; t < cl->nt; ++t) {
         int tt = cl->tri[t];
         const int *lq = cl->ltri + 3 * t;
-        const int *sl = cl->slot + 9 * t;
+        const unsigned char *sl = cl->slot + 9 * t;
         if (need_grad) {
             double basis[3][3], area = ms_fine_face_area(fm, tt), gr[3];
             tri_basis(fm, tt, basis);
@@ -1007,7 +1026,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         for (int a = 0; a < 3; ++a) {
             const int row = 2 * lq[a], mu_off = A->ptr[row + 1] - A->ptr[row];
             for (int b = 0; b < 3; ++b) {
-                int pp = sl[3 * a + b], mp = pp + mu_off;
+                int pp = A->ptr[row] + 2 * sl[3 * a + b], mp = pp + mu_off;
                 if (moving)
                     A->val[pp] += wg[a] + wc[b]; /* (phi row, phi col) */
                 A->val[pp + 1] += S[a][b];       /* (phi row, mu col) */

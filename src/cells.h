@@ -91,9 +91,10 @@ typedef struct ms_cell {
     ms_rng rng;
     /* linear algebra on the support: unknowns (phi_k, mu_k) interleaved */
     ms_csr A;
-    int *slot;      /* [nt][3][3] slot of the (phi, phi) entry of each corner pair; the
-                       (phi, mu) entry follows it, the (mu, phi) entry is as far into
-                       the next row (rows 2k, 2k + 1 share their columns) */
+    unsigned char *slot; /* [nt][3][3] block of each corner pair (a, b) within a's vertex
+                            row: its (phi, phi) entry is at A.ptr[2 la] + 2 slot, the
+                            (phi, mu) entry follows it, the (mu, phi) entry is as far
+                            into the next row (rows 2k, 2k + 1 share their columns) */
     int *dslot;     /* [n] slot of the diagonal entry (2k, 2k) */
     ms_lu lu;       /* factorisation of an earlier step's matrix (GMRES preconditioner) */
     ms_mg mg;       /* multigrid hierarchy of the support (solver = multigrid) */
