@@ -952,7 +952,7 @@ done:
 }
 
 static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
-                      ms_gmres_ws *ws, ms_mg_compact *cq, ms_err *err)
+                      ms_gmres_ws *ws, ms_mg_compact *cq, ms_mg_scratch *msc, ms_err *err)
 {
     const ms_cell_params *p = &c->p;
     const ms_finemesh *fm = c->fm;
@@ -1107,6 +1107,10 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             cl->full_setup |= cl->mg.nlev == 0;
             if (cl->mg.nlev == 0)
                 rc = ms_mg_setup(&cl->mg, fm, cl->vid, n, A, MG_MIN_COARSE, mg_levels(c), &e2);
+            /* the cycles' scratch from this thread's (multigrid.h), lent
+             * through the numeric phase and the solve */
+            if (rc == MS_OK && msc)
+                rc = ms_mg_lend(&cl->mg, msc, &e2);
             if (rc == MS_OK)
                 rc = fresh ? ms_mg_numeric(&cl->mg, A, &e2) : ms_mg_numeric_fine(&cl->mg, A, &e2);
             cl->mg_age = rc == MS_OK ? (fresh ? 1 : cl->mg_age + 1) : 0;
@@ -1116,6 +1120,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             if (compact < 0)
                 rc = compact;
             cl->t_factor += now() - tf;
+            if (rc != MS_OK)
+                ms_mg_return(&cl->mg);
             if (rc == MS_ERR_NOMEM)
                 return ms_err_set(err, rc, "%s", e2.msg);
             if (rc != MS_OK) { /* a singular block: with kept levels, try fresh ones */
@@ -1146,6 +1152,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
             rc = ms_gmres_prec(A, &M, rhs, x, p->solver_rtol, MG_MAX_ITERATIONS, &its, ws, &e2);
             ws->dir = NULL;
             cl->mg.l0 = NULL;
+            ms_mg_return(&cl->mg);
             cl->t_gmres += now() - tg;
             cl->n_solves += ws->n_solves - s0;
             if (rc == MS_OK)
@@ -2580,6 +2587,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         ms_err e0;
         int wok = ms_gmres_ws_init(&ws, 2 * maxn, 20, &e0) == MS_OK;
         ms_mg_compact cq = {0}; /* this thread's compact level-0 copies (multigrid.h) */
+        ms_mg_scratch msc = {0}; /* and the cycles' scratch */
 #pragma omp single nowait
         {
             if (c->side_job) /* one thread; the others take cells meanwhile */
@@ -2593,11 +2601,11 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 #pragma omp atomic
             c->timers.solved_vertices += c->cell[i].n;
             ws.n = 2 * c->cell[i].n;
-            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &cq, &e)
+            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &cq, &msc, &e)
                                 : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");
             if (r == 1) { /* Newton linearisation left the range: convex splitting */
                 c->cell[i].n_convex++;
-                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &cq, &e);
+                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &cq, &msc, &e);
                 if (r == 1)
                     r = ms_err_set(&e, MS_ERR_NUMERIC,
                                    "phi = %g at fine vertex %d left [-%g, %g] also with the "
@@ -2611,6 +2619,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         }
         free(work);
         ms_mg_compact_free(&cq);
+        ms_mg_scratch_free(&msc);
         if (wok)
             ms_gmres_ws_free(&ws);
     }

@@ -52,17 +52,16 @@
 
 #include "status.h"
 
-static void level_free(ms_mg_level *L)
+/* level l's arrays (the cycle's scratch is not the level's: point_scratch) */
+static void level_free(ms_mg_level *L, int l)
 {
     ms_csr_free(&L->A);
     free(L->dpos);
-    free(L->dinv);
+    if (l > 0)
+        free(L->dinv);
     free(L->cp);
     free(L->cw);
     free(L->rap);
-    free(L->x);
-    free(L->b);
-    free(L->r);
     memset(L, 0, sizeof *L);
 }
 
@@ -71,9 +70,77 @@ void ms_mg_free(ms_mg *mg)
     if (!mg)
         return;
     for (int l = 0; l < MS_MG_MAX_LEVELS; ++l)
-        level_free(&mg->lev[l]);
+        level_free(&mg->lev[l], l);
     ms_lu_free(&mg->lu);
+    free(mg->own);
     memset(mg, 0, sizeof *mg);
+}
+
+/* The cycle's scratch: x, b, r of every level and level 0's smoother
+ * blocks (dinv, recomputed by every numeric phase), in one buffer: the
+ * hierarchy's own, or one lent by the caller for its solves
+ * (ms_mg_lend). */
+static size_t scratch_doubles(const ms_mg *mg)
+{
+    size_t n = 4 * (size_t)mg->lev[0].n;
+    for (int l = 0; l < mg->nlev; ++l)
+        n += 6 * (size_t)mg->lev[l].n;
+    return n ? n : 1;
+}
+
+static void point_scratch(ms_mg *mg, double *buf)
+{
+    for (int l = 0; l < mg->nlev; ++l) {
+        ms_mg_level *L = &mg->lev[l];
+        const size_t n2 = 2 * (size_t)L->n;
+        L->x = buf ? buf : NULL;
+        L->b = buf ? buf + n2 : NULL;
+        L->r = buf ? buf + 2 * n2 : NULL;
+        if (buf)
+            buf += 3 * n2;
+    }
+    mg->lev[0].dinv = buf;
+}
+
+/* the scratch before a numeric phase or a cycle: lent, or the own one */
+static int have_scratch(ms_mg *mg, ms_err *err)
+{
+    if (mg->lent || mg->own)
+        return MS_OK;
+    if (!(mg->own = malloc(scratch_doubles(mg) * sizeof(double))))
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
+    point_scratch(mg, mg->own);
+    return MS_OK;
+}
+
+int ms_mg_lend(ms_mg *mg, ms_mg_scratch *s, ms_err *err)
+{
+    const size_t need = scratch_doubles(mg);
+    if (need > s->cap) {
+        double *b = realloc(s->buf, need * sizeof(double));
+        if (!b)
+            return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the multigrid scratch");
+        s->buf = b;
+        s->cap = need;
+    }
+    point_scratch(mg, s->buf);
+    mg->lent = 1;
+    return MS_OK;
+}
+
+void ms_mg_return(ms_mg *mg)
+{
+    if (!mg->lent)
+        return;
+    point_scratch(mg, mg->own);
+    mg->lent = 0;
+}
+
+void ms_mg_scratch_free(ms_mg_scratch *s)
+{
+    free(s->buf);
+    s->buf = NULL;
+    s->cap = 0;
 }
 
 /* index of key in sorted a[0..n-1], or -1 */
@@ -123,14 +190,12 @@ static int check_blocks(const ms_csr *A, int n, int *dpos)
     return 1;
 }
 
+/* a coarse level's smoother blocks, kept from its numeric phase (level 0's
+ * and the cycle's scratch: point_scratch) */
 static int alloc_work(ms_mg_level *L)
 {
-    size_t n2 = 2 * (size_t)(L->n ? L->n : 1);
-    L->x = malloc(n2 * sizeof(double));
-    L->b = malloc(n2 * sizeof(double));
-    L->r = malloc(n2 * sizeof(double));
-    L->dinv = malloc(n2 * 2 * sizeof(double));
-    return L->x && L->b && L->r && L->dinv;
+    L->dinv = malloc(4 * (size_t)(L->n ? L->n : 1) * sizeof(double));
+    return L->dinv != NULL;
 }
 
 int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const ms_csr *A,
@@ -146,7 +211,7 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
     ms_mg_level *L0 = &mg->lev[0];
     L0->n = n;
     L0->dpos = malloc((size_t)(n ? n : 1) * sizeof(int));
-    if (!L0->dpos || !alloc_work(L0)) {
+    if (!L0->dpos) {
         free(gid);
         ms_mg_free(mg);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for a multigrid hierarchy");
@@ -367,6 +432,7 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
 {
     if (mg->nlev < 1)
         return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    MS_TRY(have_scratch(mg, err));
     const ms_csr *Af = A;
     for (int l = 0; l < mg->nlev; ++l) {
         ms_mg_level *F = &mg->lev[l];
@@ -417,6 +483,7 @@ int ms_mg_numeric_fine(ms_mg *mg, const ms_csr *A, ms_err *err)
         return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
     if (mg->nlev == 1) /* the plain LU is the whole solver: it must be A's */
         return ms_mg_numeric(mg, A, err);
+    MS_TRY(have_scratch(mg, err));
     if (!diag_inverses(&mg->lev[0], A))
         return ms_err_set(err, MS_ERR_SOLVE, "multigrid: singular 2x2 diagonal block on level 0");
     return MS_OK;
@@ -754,6 +821,7 @@ int ms_mg_apply(ms_mg *mg, const ms_csr *A, double *z, const double *v, ms_err *
 {
     if (mg->nlev < 1)
         return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    MS_TRY(have_scratch(mg, err));
     mg->n_cycles++;
     return vcycle(mg, 0, A, z, NULL, v, err);
 }
@@ -763,6 +831,7 @@ int ms_mg_apply_mul(ms_mg *mg, const ms_csr *A, double *z, double *Az, const dou
 {
     if (mg->nlev < 1)
         return ms_err_set(err, MS_ERR_INTERNAL, "multigrid used before its setup");
+    MS_TRY(have_scratch(mg, err));
     mg->n_cycles++;
     return vcycle(mg, 0, A, z, Az, v, err);
 }

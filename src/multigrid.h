@@ -33,7 +33,7 @@ typedef struct ms_mg_level {
     unsigned char *rap; /* [blocks][2][2] block index in the coarse row of each parent
                            pair (MS_MG_NO_PAIR: none); a coarse row has at most 255
                            blocks (checked), about 20 on these meshes */
-    double *x, *b, *r; /* [2 n] work */
+    double *x, *b, *r; /* [2 n] work (the cycle's scratch: ms_mg_lend) */
 } ms_mg_level;
 
 /* A compact copy of the level-0 operator for the sweeps: per vertex row the
@@ -61,7 +61,25 @@ typedef struct ms_mg {
     int pre, post;   /* Gauss-Seidel sweeps before and after the coarse correction */
     int cycle;       /* 1: V-cycle, 2: W-cycle */
     long n_cycles;   /* V-cycles applied so far */
+    double *own;     /* the cycle's scratch where none is lent (allocated at first use) */
+    int lent;        /* 1 between ms_mg_lend and ms_mg_return */
 } ms_mg;
+
+/* The cycle's scratch (every level's x, b, r and level 0's smoother
+ * blocks: about 96 bytes per level-0 vertex) lent by the caller for a
+ * hierarchy's numeric phase and cycles, so that a thread solving many
+ * cells one after the other keeps one instead of one per cell.  Lend it
+ * before ms_mg_numeric / ms_mg_numeric_fine and keep it lent through the
+ * cycles that follow (level 0's smoother blocks are computed into it);
+ * ms_mg_return hands it back.  A hierarchy never lent one allocates its
+ * own at its first use. */
+typedef struct ms_mg_scratch {
+    double *buf;
+    size_t cap; /* doubles */
+} ms_mg_scratch;
+int ms_mg_lend(ms_mg *mg, ms_mg_scratch *s, ms_err *err);
+void ms_mg_return(ms_mg *mg);
+void ms_mg_scratch_free(ms_mg_scratch *s);
 
 /* Build the hierarchy for a support: vid[n] ascending fine-vertex ids, A the
  * 2n x 2n pattern with full 2x2 blocks (rows 2k and 2k+1 sharing one

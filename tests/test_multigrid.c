@@ -539,6 +539,59 @@ static int cmp_ref(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
+/* the cycles' scratch lent by the caller (ms_mg_lend, as cells.c lends
+ * one per thread): two hierarchies sharing one buffer in turn, and one
+ * given back and lent again, cycle bitwise as with their own scratch */
+static void test_lent_scratch(void)
+{
+    ms_finemesh fm;
+    ms_cells c;
+    relaxed_cell(&fm, &c, MS_CELL_SOLVER_MULTIGRID, 3e-7);
+    ms_cell *cl = &c.cell[0];
+    const ms_csr *A = &cl->A;
+    const int N = A->n;
+    ms_err e;
+    ms_mg own = {0}, a = {0}, b = {0};
+    CHECK_INT_EQ(ms_mg_setup(&own, &fm, cl->vid, cl->n, A, 64, 3, &e), MS_OK);
+    CHECK_INT_EQ(ms_mg_setup(&a, &fm, cl->vid, cl->n, A, 64, 3, &e), MS_OK);
+    CHECK_INT_EQ(ms_mg_setup(&b, &fm, cl->vid, cl->n, A, 64, 2, &e), MS_OK);
+    CHECK(own.own == NULL && own.lev[0].x == NULL); /* nothing before the first use */
+    CHECK_INT_EQ(ms_mg_numeric(&own, A, &e), MS_OK);
+    CHECK(own.own != NULL);
+    double *v = malloc((size_t)N * sizeof(double)), *z0 = malloc((size_t)N * sizeof(double));
+    double *z1 = malloc((size_t)N * sizeof(double)), *z2 = malloc((size_t)N * sizeof(double));
+    for (int i = 0; i < N; ++i)
+        v[i] = sin(0.37 * i) + (i % 2 ? cl->phi[i / 2] : 0);
+    CHECK_INT_EQ(ms_mg_apply(&own, A, z0, v, &e), MS_OK);
+    ms_mg_scratch s = {0};
+    int same = 1;
+    for (int round = 0; round < 2; ++round) {
+        /* b (two levels) takes the buffer in between and overwrites it */
+        CHECK_INT_EQ(ms_mg_lend(&a, &s, &e), MS_OK);
+        CHECK_INT_EQ(round ? ms_mg_numeric_fine(&a, A, &e) : ms_mg_numeric(&a, A, &e), MS_OK);
+        CHECK_INT_EQ(ms_mg_apply(&a, A, z1, v, &e), MS_OK);
+        ms_mg_return(&a);
+        CHECK(a.lev[0].x == NULL && a.own == NULL);
+        CHECK_INT_EQ(ms_mg_lend(&b, &s, &e), MS_OK);
+        CHECK_INT_EQ(ms_mg_numeric(&b, A, &e), MS_OK);
+        CHECK_INT_EQ(ms_mg_apply(&b, A, z2, v, &e), MS_OK);
+        ms_mg_return(&b);
+        same &= !memcmp(z0, z1, (size_t)N * sizeof(double));
+    }
+    CHECK(same);
+    CHECK(s.cap >= 10 * (size_t)cl->n);
+    free(v);
+    free(z0);
+    free(z1);
+    free(z2);
+    ms_mg_scratch_free(&s);
+    ms_mg_free(&own);
+    ms_mg_free(&a);
+    ms_mg_free(&b);
+    ms_cells_free(&c);
+    ms_finemesh_free(&fm);
+}
+
 static void test_sort_ints(void)
 {
     ms_rng rng;
@@ -574,6 +627,7 @@ int main(void)
     RUN(test_vcycle_on_cell_system);
     RUN(test_solvers_agree);
     RUN(test_coarse_reuse);
+    RUN(test_lent_scratch);
     RUN(test_gmres_line_search);
     return ms_test_summary();
 }
