@@ -6,6 +6,7 @@
  * the dataset, never a crash.
  */
 #include <hdf5.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -300,6 +301,64 @@ static void test_snapshot_moving_surface(void)
     ms_model_free(&m);
 }
 
+/* /fine/x nudged by one ulp at one vertex: no longer the surface's
+ * interpolation */
+static void nudge_fine_x(hid_t f)
+{
+    hid_t d = H5Dopen2(f, "/fine/x", H5P_DEFAULT), sp = H5Dget_space(d);
+    hsize_t dims[2];
+    H5Sget_simple_extent_dims(sp, dims, NULL);
+    double *x = malloc((size_t)dims[0] * 3 * sizeof(double));
+    H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, x);
+    x[3 * 17] = nextafter(x[3 * 17], 10.0);
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, x);
+    free(x);
+    H5Sclose(sp);
+    H5Dclose(d);
+}
+
+/* A model whose fine mesh follows the surface lazily (as on the ranks of a
+ * distributed run that share their node's fine mesh) checks /fine/x in
+ * slices instead of keeping it: it stays lazy, and what it then computes is
+ * bitwise the whole load's.  A /fine/x that is not the surface's
+ * interpolation is read whole instead, as by the whole load. */
+static void test_lazy_fine_load(void)
+{
+    char path[128];
+    snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
+    for (int nudged = 0; nudged < 2; ++nudged) {
+        ms_model a, whole, lazy;
+        CHECK(make_checkpoint(&a) == 0);
+        if (nudged) {
+            H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+            hid_t f = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
+            CHECK(f >= 0);
+            nudge_fine_x(f);
+            H5Fclose(f);
+        }
+        ms_config c;
+        small_config(&c);
+        ms_err err;
+        CHECK(ms_model_init(&whole, &c, &err) == MS_OK);
+        CHECK(ms_model_init(&lazy, &c, &err) == MS_OK);
+        CHECK_INT_EQ(ms_finemesh_move(&lazy.fm, &lazy.surf.mesh, &err), MS_OK); /* lazy now */
+        CHECK_INT_EQ(ms_checkpoint_load(&whole, path, &err), MS_OK);
+        CHECK_INT_EQ(ms_checkpoint_load(&lazy, path, &err), MS_OK);
+        CHECK_INT_EQ(lazy.fm.all_current, nudged); /* kept lazy only where it may be */
+        const size_t nv = (size_t)whole.fm.mesh.nv;
+        ms_finemesh_ensure_all(&lazy.fm);
+        CHECK(!memcmp(lazy.fm.mesh.x, whole.fm.mesh.x, 3 * nv * sizeof(double)));
+        CHECK(!memcmp(lazy.fm.geom.mass, whole.fm.geom.mass, nv * sizeof(double)));
+        CHECK(!memcmp(lazy.fm.geom.normal, whole.fm.geom.normal, 3 * nv * sizeof(double)));
+        CHECK((whole.fm.mesh.x[3 * 17] != a.fm.mesh.x[3 * 17]) == nudged);
+        for (int i = 0; i < a.cells.n; ++i)
+            CHECK(!memcmp(lazy.cells.cell[i].com, whole.cells.cell[i].com, 3 * sizeof(double)));
+        ms_model_free(&a);
+        ms_model_free(&whole);
+        ms_model_free(&lazy);
+    }
+}
+
 int main(void)
 {
     snprintf(dir, sizeof dir, "/tmp/ms-restart-io-XXXXXX");
@@ -310,6 +369,7 @@ int main(void)
     RUN(test_truncated_and_foreign);
     RUN(test_snapshot_image);
     RUN(test_snapshot_moving_surface);
+    RUN(test_lazy_fine_load);
     char p[128];
     snprintf(p, sizeof p, "%s/checkpoint.h5", dir);
     unlink(p);
