@@ -60,7 +60,6 @@ static void level_free(ms_mg_level *L, int l)
     if (l > 0)
         free(L->dinv);
     free(L->cp);
-    free(L->cw);
     free(L->rap);
     memset(L, 0, sizeof *L);
 }
@@ -230,9 +229,8 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
         ms_mg_level *F = &mg->lev[mg->nlev - 1], *C = &mg->lev[mg->nlev];
         int nf = F->n, nv_coarse = fm->nv_level[G - 1];
         F->cp = malloc((size_t)nf * 2 * sizeof(int));
-        F->cw = malloc((size_t)nf * 2 * sizeof(double));
         int *cg = malloc((size_t)nf * 2 * sizeof(int));
-        if (!F->cp || !F->cw || !cg) {
+        if (!F->cp || !cg) {
             free(cg);
             goto nomem;
         }
@@ -255,13 +253,10 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             int v = gid[k];
             if (v < nv_coarse) {
                 F->cp[2 * k] = find_int(cg, nc, v);
-                F->cp[2 * k + 1] = -1;
-                F->cw[2 * k] = 1;
-                F->cw[2 * k + 1] = 0;
+                F->cp[2 * k + 1] = MS_MG_SELF; /* weight 1 on itself (ms_mg_weight) */
             } else {
                 F->cp[2 * k] = find_int(cg, nc, fm->edge_par[2 * v]);
                 F->cp[2 * k + 1] = find_int(cg, nc, fm->edge_par[2 * v + 1]);
-                F->cw[2 * k] = F->cw[2 * k + 1] = 0.5;
             }
         }
         /* coarse block pattern: (I, J) for every parent I of i, J of j over
@@ -457,7 +452,7 @@ int ms_mg_numeric(ms_mg *mg, const ms_csr *A, ms_err *err)
                         int pos = slot[2 * p + r];
                         if (pos == MS_MG_NO_PAIR)
                             continue;
-                        double w = F->cw[2 * i + p] * F->cw[2 * j + r];
+                        double w = ms_mg_weight(F, i, p) * ms_mg_weight(F, j, r);
                         double *c0 = Ac->val + Ac->ptr[2 * I] + 2 * pos;
                         double *c1 = Ac->val + Ac->ptr[2 * I + 1] + 2 * pos;
                         c0[0] += w * a00;
@@ -786,7 +781,7 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, cons
                 int I = L->cp[2 * k + p];
                 if (I < 0)
                     continue;
-                double w = L->cw[2 * k + p];
+                double w = ms_mg_weight(L, k, p);
                 C->b[2 * I] += w * L->r[2 * k];
                 C->b[2 * I + 1] += w * L->r[2 * k + 1];
             }
@@ -796,7 +791,7 @@ static int vcycle(ms_mg *mg, int l, const ms_csr *A, double *x, double *Ax, cons
                 int I = L->cp[2 * k + p];
                 if (I < 0)
                     continue;
-                double w = L->cw[2 * k + p];
+                double w = ms_mg_weight(L, k, p);
                 x[2 * k] += w * C->x[2 * I];
                 x[2 * k + 1] += w * C->x[2 * I + 1];
             }

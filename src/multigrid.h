@@ -28,13 +28,22 @@ typedef struct ms_mg_level {
     ms_csr A;        /* the level operator (unused on level 0: the caller's A) */
     int *dpos;       /* [n] block index of the diagonal block in row k */
     double *dinv;    /* [n][4] inverse of the diagonal 2x2 block, row-major */
-    int *cp;         /* [n][2] parents on the next coarser level (-1: none) */
-    double *cw;      /* [n][2] their interpolation weights */
+    int *cp;         /* [n][2] parents on the next coarser level (-1: none; MS_MG_SELF
+                        second: the vertex is one of the coarser level's itself) */
     unsigned char *rap; /* [blocks][2][2] block index in the coarse row of each parent
                            pair (MS_MG_NO_PAIR: none); a coarse row has at most 255
                            blocks (checked), about 20 on these meshes */
     double *x, *b, *r; /* [2 n] work (the cycle's scratch: ms_mg_lend) */
 } ms_mg_level;
+
+/* The interpolation weight of vertex k's parent p (0 or 1): 1 for a vertex
+ * of the coarser level, 1/2 for each parent of an edge midpoint (either may
+ * lie outside the coarse support, cp < 0); exact, so not stored */
+enum { MS_MG_SELF = -2 };
+static inline double ms_mg_weight(const ms_mg_level *L, int k, int p)
+{
+    return p == 0 && L->cp[2 * k + 1] == MS_MG_SELF ? 1.0 : 0.5;
+}
 
 /* A compact copy of the level-0 operator for the sweeps: per vertex row the
  * off-diagonal blocks, one column index each and three numbers (phi, phi),

@@ -122,9 +122,9 @@ static void test_galerkin_stiffness(void)
                         double wi = 0, wj = 0;
                         for (int q = 0; q < 2; ++q) {
                             if (mg.lev[0].cp[2 * i + q] == I)
-                                wi += mg.lev[0].cw[2 * i + q];
+                                wi += ms_mg_weight(&mg.lev[0], i, q);
                             if (mg.lev[0].cp[2 * i + q] == J)
-                                wj += mg.lev[0].cw[2 * i + q];
+                                wj += ms_mg_weight(&mg.lev[0], i, q);
                         }
                         ptp += wi * wj;
                     }
