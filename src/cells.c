@@ -152,13 +152,13 @@ void ms_cell_params_default(ms_cell_params *p)
 /* the support arrays, fields and matrix of a cell (NULL afterwards) */
 static void cell_arrays_free(ms_cell *cl)
 {
-    int **ia[6] = {&cl->vid, &cl->tri, &cl->ltri, &cl->hop, &cl->dslot, NULL};
+    int **ia[5] = {&cl->vid, &cl->tri, &cl->ltri, &cl->hop, &cl->dslot};
     double **da[6] = {&cl->phi, &cl->mu, &cl->mloc, &cl->mold, &cl->phi_old, &cl->mu_old};
+    for (int k = 0; k < 5; ++k) {
+        free(*ia[k]);
+        *ia[k] = NULL;
+    }
     for (int k = 0; k < 6; ++k) {
-        if (ia[k]) {
-            free(*ia[k]);
-            *ia[k] = NULL;
-        }
         free(*da[k]);
         *da[k] = NULL;
     }
@@ -429,9 +429,8 @@ done:
  * phi_all may exceed -1 + level, or NULL for all of them, which costs a
  * scan of the whole mesh; or, where vals is not NULL, the values vals[s]
  * at the ascending vertices cand[s] and -1 elsewhere): core = {phi > -1 +
- * level}, dilated by
- * margin hops; vertices outside are dropped (the caller restores the mass
- * they carried).  Builds local triangles, lumped mass, the matrix pattern
+ * level}, dilated by margin hops; vertices outside are dropped (the caller
+ * restores the mass they carried).  Builds local triangles, lumped mass, the matrix pattern
  * and slots.
  */
 static int build_support(const ms_cells *c, ms_support_scratch *sc, ms_cell *cl,
