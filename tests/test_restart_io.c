@@ -91,19 +91,24 @@ static void test_roundtrip(void)
  * message contains every string in want */
 typedef void (*damage_fn)(hid_t f);
 
+/* apply fn to the file at path, opened for writing */
+static void damage(const char *path, damage_fn fn)
+{
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    hid_t f = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
+    CHECK(f >= 0);
+    fn(f);
+    H5Fclose(f);
+}
+
 static void expect_error(const char *name, damage_fn fn, const char *want1, const char *want2)
 {
     ms_model a, b;
     CHECK(make_checkpoint(&a) == 0);
     char path[128];
     snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
-    if (fn) {
-        H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-        hid_t f = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
-        CHECK(f >= 0);
-        fn(f);
-        H5Fclose(f);
-    }
+    if (fn)
+        damage(path, fn);
     ms_config c;
     small_config(&c);
     ms_err err = {0};
@@ -329,13 +334,8 @@ static void test_lazy_fine_load(void)
     for (int nudged = 0; nudged < 2; ++nudged) {
         ms_model a, whole, lazy;
         CHECK(make_checkpoint(&a) == 0);
-        if (nudged) {
-            H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-            hid_t f = H5Fopen(path, H5F_ACC_RDWR, H5P_DEFAULT);
-            CHECK(f >= 0);
-            nudge_fine_x(f);
-            H5Fclose(f);
-        }
+        if (nudged)
+            damage(path, nudge_fine_x);
         ms_config c;
         small_config(&c);
         ms_err err;
