@@ -71,11 +71,15 @@ static int heap_pop(heap *h, double *k, int *v)
     return 1;
 }
 
-static double edge_len(const ms_mesh *m, int a, int b)
+static double dist3(const double *p, const double *q)
 {
-    const double *p = m->x + 3 * a, *q = m->x + 3 * b;
     return sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
                 (p[2] - q[2]) * (p[2] - q[2]));
+}
+
+static double edge_len(const ms_mesh *m, int a, int b)
+{
+    return dist3(m->x + 3 * a, m->x + 3 * b);
 }
 
 /* Exact nearest fine vertex to many query points.  The vertices are
@@ -343,12 +347,6 @@ static const double *fine_x(const ms_finemesh *fm, int v)
     return fm->mesh.x + 3 * v;
 }
 
-static double dist3(const double *p, const double *q)
-{
-    return sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) +
-                (p[2] - q[2]) * (p[2] - q[2]));
-}
-
 static int seed_nomem(ms_err *err)
 {
     return ms_err_set(err, MS_ERR_NOMEM, "out of memory seeding cells");
@@ -498,15 +496,22 @@ static int cell_values(seeder *z)
     return 0;
 }
 
-/* distributed runs (ms_cells_distribute_loading): cell i built as a pack */
-static int seed_load(void *ctx, int i, double **pack, ms_err *err)
+/* cell i's field into z->vid, z->val (seed_reset afterwards) */
+static int seed_cell(seeder *z, int i, ms_err *err)
 {
-    seeder *z = ctx;
     int rc = seed_region(z, i, err);
     if (rc >= 0)
         rc = seed_phi(z, i, 1, err);
     if (rc >= 0 && cell_values(z) < 0)
         rc = seed_nomem(err);
+    return rc;
+}
+
+/* distributed runs (ms_cells_distribute_loading): cell i built as a pack */
+static int seed_load(void *ctx, int i, double **pack, ms_err *err)
+{
+    seeder *z = ctx;
+    int rc = seed_cell(z, i, err);
     if (rc >= 0)
         rc = ms_cells_pack_new(z->c, i, z->vid, z->val, z->nt, pack, err);
     seed_reset(z);
@@ -768,11 +773,7 @@ int ms_cells_seed_voronoi(ms_cells *c, const double *pts, int n, double area, ms
          * then the profile */
         rc = regions_alloc(&r, nv, n, 0) < 0 ? seed_nomem(err) : scan_regions(&z, pts, n, &r, 0, err);
         for (int i = 0; i < n && rc == MS_OK; ++i) {
-            rc = seed_region(&z, i, err);
-            if (rc >= 0)
-                rc = seed_phi(&z, i, 1, err);
-            if (rc >= 0 && cell_values(&z) < 0)
-                rc = seed_nomem(err);
+            rc = seed_cell(&z, i, err);
             if (rc >= 0)
                 rc = ms_cells_add_values(c, z.vid, z.val, z.nt, err);
             seed_reset(&z);
