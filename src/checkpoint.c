@@ -18,6 +18,7 @@
  */
 #include "checkpoint.h"
 
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <hdf5.h>
@@ -854,6 +855,52 @@ int ms_checkpoint_surface_write(const ms_helfrich *h, const ms_relax_state *st,
     return rc;
 }
 
+/* DIR/STEM.parts of DIR/NAME (n bytes at out), or -1 */
+static int parts_dir(const char *dir, const char *name, char *out, size_t n)
+{
+    size_t l = strlen(name);
+    if (l > 3 && strcmp(name + l - 3, ".h5") == 0)
+        l -= 3;
+    int k = snprintf(out, n, "%s/%.*s.parts", dir, (int)l, name);
+    return k < 0 || (size_t)k >= n ? -1 : 0;
+}
+
+/* Delete the parts in pdir that are not of tag keep (NULL: every part,
+ * and then pdir itself if it is left empty).  Only names of the parts'
+ * form are touched. */
+static void parts_clean(const char *pdir, const char *keep)
+{
+    DIR *d = opendir(pdir);
+    if (!d)
+        return;
+    const size_t kl = keep ? strlen(keep) : 0;
+    struct dirent *e;
+    while ((e = readdir(d))) {
+        const char *s = e->d_name;
+        const size_t l = strlen(s);
+        if (strncmp(s, "step", 4) != 0 || l < 12 || strcmp(s + l - 3, ".h5") != 0 ||
+            !strstr(s, ".rank"))
+            continue;
+        if (keep && strncmp(s, keep, kl) == 0 && strncmp(s + kl, ".rank", 5) == 0)
+            continue;
+        char p[4400];
+        if (snprintf(p, sizeof p, "%s/%s", pdir, s) < (int)sizeof p)
+            unlink(p);
+    }
+    closedir(d);
+    if (!keep)
+        rmdir(pdir); /* fails, harmlessly, where anything else is in it */
+}
+
+/* A checkpoint written by one process: the parts that an earlier
+ * distributed checkpoint of that name left are deleted. */
+static void parts_clean_all(const char *dir, const char *name)
+{
+    char pdir[4300];
+    if (parts_dir(dir, name, pdir, sizeof pdir) == 0)
+        parts_clean(pdir, NULL);
+}
+
 /* dir/name and the temporary file it is written to first, dir/name.tmp
  * (path [4200], tmp [4300]) */
 static int tmp_paths(const char *dir, const char *name, char *path, char *tmp, ms_err *err)
@@ -918,7 +965,9 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
         return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
                           strerror(e), path);
     }
-    return rename_durable(dir, tmp, path, err);
+    MS_TRY(rename_durable(dir, tmp, path, err));
+    parts_clean_all(dir, name); /* a distributed checkpoint's, now replaced */
+    return MS_OK;
 }
 
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
@@ -931,257 +980,445 @@ int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
     return rc;
 }
 
-/* ---- distributed runs: the cells streamed to rank 0 ------------------------
+/* ---- distributed runs: every rank writes its own cells ---------------------
  *
  * A distributed run writes its checkpoints and last_good.h5 without
- * gathering the cells on rank 0.  Each rank packs its own cells
- * (ms_cells_record_take; for last_good.h5 the record of the last good state
- * it already keeps).  Rank 0 learns every cell's support size (one
- * allgatherv of a pair per cell), creates the /cells datasets at their full
- * size and writes each cell's slices (hyperslabs) as the packs arrive, one
- * rank after the other (point to point).  So rank 0 holds its own cells and
- * one other rank's packs at a time, never the whole state.  The file goes
- * straight to name.tmp (the sec2 driver, no image in memory), is fsync'ed
- * and renamed as the serial one.  Its datasets and attributes are those of
- * the serial checkpoint (h5diff); its bytes are not, the /cells group comes
- * first.
+ * gathering the cells' fields on any rank.  Each rank writes the
+ * per-vertex arrays of its own cells (ms_cells_record_take; for
+ * last_good.h5 the record of the last good state it already keeps),
+ * concatenated in ascending cell order, into a part of its own,
+ * DIR/STEM.parts/TAG.rankR.h5 (STEM: NAME without ".h5"; TAG: stepS.K, K
+ * the first number whose rank-0 part does not exist yet, so that no part
+ * of an existing checkpoint is ever overwritten; every rank writes a part,
+ * an empty one if it owns no cell).  Rank 0 receives the per-cell values
+ * of every cell (PART_COLS doubles a cell) and writes DIR/NAME: the
+ * datasets of the serial checkpoint, with /cells/vid ... /cells/mold as
+ * HDF5 virtual datasets, each mapping the support slices of one rank's
+ * cells (one selection per rank) to that rank's part.  A reader
+ * (morphosurf, h5py, h5dump, h5diff) sees the serial layout and values;
+ * the parts are found relative to the folder of DIR/NAME.
+ *
+ * The order of the writes: the parts (fsync'ed), DIR/NAME.tmp (fsync'ed
+ * and renamed over DIR/NAME), and only then the parts of every other tag
+ * are deleted.  A crash at any moment leaves the previous or the new
+ * complete checkpoint with its parts, and at most stale parts, which the
+ * next checkpoint deletes.
  */
 
-/* a slice [off, off + cnt) of the one-dimensional dataset d */
-static void w_slice(wctx *w, hid_t d, hid_t mtype, hsize_t off, hsize_t cnt, const void *data,
-                    const char *name)
+/* the per-cell values of a cell as rank 0 receives them */
+enum { PART_COLS = 21 };
+
+static void col_pack(const ms_cell_packed *v, double *q)
 {
-    if (w->bad || cnt == 0)
-        return;
-    hid_t fs = H5Dget_space(d), ms = H5Screate_simple(1, &cnt, NULL);
-    if (fs < 0 || ms < 0 || H5Sselect_hyperslab(fs, H5S_SELECT_SET, &off, NULL, &cnt, NULL) < 0 ||
-        H5Dwrite(d, mtype, ms, fs, H5P_DEFAULT, data) < 0)
-        w_fail(w, name);
-    if (ms >= 0)
-        H5Sclose(ms);
-    if (fs >= 0)
-        H5Sclose(fs);
+    const int64_t nf = v->n_factor, ns = v->n_solves;
+    q[0] = v->index;
+    q[1] = v->have_old;
+    q[2] = v->support_updates;
+    q[3] = v->n_neigh;
+    memcpy(q + 4, v->e, sizeof v->e);
+    memcpy(q + 7, v->centre, sizeof v->centre);
+    memcpy(q + 10, v->com, sizeof v->com);
+    q[13] = v->mass;
+    q[14] = v->mass0;
+    memcpy(q + 15, &nf, sizeof nf); /* bit patterns: exact */
+    memcpy(q + 16, &ns, sizeof ns);
+    memcpy(q + 17, v->rng, sizeof v->rng);
 }
 
-/* the cells of one rank's record into the datasets ds[8] and the columns */
-static int put_packs(wctx *w, const hid_t *ds, cells_in *k, int *seen, int *ibuf, int n,
-                     const double *buf, size_t len, ms_err *err)
+/* col_pack backwards, into a (the cell's index checked by the caller) */
+static void col_unpack(const double *q, cells_in *a)
 {
-    size_t at = 0;
-    ms_cell_packed v;
-    int got;
-    while ((got = ms_cells_record_next(buf, len, &at, &v)) > 0) {
-        const int i = v.index;
-        if (i < 0 || i >= n || seen[i] || k->ptr[i + 1] - k->ptr[i] != v.n)
-            return ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d sent twice or resized", i);
-        seen[i] = 1;
-        const hsize_t off = (hsize_t)k->ptr[i], cnt = (hsize_t)v.n;
-        for (int a = 0; a < 2; ++a) { /* vid, hop: integers */
-            for (int q = 0; q < v.n; ++q)
-                ibuf[q] = (int)v.vertex[a][q];
-            w_slice(w, ds[a], H5T_NATIVE_INT, off, cnt, ibuf, vertex_names[a]);
-        }
-        for (int a = 2; a < 8; ++a)
-            w_slice(w, ds[a], H5T_NATIVE_DOUBLE, off, cnt, v.vertex[a], vertex_names[a]);
-        column_put(k, &v);
+    ms_cell_packed v = {.index = (int)q[0],
+                        .have_old = (int)q[1],
+                        .support_updates = (int)q[2],
+                        .n_neigh = (int)q[3],
+                        .mass = q[13],
+                        .mass0 = q[14]};
+    int64_t nf, ns;
+    memcpy(v.e, q + 4, sizeof v.e);
+    memcpy(v.centre, q + 7, sizeof v.centre);
+    memcpy(v.com, q + 10, sizeof v.com);
+    memcpy(&nf, q + 15, sizeof nf);
+    memcpy(&ns, q + 16, sizeof ns);
+    memcpy(v.rng, q + 17, sizeof v.rng);
+    v.n_factor = (long)nf;
+    v.n_solves = (long)ns;
+    column_put(a, &v);
+}
+
+/* Flush, close and fsync the file f, written to tmp (kept: the file that
+ * stays as it was if this fails); rc: the result so far, returned or
+ * replaced by the first failure. */
+static int close_durable(hid_t f, const char *tmp, const char *kept, int rc, ms_err *err)
+{
+    /* On a full disk the flush at the close fails, and HDF5 (1.10) then
+     * keeps a half-closed file that crashes the process when the library
+     * tries again at exit.  So the metadata is flushed first; if that
+     * fails, the file, garbage now, is emptied to give the close the room
+     * it needs, and flushed again until it succeeds (on this machine the
+     * first flush after emptying still fails, the second succeeds, and
+     * then the close.  In test_mpi's "full disk" case under load the
+     * process crashed at exit in 8 of 15 runs with a bare close, in 3 of 20
+     * after emptying without flushing again, in 0 of 20 now) */
+    if (H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
+        const int e = errno;
+        if (rc >= 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                            e ? strerror(e) : "HDF5 error", kept);
+        const int emptied = truncate(tmp, 0) == 0; /* if not, the close may fail: reported */
+        for (int k = 0; emptied && k < 3 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0; ++k)
+            continue;
     }
-    return got < 0 ? ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: a truncated cell pack") : MS_OK;
+    if (H5Fclose(f) < 0 && rc >= 0)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                        strerror(errno), kept);
+    if (rc >= 0) { /* durable before anything refers to it */
+        int fd = open(tmp, O_RDONLY);
+        if (fd < 0 || fsync(fd) != 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
+                            strerror(errno), kept);
+        if (fd >= 0)
+            close(fd);
+    }
+    return rc;
 }
 
-/* The /cells group from every rank's record (collective; w and f are used
- * on rank 0 only).  A failure to write on rank 0 still receives every
- * pack, so that no rank waits for it. */
-static int stream_cells(wctx *w, hid_t f, int n, const ms_cells_record *mine, ms_err *err)
+/* A new HDF5 file at path written through w (sec2 driver), or -1 with the
+ * error set. */
+static hid_t create_file(wctx *w, hid_t *fapl, const char *path, ms_err *err)
+{
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    errno = 0;
+    hid_t f = -1;
+    if (!writer_open(w, fapl) || H5Pset_fapl_sec2(*fapl) < 0 ||
+        (f = H5Fcreate(path, H5F_ACC_TRUNC, H5P_DEFAULT, *fapl)) < 0)
+        ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", path,
+                   errno ? strerror(errno) : "HDF5 error");
+    return f;
+}
+
+/* w's first failure as the error of writing path */
+static int w_failure(const wctx *w, const char *path, const char *kept, ms_err *err)
+{
+    return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
+                      path, w->errno_at ? strerror(w->errno_at) : "HDF5 error", w->what, kept);
+}
+
+/* This rank's part at path: its cells' indices and per-vertex arrays
+ * (the record's cells, nmine of them with S values in all, ascending). */
+static int write_part(const char *path, const char *kept, const ms_cells_record *mine,
+                      int nmine, hsize_t S, ms_err *err)
+{
+    wctx w = {0};
+    w.dcpl = w.gcpl = -1;
+    hid_t fapl = -1, f = create_file(&w, &fapl, path, err);
+    int rc = f < 0 ? MS_ERR_IO : MS_OK;
+    int *index = malloc(((size_t)nmine + 1) * sizeof(int));
+    double *buf = malloc((size_t)(S ? S : 1) * sizeof(double));
+    if (rc >= 0 && (!index || !buf))
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing %s", path);
+    if (rc >= 0) {
+        hsize_t nc = (hsize_t)nmine;
+        size_t at = 0;
+        ms_cell_packed v;
+        for (int q = 0; ms_cells_record_next(mine->buf, mine->len, &at, &v) > 0; ++q)
+            index[q] = v.index;
+        w_al(&w, f, "rank", ms_par_rank());
+        w_al(&w, f, "ranks", ms_par_size());
+        w_al(&w, f, "step", mine->step);
+        w_ad(&w, f, "t", mine->t);
+        w_ds(&w, f, "cells", H5T_STD_I32LE, H5T_NATIVE_INT, 1, &nc, index);
+        for (int a = 0; a < 8 && !w.bad; ++a) { /* each array concatenated over the cells */
+            int *ib = (int *)buf;
+            size_t k = 0;
+            at = 0;
+            while (ms_cells_record_next(mine->buf, mine->len, &at, &v) > 0)
+                for (int q = 0; q < v.n; ++q, ++k) {
+                    if (a < 2)
+                        ib[k] = (int)v.vertex[a][q];
+                    else
+                        buf[k] = v.vertex[a][q];
+                }
+            w_ds(&w, f, vertex_names[a], a < 2 ? H5T_STD_I32LE : H5T_IEEE_F64LE,
+                 a < 2 ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE, 1, &S, buf);
+        }
+        if (w.bad)
+            rc = w_failure(&w, path, kept, err);
+    }
+    if (f >= 0)
+        rc = close_durable(f, path, kept, rc, err);
+    writer_close(&w, fapl);
+    free(index);
+    free(buf);
+    return rc;
+}
+
+/* /cells/NAME (g) as a virtual dataset of S values: rank r's cells, the
+ * selection sel[r], are the Sr[r] values of dataset NAME in its part
+ * (parts[r], relative to the folder of the file).  Missing values read as
+ * the fill value, -1 or NaN (the reader checks the parts first). */
+static void w_virtual(wctx *w, hid_t g, int a, hsize_t S, int P, const hid_t *sel,
+                      const hsize_t *Sr, const char *pstem, const char *tag)
+{
+    if (w->bad)
+        return;
+    const char *name = vertex_names[a];
+    const int ints = a < 2, m1 = -1;
+    const double nan = NAN;
+    hid_t dcpl = H5Pcopy(w->dcpl), sp = H5Screate_simple(1, &S, NULL), d = -1;
+    int ok = dcpl >= 0 && sp >= 0 &&
+             H5Pset_fill_value(dcpl, ints ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE,
+                               ints ? (const void *)&m1 : (const void *)&nan) >= 0;
+    for (int r = 0; ok && r < P; ++r) {
+        if (!Sr[r])
+            continue;
+        char src[4400];
+        hid_t ss = H5Screate_simple(1, &Sr[r], NULL);
+        ok = snprintf(src, sizeof src, "%s/%s.rank%d.h5", pstem, tag, r) < (int)sizeof src &&
+             ss >= 0 && H5Pset_virtual(dcpl, sel[r], src, name, ss) >= 0;
+        if (ss >= 0)
+            H5Sclose(ss);
+    }
+    if (ok)
+        d = H5Dcreate2(g, name, ints ? H5T_STD_I32LE : H5T_IEEE_F64LE, sp, H5P_DEFAULT, dcpl,
+                       H5P_DEFAULT);
+    if (d < 0)
+        w_fail(w, name);
+    else
+        H5Dclose(d);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (dcpl >= 0)
+        H5Pclose(dcpl);
+}
+
+/* rank 0: the /cells group of DIR/NAME (f) from every rank's cells
+ * (owner[i], the support offsets k->ptr, the per-cell values in k) */
+static void write_cells_index(wctx *w, hid_t f, const cells_in *k, const int *owner, int n,
+                              int P, const char *pstem, const char *tag, double t, long step)
+{
+    hid_t g = w_group(w, f, "cells");
+    hsize_t np = (hsize_t)n + 1, S = (hsize_t)k->ptr[n];
+    w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, k->ptr);
+    hid_t *sel = malloc((size_t)P * sizeof *sel);
+    hsize_t *Sr = calloc((size_t)P, sizeof *Sr), *run0 = calloc((size_t)P, sizeof *run0),
+            *run1 = calloc((size_t)P, sizeof *run1);
+    if (!sel || !Sr || !run0 || !run1)
+        w_fail(w, "cells (out of memory)");
+    for (int r = 0; sel && r < P; ++r)
+        sel[r] = -1;
+    for (int r = 0; !w->bad && r < P; ++r)
+        if ((sel[r] = H5Screate_simple(1, &S, NULL)) < 0 || H5Sselect_none(sel[r]) < 0)
+            w_fail(w, "cells (a selection)");
+    /* each rank's cells as runs of consecutive support slices */
+    for (int i = 0; !w->bad && i <= n; ++i) {
+        const int r = i < n ? owner[i] : -1;
+        const hsize_t lo = (hsize_t)k->ptr[i < n ? i : n], hi = (hsize_t)k->ptr[i < n ? i + 1 : n];
+        for (int q = 0; q < P; ++q) { /* the runs that end here */
+            if (run1[q] > run0[q] && (q != r || run1[q] != lo)) {
+                hsize_t cnt = run1[q] - run0[q];
+                if (H5Sselect_hyperslab(sel[q], H5S_SELECT_OR, &run0[q], NULL, &cnt, NULL) < 0)
+                    w_fail(w, "cells (a selection)");
+                run0[q] = run1[q] = 0;
+            }
+        }
+        if (r < 0 || hi == lo)
+            continue;
+        if (run1[r] > run0[r]) {
+            run1[r] = hi; /* goes on */
+        } else {
+            run0[r] = lo;
+            run1[r] = hi;
+        }
+        Sr[r] += hi - lo;
+    }
+    for (int a = 0; a < 8; ++a)
+        w_virtual(w, g, a, S, P, sel, Sr, pstem, tag);
+    write_cell_columns(w, g, k, n, t, step);
+    for (int r = 0; sel && r < P; ++r)
+        if (sel[r] >= 0)
+            H5Sclose(sel[r]);
+    free(sel);
+    free(Sr);
+    free(run0);
+    free(run1);
+    w_close_group(w, g);
+}
+
+/* dir/name from every rank's record of its cells (mine), each writing its
+ * part, rank 0 the rest of the file too (rest(arg)); collective and agreed */
+static int write_parts(const char *dir, const char *name, int n, const ms_cells_record *mine,
+                       body_fn rest, const void *arg, ms_err *err)
 {
     const int P = ms_par_size(), me = ms_par_rank(), root = me == 0;
-    /* this rank's cells: their number and their (index, n) pairs */
+    char path[4200], tmp[4300], pdir[4300], part[4400];
+    int rc = tmp_paths(dir, name, path, tmp, err);
+    if (rc >= 0 && parts_dir(dir, name, pdir, sizeof pdir) < 0)
+        rc = ms_err_set(err, MS_ERR_ARG, "output path too long: %s/%s", dir, name);
+    /* this rank's cells: ascending, their number and values */
     size_t at = 0;
     ms_cell_packed v;
-    int nmine = 0, got;
-    while ((got = ms_cells_record_next(mine->buf, mine->len, &at, &v)) > 0)
+    int nmine = 0, got, last = -1;
+    hsize_t Smine = 0;
+    while ((got = ms_cells_record_next(mine->buf, mine->len, &at, &v)) > 0) {
+        if (v.index <= last || v.index >= n)
+            got = -1;
+        if (got < 0)
+            break;
+        last = v.index;
         nmine++;
+        Smine += (hsize_t)v.n;
+    }
+    if (rc >= 0 && got < 0)
+        rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: a bad record of the cells");
     int *cnt = calloc((size_t)P, sizeof(int)), *dsp = calloc((size_t)P, sizeof(int));
+    int *owner = NULL;
     double *head = calloc((size_t)P * 2, sizeof(double));
     double *pairs = malloc(((size_t)n + 1) * 2 * sizeof(double));
-    long ok = cnt && dsp && head && pairs && got == 0 && nmine <= n;
-    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    double *cols = malloc(((size_t)nmine + 1) * PART_COLS * sizeof(double));
+    double *rb = NULL; /* rank 0: another rank's per-cell values */
     cells_in k = {0};
-    int *seen = NULL, *ibuf = NULL;
-    double *rbuf = NULL;
-    hid_t ds[8] = {-1, -1, -1, -1, -1, -1, -1, -1}, g = -1;
-    int rc = MS_OK;
-    if (!ok) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells, or a bad record");
+    if (rc >= 0 && !(cnt && dsp && head && pairs && cols))
+        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells");
+    if ((rc = ms_par_agree(rc, err)) < 0)
         goto done;
-    }
+    /* every rank's cells: (index, support size) pairs */
     for (int r = 0; r < P; ++r) {
         cnt[r] = 2;
         dsp[r] = 2 * r;
     }
     head[2 * me] = nmine;
-    head[2 * me + 1] = (double)mine->len;
+    head[2 * me + 1] = (double)Smine;
     ms_par_allgatherv(head + 2 * me, 2, head, cnt, dsp);
-    long total_cells = 0;
-    size_t maxlen = 0;
+    long total = 0;
     for (int r = 0; r < P; ++r) {
         cnt[r] = 2 * (int)head[2 * r];
         dsp[r] = r ? dsp[r - 1] + cnt[r - 1] : 0;
-        total_cells += (long)head[2 * r];
-        if (r != me && (size_t)head[2 * r + 1] > maxlen)
-            maxlen = (size_t)head[2 * r + 1];
+        total += (long)head[2 * r];
     }
-    if (total_cells != n) { /* the same verdict on every rank */
-        rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: %ld of %d cells recorded", total_cells, n);
+    if (total != n) { /* the same verdict on every rank */
+        rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: %ld of %d cells recorded", total, n);
         goto done;
     }
+    int mmax = 1; /* rank 0: room for the cells, the largest rank's values */
+    for (int r = 1; r < P; ++r)
+        mmax = (int)head[2 * r] > mmax ? (int)head[2 * r] : mmax;
+    if (root) {
+        owner = malloc(((size_t)n + 1) * sizeof(int));
+        k.ptr = calloc((size_t)n + 1, sizeof(int64_t));
+        rb = malloc((size_t)mmax * PART_COLS * sizeof(double));
+        if (!owner || !k.ptr || !rb || !per_cell_alloc(&k, n))
+            rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells");
+    }
+    if ((rc = ms_par_agree(rc, err)) < 0)
+        goto done;
     at = 0;
     for (int q = 0; ms_cells_record_next(mine->buf, mine->len, &at, &v) > 0; ++q) {
         pairs[dsp[me] + 2 * q] = v.index;
         pairs[dsp[me] + 2 * q + 1] = v.n;
+        col_pack(&v, cols + (size_t)q * PART_COLS);
     }
     ms_par_allgatherv(pairs + dsp[me], cnt[me], pairs, cnt, dsp);
-    ok = 1;
-    int nmax = 1;
-    if (root) { /* the support offsets, the columns, room for one rank's packs */
-        k.ptr = calloc((size_t)n + 1, sizeof(int64_t));
-        seen = calloc((size_t)n + 1, sizeof(int));
-        ok = k.ptr && seen;
-        for (int q = 0; ok && q < n; ++q) {
-            const int i = (int)pairs[2 * q], m = (int)pairs[2 * q + 1];
-            if (i < 0 || i >= n || seen[i] || m < 0)
-                ok = 0;
-            else {
-                seen[i] = 1;
-                k.ptr[i + 1] = m;
-                nmax = m > nmax ? m : nmax;
+    /* the tag: rank 0 picks the first that no part has */
+    struct {
+        int ok;
+        char tag[48];
+    } t = {1, ""};
+    if (root) {
+        if (mkdir(pdir, 0777) != 0 && errno != EEXIST) {
+            rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", pdir, strerror(errno));
+        } else {
+            for (int q = 0; q < 1000; ++q) {
+                snprintf(t.tag, sizeof t.tag, "step%ld.%d", mine->step, q);
+                snprintf(part, sizeof part, "%s/%s.rank0.h5", pdir, t.tag);
+                if (access(part, F_OK) != 0 && errno == ENOENT)
+                    break;
+                t.tag[0] = 0;
             }
+            if (!t.tag[0])
+                rc = ms_err_set(err, MS_ERR_IO, "%s: no free name for the parts of step %ld",
+                                pdir, mine->step);
         }
-        for (int i = 0; ok && i < n; ++i) {
+    }
+    if ((rc = ms_par_agree(rc, err)) < 0)
+        goto done;
+    ms_par_bcast(&t, sizeof t, 0);
+    /* every rank its part, then rank 0 the file that maps them */
+    snprintf(part, sizeof part, "%s/%s.rank%d.h5", pdir, t.tag, me);
+    rc = write_part(part, path, mine, nmine, Smine, err);
+    if ((rc = ms_par_agree(rc, err)) < 0)
+        goto unlink_part;
+    if (root) { /* each cell's owner and support offset */
+        for (int i = 0; i < n; ++i)
+            owner[i] = -1;
+        for (int r = 0; r < P; ++r)
+            for (int q = 0; q < (int)head[2 * r]; ++q) {
+                const int i = (int)pairs[dsp[r] + 2 * q], m = (int)pairs[dsp[r] + 2 * q + 1];
+                if (i < 0 || i >= n || owner[i] >= 0 || m < 0) {
+                    rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d twice", i);
+                } else {
+                    owner[i] = r;
+                    k.ptr[i + 1] = m;
+                }
+            }
+        for (int i = 0; i < n; ++i)
             k.ptr[i + 1] += k.ptr[i];
-            seen[i] = 0;
+    }
+    /* the per-cell values to rank 0, in rank order (all received, whatever failed) */
+    if (!root) {
+        ms_par_send(cols, (long)nmine * PART_COLS, 0);
+    } else {
+        for (int r = 0; r < P; ++r) {
+            const int m = (int)head[2 * r];
+            if (r > 0 && m > 0)
+                ms_par_recv(rb, (long)m * PART_COLS, r);
+            const double *q = r ? rb : cols;
+            for (int j = 0; rc >= 0 && j < m; ++j)
+                if ((int)q[(size_t)j * PART_COLS] == (int)pairs[dsp[r] + 2 * j])
+                    col_unpack(q + (size_t)j * PART_COLS, &k);
+                else
+                    rc = ms_err_set(err, MS_ERR_INTERNAL,
+                                    "checkpoint: the cells of rank %d changed", r);
         }
-        ibuf = malloc((size_t)nmax * sizeof(int));
-        rbuf = malloc((maxlen ? maxlen : 1) * sizeof(double));
-        ok = ok && per_cell_alloc(&k, n) && ibuf && rbuf;
     }
-    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-    if (!ok) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "checkpoint: out of memory for the cells");
+    if (root && rc >= 0) {
+        wctx w = {0};
+        w.dcpl = w.gcpl = -1;
+        hid_t fapl = -1, f = create_file(&w, &fapl, tmp, err);
+        rc = f < 0 ? MS_ERR_IO : MS_OK;
+        if (rc >= 0) {
+            char pstem[4300];
+            const char *slash = strrchr(pdir, '/');
+            snprintf(pstem, sizeof pstem, "%s", slash ? slash + 1 : pdir);
+            write_cells_index(&w, f, &k, owner, n, P, pstem, t.tag, mine->t, mine->step);
+            w.without_cells = 1;
+            rc = rest(&w, f, arg, err);
+            if (rc >= 0 && w.bad)
+                rc = w_failure(&w, tmp, path, err);
+            rc = close_durable(f, tmp, path, rc, err);
+            if (rc >= 0)
+                rc = rename_durable(dir, tmp, path, err);
+            else
+                unlink(tmp);
+        }
+        writer_close(&w, fapl);
+    }
+    if ((rc = ms_par_agree(rc, err)) >= 0) {
+        if (root) /* the previous checkpoint's parts, and any stale ones */
+            parts_clean(pdir, t.tag);
         goto done;
     }
-    if (!root) { /* this rank's packs, when rank 0 asks for them (in rank order) */
-        ms_par_send(mine->buf, (long)mine->len, 0);
-        goto done;
-    }
-    g = w_group(w, f, "cells");
-    hsize_t np = (hsize_t)n + 1, S = (hsize_t)k.ptr[n];
-    w_ds(w, g, "support_ptr", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, &np, k.ptr);
-    for (int a = 0; a < 8 && !w->bad; ++a) {
-        hid_t sp = H5Screate_simple(1, &S, NULL);
-        ds[a] = sp >= 0 ? H5Dcreate2(g, vertex_names[a], a < 2 ? H5T_STD_I32LE : H5T_IEEE_F64LE,
-                                     sp, H5P_DEFAULT, w->dcpl, H5P_DEFAULT)
-                        : -1;
-        if (ds[a] < 0)
-            w_fail(w, vertex_names[a]);
-        if (sp >= 0)
-            H5Sclose(sp);
-    }
-    rc = put_packs(w, ds, &k, seen, ibuf, n, mine->buf, mine->len, err);
-    for (int r = 1; r < P; ++r) { /* every pack is received, whatever failed */
-        const size_t len = (size_t)head[2 * r + 1];
-        ms_par_recv(rbuf, (long)len, r);
-        if (rc >= 0)
-            rc = put_packs(w, ds, &k, seen, ibuf, n, rbuf, len, err);
-    }
-    for (int i = 0; rc >= 0 && i < n; ++i)
-        if (!seen[i])
-            rc = ms_err_set(err, MS_ERR_INTERNAL, "checkpoint: cell %d was not recorded", i);
-    if (rc < 0)
-        goto done;
-    write_cell_columns(w, g, &k, n, mine->t, mine->step);
+unlink_part:
+    unlink(part); /* nothing refers to it */
 done:
-    for (int a = 0; a < 8; ++a)
-        if (ds[a] >= 0)
-            H5Dclose(ds[a]);
-    if (g >= 0)
-        w_close_group(w, g);
     cells_in_free(&k);
-    free(seen);
-    free(ibuf);
-    free(rbuf);
+    free(owner);
     free(cnt);
     free(dsp);
     free(head);
     free(pairs);
-    return rc;
-}
-
-/* dir/name written by rank 0 with the cells streamed from every rank, then
- * the rest of the file (rest(arg)); collective, not agreed */
-static int write_streamed(const char *dir, const char *name, int ncells,
-                          const ms_cells_record *mine, body_fn rest, const void *arg,
-                          ms_err *err)
-{
-    char path[4200], tmp[4300];
-    MS_TRY(tmp_paths(dir, name, path, tmp, err));
-    const int root = ms_par_root();
-    wctx w = {0};
-    w.dcpl = w.gcpl = -1;
-    hid_t fapl = -1, f = -1;
-    int rc = MS_OK;
-    if (root) {
-        H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-        errno = 0;
-        if (!writer_open(&w, &fapl) || H5Pset_fapl_sec2(fapl) < 0 ||
-            (f = H5Fcreate(tmp, H5F_ACC_TRUNC, H5P_DEFAULT, fapl)) < 0) {
-            rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", tmp, strerror(errno));
-            w.bad = 1; /* the packs are still received */
-        }
-    }
-    int rs = stream_cells(&w, f, ncells, mine, err);
-    if (rc >= 0)
-        rc = rs;
-    if (root && rc >= 0) {
-        w.without_cells = 1;
-        rc = rest(&w, f, arg, err);
-    }
-    if (root && rc >= 0 && w.bad)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
-                        tmp, w.errno_at ? strerror(w.errno_at) : "HDF5 error", w.what, path);
-    /* On a full disk the flush at the close fails, and HDF5 (1.10) then
-     * keeps a half-closed file that crashes the process when the library
-     * tries again at exit.  So the metadata is flushed first; if that
-     * fails, the temporary file, garbage now, is emptied to give the close
-     * the room it needs, and flushed again until it succeeds (on this
-     * machine the first flush after emptying still fails, the second
-     * succeeds, and then the close.  In test_mpi's "full disk" case under
-     * load the process crashed at exit in 8 of 15 runs with a bare close,
-     * in 3 of 20 after emptying without flushing again, in 0 of 20 now) */
-    if (f >= 0 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
-        const int e = errno;
-        if (rc >= 0)
-            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
-                            e ? strerror(e) : "HDF5 error", path);
-        const int emptied = truncate(tmp, 0) == 0; /* if not, the close may fail: reported */
-        for (int k = 0; emptied && k < 3 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0; ++k)
-            continue;
-    }
-    if (f >= 0 && H5Fclose(f) < 0 && rc >= 0)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
-                        strerror(errno), path);
-    writer_close(&w, fapl);
-    if (root && rc >= 0) { /* durable before it replaces the previous one */
-        int fd = open(tmp, O_RDONLY);
-        if (fd < 0 || fsync(fd) != 0)
-            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
-                            strerror(errno), path);
-        if (fd >= 0)
-            close(fd);
-        if (rc >= 0)
-            return rename_durable(dir, tmp, path, err);
-    }
-    if (root && f >= 0)
-        unlink(tmp);
+    free(cols);
+    free(rb);
     return rc;
 }
 
@@ -1204,7 +1441,7 @@ int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record
     if (!ok)
         return rc < 0 ? rc : ms_err_set(err, MS_ERR_NOMEM, "checkpoint: another rank failed");
     model_rest a = {m};
-    return write_streamed(dir, MS_CHECKPOINT_FILE, m->cells.n, scratch, model_rest_body, &a, err);
+    return write_parts(dir, MS_CHECKPOINT_FILE, m->cells.n, scratch, model_rest_body, &a, err);
 }
 
 static int snap_rest_body(wctx *w, hid_t f, const void *arg, ms_err *err)
@@ -1221,7 +1458,7 @@ int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_re
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok)
         return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded without its cells");
-    return write_streamed(dir, name, ncells, mine, snap_rest_body, s, err);
+    return write_parts(dir, name, ncells, mine, snap_rest_body, s, err);
 }
 
 /* ---- reading ------------------------------------------------------------- */
@@ -1633,6 +1870,62 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     return rc;
 }
 
+/* A distributed run's /cells/vid ... /cells/mold are virtual datasets
+ * over its ranks' parts (write_parts), and HDF5 reads the fill value where
+ * a part is missing: every part they map to must open and hold the values
+ * mapped to it.  Relative names are those of the checkpoint's folder. */
+static int check_parts(const rctx *r, hid_t g)
+{
+    int rc = MS_OK;
+    for (int a = 0; a < 8 && rc >= 0; ++a) {
+        const char *name = vertex_names[a];
+        if (H5Lexists(g, name, H5P_DEFAULT) <= 0)
+            continue; /* reported by the readers */
+        hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
+        hid_t p = d >= 0 ? H5Dget_create_plist(d) : -1;
+        size_t count = 0;
+        if (p >= 0 && H5Pget_layout(p) == H5D_VIRTUAL && H5Pget_virtual_count(p, &count) >= 0)
+            for (size_t q = 0; q < count && rc >= 0; ++q) {
+                char file[4096] = "", dset[64] = "", path[8200];
+                hid_t src = H5Pget_virtual_srcspace(p, q);
+                hsize_t lo = 0, hi = 0, ext = 0;
+                const int named = H5Pget_virtual_filename(p, q, file, sizeof file) > 0 &&
+                                  H5Pget_virtual_dsetname(p, q, dset, sizeof dset) > 0;
+                const char *slash = strrchr(r->path, '/');
+                if (file[0] == '/' || !slash)
+                    snprintf(path, sizeof path, "%s", file);
+                else
+                    snprintf(path, sizeof path, "%.*s/%s", (int)(slash - r->path), r->path, file);
+                hid_t pf = named ? H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT) : -1;
+                hid_t sd = pf >= 0 ? H5Dopen2(pf, dset, H5P_DEFAULT) : -1;
+                hid_t sp = sd >= 0 ? H5Dget_space(sd) : -1;
+                if (pf < 0)
+                    rc = r_fail(r, "/cells", name, "a part of this distributed run's checkpoint "
+                                                   "is missing or unreadable");
+                else if (sp < 0 || H5Sget_simple_extent_dims(sp, &ext, NULL) != 1 || src < 0 ||
+                         H5Sget_select_bounds(src, &lo, &hi) < 0 || hi >= ext)
+                    rc = r_fail(r, "/cells", name, "a part of this distributed run's checkpoint "
+                                                   "holds fewer values than it should");
+                if (rc < 0) /* which one */
+                    snprintf(r->err->msg + strlen(r->err->msg),
+                             sizeof r->err->msg - strlen(r->err->msg), " (%s)", path);
+                if (sp >= 0)
+                    H5Sclose(sp);
+                if (sd >= 0)
+                    H5Dclose(sd);
+                if (pf >= 0)
+                    H5Fclose(pf);
+                if (src >= 0)
+                    H5Sclose(src);
+            }
+        if (p >= 0)
+            H5Pclose(p);
+        if (d >= 0)
+            H5Dclose(d);
+    }
+    return rc;
+}
+
 /* The /cells group into a: everything, or (whole = 0, distributed runs)
  * the offsets and per-cell values only, the per-vertex datasets checked
  * for their shape (read cell by cell later, load_cells_dist). */
@@ -1652,6 +1945,8 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, int whole, cells_i
             return r_fail(r, G, "support_ptr", "support sizes out of range");
     const size_t tot = (size_t)a->ptr[n];
     const hsize_t nt = tot;
+    if (whole || ms_par_root()) /* (the others agree on rank 0's verdict) */
+        MS_TRY(check_parts(r, g));
     if (!whole)
         goto per_cell;
     a->vid = malloc(tot * sizeof(int));

@@ -16,7 +16,7 @@
 #  4. refusals under mpirun, with every rank exiting (no hang): existing
 #     results without --force (exit 2), a run without cells (exit 2);
 #  5. a blow-up: the serial diagnosis, and last_good.h5 written from the
-#     cells every rank recorded (streamed to rank 0) equals the serial one,
+#     cells every rank recorded (a part from each rank) equals the serial one,
 #     with P = 2 and P = 4;
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
@@ -27,7 +27,11 @@
 #  1b. the fine mesh's structure held once for the node (the summary says
 #     by how many ranks), and the serial results also when every rank
 #     builds its own (MORPHOSURF_NO_NODE_SHARING);
-#  8. a full disk while rank 0 writes the streamed checkpoint: exit 3 naming
+#  1c. every rank writes its cells into a part of its own, the checkpoint
+#     maps them (virtual datasets); the earlier checkpoints' parts are
+#     deleted; a missing part is refused by name (P = 1 and 2); a serial
+#     continuation gives the serial end state and removes the parts;
+#  8. a full disk while the ranks write a checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted).
 # Exit 77 (skipped) where mpirun is not installed.
@@ -122,9 +126,44 @@ else
   bad "mpirun -n 2 with 2 threads failed"
 fi
 
+# 1c. the parts: each rank wrote its cells into checkpoint.parts, one file
+# per rank of the last checkpoint's step, the two earlier checkpoints'
+# parts deleted; /cells/phi is a virtual dataset over them
+parts=$(cd "$T/p3/checkpoint.parts" 2>/dev/null && ls | tr '\n' ' ')
+if [ "$parts" = "step20.0.rank0.h5 step20.0.rank1.h5 step20.0.rank2.h5 " ]; then
+  ok "P = 3: the parts of the last checkpoint only: $parts"
+else
+  bad "P = 3: checkpoint.parts holds '$parts'"
+fi
+if h5ls -v "$T/p3/checkpoint.h5/cells/phi" 2>/dev/null | grep -q "checkpoint.parts/step20.0.rank2.h5"; then
+  ok "P = 3: /cells/phi maps to the parts"
+else
+  bad "P = 3: /cells/phi is not a virtual dataset over the parts"
+fi
+
 # 2. stopped by P = 2, continued by P = 3 with the default load balance
 # (migrate_gap, which changes no result, may change on restart)
 "${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --set time.max_steps=10 --out "$T/part" >/dev/null 2>&1
+# a part missing: the restart refuses it naming the part (exit 2), by any P
+cp -r "$T/part" "$T/nopart" && rm -f "$T/nopart/checkpoint.parts/step10.0.rank1.h5"
+for np in 1 2; do
+  if [ "$np" = 1 ]; then out=$("$M" run --restart "$T/nopart" 2>&1); else out=$("${MPI[@]}" -n 2 "$M" run --restart "$T/nopart" 2>&1); fi
+  rc=$?
+  if [ "$rc" -eq 2 ] && grep -q "missing or unreadable (.*nopart/checkpoint.parts/step10.0.rank1.h5)" <<<"$out"; then
+    ok "a part missing, P = $np: exit 2, $(grep -m1 morphosurf <<<"$out" | cut -c1-150)"
+  else
+    bad "a part missing, P = $np: exit $rc: $(head -n 2 <<<"$out")"
+  fi
+done
+# continued by one process: the serial end state, and its checkpoints (one
+# file) replace the parts
+cp -r "$T/part" "$T/partser"
+if "$M" run --restart "$T/partser" --set time.max_steps=1000000 --quiet >/dev/null 2>&1; then
+  same "$T/serial" "$T/partser" "P = 2 to step 10, then one process"
+  if [ ! -e "$T/partser/checkpoint.parts" ]; then ok "the serial checkpoint removed the parts"; else bad "checkpoint.parts left beside a serial checkpoint"; fi
+else
+  bad "serial restart of a distributed checkpoint failed"
+fi
 if "${MPI[@]}" -n 3 "$M" run --restart "$T/part" --set time.max_steps=1000000 \
   --set cells.migrate_gap=0.03 --quiet >/dev/null 2>&1; then
   same "$T/serial" "$T/part" "P = 2 to step 10, then P = 3"
@@ -268,7 +307,7 @@ else
 fi
 
 # 8. a full disk under the distributed checkpoint (checkpoint.c,
-# stream_cells): 4.5 MB hold the first frame and one checkpoint (2.2 MB),
+# write_parts): 4.5 MB hold the first frame and one checkpoint (2.2 MB),
 # not a second beside it.  The run stops naming the file (exit 3, no rank
 # left waiting), the checkpoint of t = 0.02 stays intact, and continued
 # under mpirun on a real disk it ends as the serial run does, bitwise.
@@ -279,7 +318,7 @@ if mkdir -p "$T/mnt" && mount -t tmpfs -o size=4500k tmpfs "$T/mnt" 2>/dev/null;
   "$M" run "${DISK[@]}" --out "$T/disk1" >/dev/null 2>&1 || bad "serial run for the full disk failed"
   out=$("${MPI[@]}" -n 2 "$M" run "${DISK[@]}" --out "$T/mnt/full" 2>&1)
   rc=$?
-  if [ "$rc" -eq 3 ] && grep -q "$T/mnt/full/checkpoint.h5.tmp" <<<"$out"; then
+  if [ "$rc" -eq 3 ] && grep -Eq "$T/mnt/full/checkpoint\.(h5\.tmp|parts/step[0-9.]*rank[0-9]\.h5)" <<<"$out"; then
     ok "full disk, P = 2: exit 3, $(grep -m1 morphosurf <<<"$out" | cut -c1-160)"
   else
     bad "full disk, P = 2: exit $rc: $(head -n 3 <<<"$out")"
