@@ -326,6 +326,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
     }
     ms_json_num(&j, "output", m->io_seconds);
     ms_json_num(&j, "output_last_good", m->last_good_seconds); /* inside output */
+    ms_json_num(&j, "output_checkpoint", m->checkpoint_seconds); /* inside output */
     ms_json_end(&j, 0);
     if (rank_timers) { /* distributed runs: each rank's own (docs/output.md) */
         ms_json_begin(&j, "ranks", 1);

@@ -276,8 +276,8 @@ int ms_cells_gather_root(ms_cells *c, ms_err *err);
 /* The record of the last good state in a distributed run: each rank keeps
  * a copy of its own cells (ms_cells_record_take, before the step), c->t and
  * c->step of the recorded state included: a pack per cell, read with
- * ms_cells_record_next.  Checkpoints stream such records to rank 0
- * (checkpoint.c), the last good state after a failure too. */
+ * ms_cells_record_next.  Each rank writes such a record into its part of
+ * a checkpoint (checkpoint.c), the last good state after a failure too. */
 typedef struct ms_cells_record {
     double *buf;
     size_t len, cap;

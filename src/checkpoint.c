@@ -68,7 +68,7 @@ struct ms_checkpoint_snap {
     size_t len, dcap;
     int bad; /* out of memory while recording: no state kept */
     int cells_at; /* recorded without the cells (distributed runs): where they would
-                     go (their entries are streamed, stream_cells); -1: with them */
+                     go (their entries are the ranks' parts, write_parts); -1: with them */
     const ms_finemesh *fm; /* the recorded model's, for REC_FINE_X */
 };
 
@@ -86,7 +86,7 @@ static void w_fail(wctx *w, const char *name)
 {
     if (!w->bad) {
         snprintf(w->what, sizeof w->what, "%s", name);
-        w->errno_at = errno; /* a file's write error (the sec2 driver, write_streamed) */
+        w->errno_at = errno; /* a file's write error (the sec2 driver, write_parts) */
     }
     w->bad = 1;
 }
@@ -613,8 +613,8 @@ static int emit(wctx *w, hid_t f, const ms_config *cfg, const char *kind, double
 }
 
 /* Replay a recording into the open file f (group ordinals to group ids).
- * A recording without the cells leaves them out (they are streamed,
- * stream_cells). */
+ * A recording without the cells leaves them out (they are the ranks'
+ * parts, write_parts). */
 static void replay(wctx *w, hid_t f, const ms_checkpoint_snap *s)
 {
     hid_t *grp = malloc(((size_t)s->ngroups + 1) * sizeof *grp);
@@ -733,7 +733,7 @@ static int cells_body(wctx *w, hid_t f, const void *arg, ms_err *err)
 {
     const ms_model *m = arg;
     write_surface(w, f, m);
-    if (w->without_cells) { /* written apart (stream_cells) */
+    if (w->without_cells) { /* written apart (write_parts) */
         if (w->rec)
             w->rec->cells_at = w->rec->n;
     } else {

@@ -79,9 +79,10 @@ int ms_checkpoint_snap_image(const ms_checkpoint_snap *s, void **buf, size_t *le
 int ms_checkpoint_snap_take_without_cells(const ms_model *m, ms_checkpoint_snap **snap,
                                           ms_err *err);
 /* Distributed runs (collective): write such a recording (rank 0's s) with
- * every rank's record of its cells (mine) to dir/name atomically, the cells
- * streamed to rank 0 one rank at a time (never all at once); the datasets
- * of ms_checkpoint_snap_image of the whole state.  Not agreed on. */
+ * every rank's record of its cells (mine) to dir/name atomically, each
+ * rank's cells into a part of its own (dir/STEM.parts, checkpoint.c,
+ * write_parts); the datasets of ms_checkpoint_snap_image of the whole
+ * state.  Agreed on. */
 int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_record *mine,
                                   int ncells, const char *dir, const char *name, ms_err *err);
 /* Bytes held by the recording. */
@@ -89,7 +90,8 @@ size_t ms_checkpoint_snap_bytes(const ms_checkpoint_snap *s);
 void ms_checkpoint_snap_free(ms_checkpoint_snap *s);
 
 /* Write len bytes to dir/name atomically: dir/name.tmp, fsync, rename,
- * fsync of dir.  Errors (MS_ERR_IO) name the file; the previous dir/name is
+ * fsync of dir; then the parts of an earlier distributed dir/name are
+ * deleted.  Errors (MS_ERR_IO) name the file; the previous dir/name is
  * then untouched. */
 int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf, size_t len,
                               ms_err *err);
@@ -98,9 +100,11 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
 /* Distributed runs (collective): the checkpoint of m to dir/checkpoint.h5,
  * each rank's own cells packed into scratch (ms_cells_record_take) and
- * streamed to rank 0, which writes the file straight to disk: no rank
- * holds the whole state.  The datasets are ms_checkpoint_write's (h5diff),
- * the bytes not.  Not agreed on. */
+ * written by that rank into dir/checkpoint.parts/stepS.K.rankR.h5; rank 0
+ * writes dir/checkpoint.h5 with the rest, the cells' per-vertex datasets
+ * virtual (HDF5 VDS) over the parts: no rank holds or sends the whole
+ * state.  The datasets are ms_checkpoint_write's (h5diff), the bytes not.
+ * Agreed on. */
 int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record *scratch,
                              ms_err *err);
 

@@ -758,11 +758,13 @@ static int chosen_frame_due(const ms_config_output *o, double t0, double t1)
 }
 
 /* a checkpoint of the current state, then the solver reset (checkpoint.h).
- * Distributed runs: the cells are streamed to rank 0, which writes
- * (ms_checkpoint_write_dist, with scratch for this rank's packs). */
+ * Distributed runs: each rank writes its cells into a part of its own,
+ * rank 0 the file that maps them (ms_checkpoint_write_dist, with scratch
+ * for this rank's packs). */
 static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells,
                       ms_cells_record *scratch, ms_err *err)
 {
+    const double t0 = wall();
     int rc = MS_OK;
     if (ms_par_root()) {
         rc = sync_csv(series, dir, "series.csv", &m->series_bytes, err);
@@ -776,6 +778,7 @@ static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells,
     } else if (rc >= 0) {
         rc = ms_checkpoint_write(m, dir, err);
     }
+    m->checkpoint_seconds += wall() - t0;
     MS_TRY(ms_par_agree(rc, err));
     ms_model_reset_solvers(m);
     return MS_OK;
@@ -986,8 +989,11 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
     /* the checkpoint at the end comes before the end frame, which is not on
      * the frame schedule: a continuation overwrites it and so writes the
      * same frames as the uninterrupted run */
-    if (rc >= 0)
+    if (rc >= 0) {
+        const double tc = wall();
         rc = checkpoint(m, dir, series, cells, &crec, err);
+        m->io_seconds += wall() - tc;
+    }
     if (rc >= 0 && m->t > m->last_frame_t) { /* the final state is always a frame */
         rc = frame(m, dir, &pvd, &spvd, err);
         m->last_frame_t = m->t;

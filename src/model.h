@@ -68,8 +68,10 @@ typedef struct ms_model {
     double prefactor_dt;   /* time step of the surface factorisation done ahead in the
                               cells' step (model.c, ms_helfrich_prefactor) */
     double io_seconds;     /* wall seconds of ms_model_run's outputs (rows, frames,
-                              checkpoints, the in-memory record of the last good state) */
+                              checkpoints, the in-memory record of the last good state;
+                              the checkpoint at the end included) */
     double last_good_seconds; /* of which the record of the last good state */
+    double checkpoint_seconds; /* of which the checkpoints (the one at the end included) */
     /* optional (borrowed): called by ms_model_run after every completed step
      * (and its outputs) with the step size and the wall seconds of
      * ms_model_step; for progress reports (`run --verbose`, ms_sim) */

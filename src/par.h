@@ -25,8 +25,8 @@
  * and threads.  Output files are written by rank 0 without holding every
  * cell: a frame's fields at each fine vertex come from the owner of its
  * lowest covering cell (cells.c, ms_cells_phi_top2), and the cells of a
- * checkpoint or of last_good.h5 are streamed to it one rank at a time
- * (checkpoint.c, stream_cells).  The last good state is recorded by each
+ * checkpoint or of last_good.h5 are written by their owners into parts
+ * that the file maps (checkpoint.c, write_parts).  The last good state is recorded by each
  * cell's owner; a restart reads on each rank only its cells and their halo.
  */
 #ifndef MS_PAR_H
@@ -85,7 +85,7 @@ void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls
                       const int *rcounts, const int *rdispls);
 
 /* Point to point (blocking; every send must meet its receive): for
- * streams to rank 0 that should not arrive all at once (checkpoint.c).
+ * messages to rank 0 that should not arrive all at once (checkpoint.c).
  * Never called on one rank. */
 void ms_par_send(const double *buf, long n, int dest);
 void ms_par_recv(double *buf, long n, int src);
