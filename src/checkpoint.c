@@ -10,11 +10,12 @@
  * support_ptr [n+1], CSR style), scalars are attributes of their group.
  * Everything is written in little-endian IEEE / two's complement types.
  *
- * The file is assembled in memory with the core driver and only then
- * written with plain write(2) calls, so a full disk or an I/O error is an
- * ordinary errno naming the file.  The in-memory "last good state" of
- * ms_model_run is a recording of the same writers (ms_checkpoint_snap,
- * below), turned into that image only when it is needed.
+ * A checkpoint is written straight into DIR/checkpoint.h5.tmp (the sec2
+ * driver), flushed, fsync'ed and renamed; a full disk or an I/O error is
+ * an errno naming the file (close_durable).  The in-memory "last good
+ * state" of ms_model_run is a recording of the same writers
+ * (ms_checkpoint_snap, below), turned into an image in memory (the core
+ * driver) only when it is needed; both give the same bytes.
  */
 #include "checkpoint.h"
 
@@ -901,6 +902,64 @@ static void parts_clean_all(const char *dir, const char *name)
         parts_clean(pdir, NULL);
 }
 
+/* Flush, close and fsync the file f, written to tmp (kept: the file that
+ * stays as it was if this fails); rc: the result so far, returned or
+ * replaced by the first failure. */
+static int close_durable(hid_t f, const char *tmp, const char *kept, int rc, ms_err *err)
+{
+    /* On a full disk the flush at the close fails, and HDF5 (1.10) then
+     * keeps a half-closed file that crashes the process when the library
+     * tries again at exit.  So the metadata is flushed first; if that
+     * fails, the file, garbage now, is emptied to give the close the room
+     * it needs, and flushed again until it succeeds (on this machine the
+     * first flush after emptying still fails, the second succeeds, and
+     * then the close.  In test_mpi's "full disk" case under load the
+     * process crashed at exit in 8 of 15 runs with a bare close, in 3 of 20
+     * after emptying without flushing again, in 0 of 20 now) */
+    if (H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
+        const int e = errno;
+        if (rc >= 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                            e ? strerror(e) : "HDF5 error", kept);
+        const int emptied = truncate(tmp, 0) == 0; /* if not, the close may fail: reported */
+        for (int k = 0; emptied && k < 3 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0; ++k)
+            continue;
+    }
+    if (H5Fclose(f) < 0 && rc >= 0)
+        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
+                        strerror(errno), kept);
+    if (rc >= 0) { /* durable before anything refers to it */
+        int fd = open(tmp, O_RDONLY);
+        if (fd < 0 || fsync(fd) != 0)
+            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
+                            strerror(errno), kept);
+        if (fd >= 0)
+            close(fd);
+    }
+    return rc;
+}
+
+/* A new HDF5 file at path written through w (sec2 driver), or -1 with the
+ * error set. */
+static hid_t create_file(wctx *w, hid_t *fapl, const char *path, ms_err *err)
+{
+    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+    errno = 0;
+    hid_t f = -1;
+    if (!writer_open(w, fapl) || H5Pset_fapl_sec2(*fapl) < 0 ||
+        (f = H5Fcreate(path, H5F_ACC_TRUNC, H5P_DEFAULT, *fapl)) < 0)
+        ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", path,
+                   errno ? strerror(errno) : "HDF5 error");
+    return f;
+}
+
+/* w's first failure as the error of writing path */
+static int w_failure(const wctx *w, const char *path, const char *kept, ms_err *err)
+{
+    return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
+                      path, w->errno_at ? strerror(w->errno_at) : "HDF5 error", w->what, kept);
+}
+
 /* dir/name and the temporary file it is written to first, dir/name.tmp
  * (path [4200], tmp [4300]) */
 static int tmp_paths(const char *dir, const char *name, char *path, char *tmp, ms_err *err)
@@ -970,13 +1029,28 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
     return MS_OK;
 }
 
+/* Straight into dir/checkpoint.h5.tmp (the sec2 driver), not through an
+ * image in memory: at N = 92 and the paper's resolution the image and its
+ * copy cost 0.5 s of fresh memory and page faults, the write 0.27 s */
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err)
 {
-    void *buf;
-    size_t len;
-    MS_TRY(ms_checkpoint_image(m, &buf, &len, err));
-    int rc = ms_checkpoint_write_bytes(dir, MS_CHECKPOINT_FILE, buf, len, err);
-    free(buf);
+    char path[4200], tmp[4300];
+    MS_TRY(tmp_paths(dir, MS_CHECKPOINT_FILE, path, tmp, err));
+    wctx w = {0};
+    w.dcpl = w.gcpl = -1;
+    hid_t fapl = -1, f = create_file(&w, &fapl, tmp, err);
+    int rc = f < 0 ? MS_ERR_IO : MS_OK;
+    if (rc >= 0) {
+        rc = emit(&w, f, &m->cfg, MS_CHECKPOINT_KIND_CELLS, m->t, m->step, cells_body, m, err);
+        if (rc >= 0 && w.bad)
+            rc = w_failure(&w, tmp, path, err);
+        rc = close_durable(f, tmp, path, rc, err);
+        if (rc >= 0 && (rc = rename_durable(dir, tmp, path, err)) >= 0)
+            parts_clean_all(dir, MS_CHECKPOINT_FILE); /* a distributed one's, now replaced */
+        else
+            unlink(tmp);
+    }
+    writer_close(&w, fapl);
     return rc;
 }
 
@@ -1044,64 +1118,6 @@ static void col_unpack(const double *q, cells_in *a)
     v.n_factor = (long)nf;
     v.n_solves = (long)ns;
     column_put(a, &v);
-}
-
-/* Flush, close and fsync the file f, written to tmp (kept: the file that
- * stays as it was if this fails); rc: the result so far, returned or
- * replaced by the first failure. */
-static int close_durable(hid_t f, const char *tmp, const char *kept, int rc, ms_err *err)
-{
-    /* On a full disk the flush at the close fails, and HDF5 (1.10) then
-     * keeps a half-closed file that crashes the process when the library
-     * tries again at exit.  So the metadata is flushed first; if that
-     * fails, the file, garbage now, is emptied to give the close the room
-     * it needs, and flushed again until it succeeds (on this machine the
-     * first flush after emptying still fails, the second succeeds, and
-     * then the close.  In test_mpi's "full disk" case under load the
-     * process crashed at exit in 8 of 15 runs with a bare close, in 3 of 20
-     * after emptying without flushing again, in 0 of 20 now) */
-    if (H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
-        const int e = errno;
-        if (rc >= 0)
-            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
-                            e ? strerror(e) : "HDF5 error", kept);
-        const int emptied = truncate(tmp, 0) == 0; /* if not, the close may fail: reported */
-        for (int k = 0; emptied && k < 3 && H5Fflush(f, H5F_SCOPE_LOCAL) < 0; ++k)
-            continue;
-    }
-    if (H5Fclose(f) < 0 && rc >= 0)
-        rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (%s kept unchanged)", tmp,
-                        strerror(errno), kept);
-    if (rc >= 0) { /* durable before anything refers to it */
-        int fd = open(tmp, O_RDONLY);
-        if (fd < 0 || fsync(fd) != 0)
-            rc = ms_err_set(err, MS_ERR_IO, "cannot write %s: fsync: %s (%s kept unchanged)", tmp,
-                            strerror(errno), kept);
-        if (fd >= 0)
-            close(fd);
-    }
-    return rc;
-}
-
-/* A new HDF5 file at path written through w (sec2 driver), or -1 with the
- * error set. */
-static hid_t create_file(wctx *w, hid_t *fapl, const char *path, ms_err *err)
-{
-    H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-    errno = 0;
-    hid_t f = -1;
-    if (!writer_open(w, fapl) || H5Pset_fapl_sec2(*fapl) < 0 ||
-        (f = H5Fcreate(path, H5F_ACC_TRUNC, H5P_DEFAULT, *fapl)) < 0)
-        ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", path,
-                   errno ? strerror(errno) : "HDF5 error");
-    return f;
-}
-
-/* w's first failure as the error of writing path */
-static int w_failure(const wctx *w, const char *path, const char *kept, ms_err *err)
-{
-    return ms_err_set(err, MS_ERR_IO, "cannot write %s: %s (HDF5 failed on %s; %s kept unchanged)",
-                      path, w->errno_at ? strerror(w->errno_at) : "HDF5 error", w->what, kept);
 }
 
 /* This rank's part at path: its cells' indices and per-vertex arrays

@@ -96,7 +96,9 @@ void ms_checkpoint_snap_free(ms_checkpoint_snap *s);
 int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf, size_t len,
                               ms_err *err);
 
-/* ms_checkpoint_image + ms_checkpoint_write_bytes to dir/checkpoint.h5. */
+/* The checkpoint of m to dir/checkpoint.h5 atomically (as
+ * ms_checkpoint_write_bytes does), written straight to the file: byte for
+ * byte ms_checkpoint_image. */
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
 /* Distributed runs (collective): the checkpoint of m to dir/checkpoint.h5,
  * each rank's own cells packed into scratch (ms_cells_record_take) and

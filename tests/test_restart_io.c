@@ -204,10 +204,30 @@ static void test_truncated_and_foreign(void)
     ms_model_free(&b);
 }
 
+/* dir/name's bytes (malloc'ed, *len of them), or NULL */
+static char *read_file(const char *name, size_t *len)
+{
+    char path[128];
+    snprintf(path, sizeof path, "%s/%s", dir, name);
+    FILE *f = fopen(path, "rb");
+    char *buf = NULL;
+    long n = f && fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    if (n >= 0 && fseek(f, 0, SEEK_SET) == 0 && (buf = malloc((size_t)n + 1)) &&
+        fread(buf, 1, (size_t)n, f) != (size_t)n) {
+        free(buf);
+        buf = NULL;
+    }
+    if (f)
+        fclose(f);
+    *len = n > 0 ? (size_t)n : 0;
+    return buf;
+}
+
 /* The recorded last good state (ms_checkpoint_snap): its image is the
  * direct image of the same state byte for byte, also when the recording is
  * reused after steps that rebuild supports and change sizes; two direct
- * images of one state are equal (no time stamps). */
+ * images of one state are equal (no time stamps), and so is the file that
+ * ms_checkpoint_write writes. */
 static void test_snapshot_image(void)
 {
     ms_config c;
@@ -231,6 +251,13 @@ static void test_snapshot_image(void)
         CHECK(lb == ld && d && memcmp(b, d, lb) == 0);
         if (round == 0)
             ms_test_note("image %zu bytes, recording %zu bytes", lb, ms_checkpoint_snap_bytes(s));
+        /* the checkpoint, written straight to its file, is the image byte
+         * for byte */
+        CHECK_INT_EQ(ms_checkpoint_write(&m, dir, &err), MS_OK);
+        size_t lf = 0;
+        char *file = read_file(MS_CHECKPOINT_FILE, &lf);
+        CHECK(file && lf == lb && memcmp(file, b, lb) == 0);
+        free(file);
         free(a);
         free(b);
         free(d);
