@@ -2093,8 +2093,9 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
 
 /*
  * Distributed runs: no rank reads every cell's fields.  Each rank reads the
- * per-cell values and, one cell at a time, the supports (for the balls of
- * the halo), appends every cell as a placeholder (ms_cells_add_absent), and
+ * per-cell values and, one cell at a time, the supports of its share of the
+ * cells, for their balls (the halo's), which all ranks then share; it
+ * appends every cell as a placeholder (ms_cells_add_absent), and
  * the distribution then reads only the fields of its own cells and their
  * halo, as hyperslabs of the /cells datasets (dist_load).
  */
@@ -2181,21 +2182,50 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
         rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
     if (rc >= 0 && !(d.ibuf = malloc((size_t)d.nmax * sizeof(int))))
         rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
-    for (int i = 0; i < n && rc >= 0; ++i) { /* the supports, their balls, the placeholders */
-        ms_cell_packed v;
-        packed_values(a, i, &v);
-        rc = read_slice(&d, 0, H5T_NATIVE_INT, (hsize_t)a->ptr[i], (hsize_t)v.n, d.ibuf);
-        for (int k = 0; rc >= 0 && k < v.n; ++k)
-            if (d.ibuf[k] < 0 || d.ibuf[k] >= nvf || (k > 0 && d.ibuf[k] <= d.ibuf[k - 1]))
-                rc = r_fail(r, "/cells", "vid", "a support is not an ascending list of distinct "
-                                                "fine vertices");
-        double ball[4];
-        if (rc >= 0) {
-            ms_cells_support_ball(&m->cells, d.ibuf, v.n, ball);
-            if (ms_cells_add_absent(&m->cells, &v, ball, &e) < 0)
-                rc = ms_err_set(r->err, e.code, "%s: %s", r->path, e.msg);
+    /* the supports' balls: each rank reads and checks the supports of its
+     * share of the cells (consecutive ones, split by support size), and
+     * all share the balls (4 doubles a cell) */
+    const int P = ms_par_size(), me = ms_par_rank();
+    int *from = malloc(((size_t)P + 1) * sizeof(int)), *cnt = malloc((size_t)P * sizeof(int)),
+        *dsp = malloc((size_t)P * sizeof(int));
+    double *balls = malloc(((size_t)n + 1) * 4 * sizeof(double));
+    if (rc >= 0 && !(from && cnt && dsp && balls))
+        rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    if (rc >= 0) {
+        for (int q = 0, i = 0; q <= P; ++q) { /* share q: cells from[q] .. from[q + 1] - 1 */
+            while (q < P && i < n && (int64_t)a->ptr[i] * P < (int64_t)S * q)
+                ++i;
+            from[q] = q < P ? i : n;
+        }
+        for (int i = from[me]; i < from[me + 1] && rc >= 0; ++i) {
+            const int len = (int)(a->ptr[i + 1] - a->ptr[i]);
+            rc = read_slice(&d, 0, H5T_NATIVE_INT, (hsize_t)a->ptr[i], (hsize_t)len, d.ibuf);
+            for (int k = 0; rc >= 0 && k < len; ++k)
+                if (d.ibuf[k] < 0 || d.ibuf[k] >= nvf || (k > 0 && d.ibuf[k] <= d.ibuf[k - 1]))
+                    rc = r_fail(r, "/cells", "vid", "a support is not an ascending list of "
+                                                    "distinct fine vertices");
+            if (rc >= 0)
+                ms_cells_support_ball(&m->cells, d.ibuf, len, balls + 4 * (size_t)i);
         }
     }
+    rc = ms_par_agree(rc, r->err);
+    if (rc >= 0) {
+        for (int q = 0; q < P; ++q) {
+            cnt[q] = 4 * (from[q + 1] - from[q]);
+            dsp[q] = 4 * from[q];
+        }
+        ms_par_allgatherv(balls + dsp[me], cnt[me], balls, cnt, dsp);
+    }
+    for (int i = 0; i < n && rc >= 0; ++i) { /* the placeholders */
+        ms_cell_packed v;
+        packed_values(a, i, &v);
+        if (ms_cells_add_absent(&m->cells, &v, balls + 4 * (size_t)i, &e) < 0)
+            rc = ms_err_set(r->err, e.code, "%s: %s", r->path, e.msg);
+    }
+    free(from);
+    free(cnt);
+    free(dsp);
+    free(balls);
     rc = ms_par_agree(rc, r->err); /* all ranks go on, or none */
     if (rc >= 0 && ms_cells_distribute_loading(&m->cells, dist_load, &d, &e) < 0)
         rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
