@@ -30,7 +30,8 @@
 #  1c. every rank writes its cells into a part of its own, the checkpoint
 #     maps them (virtual datasets); the earlier checkpoints' parts are
 #     deleted; a missing part is refused by name (P = 1 and 2); a serial
-#     continuation gives the serial end state and removes the parts;
+#     continuation gives the serial end state and removes the parts; a
+#     stale part goes with the next checkpoint, a file of the user's stays;
 #  8. a full disk while the ranks write a checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted).
@@ -164,9 +165,19 @@ if "$M" run --restart "$T/partser" --set time.max_steps=1000000 --quiet >/dev/nu
 else
   bad "serial restart of a distributed checkpoint failed"
 fi
+# (a stale part, as a checkpoint interrupted before its rename leaves, goes
+# with the next checkpoint; a file of the user's own in the folder stays)
+printf 'garbage' >"$T/part/checkpoint.parts/step13.0.rank0.h5"
+printf 'mine' >"$T/part/checkpoint.parts/notes.txt"
 if "${MPI[@]}" -n 3 "$M" run --restart "$T/part" --set time.max_steps=1000000 \
   --set cells.migrate_gap=0.03 --quiet >/dev/null 2>&1; then
   same "$T/serial" "$T/part" "P = 2 to step 10, then P = 3"
+  parts=$(cd "$T/part/checkpoint.parts" && ls | tr '\n' ' ')
+  if [ "$parts" = "notes.txt step20.0.rank0.h5 step20.0.rank1.h5 step20.0.rank2.h5 " ]; then
+    ok "P = 3 continued: the stale part deleted, the user's file kept, the 3 new parts"
+  else
+    bad "P = 3 continued: checkpoint.parts holds '$parts'"
+  fi
 else
   bad "restart under mpirun -n 3 failed"
 fi
