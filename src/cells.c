@@ -3127,6 +3127,115 @@ static void top2_held(const ms_cells *c, double *p1, int *c1, double *p2, int *c
     }
 }
 
+/* the position of v in the ascending list u[0..n) at or after *at (v is in
+ * it), *at moved there: the held supports are ascending too */
+static long sorted_find(const int *u, long n, long *at, int v)
+{
+    long lo = *at, hi = n;
+    if (lo >= n || u[lo] > v)
+        lo = 0;
+    while (lo < hi) {
+        const long mid = lo + (hi - lo) / 2;
+        if (u[mid] < v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    *at = lo;
+    return lo;
+}
+
+/* A rank other than rank 0 in a distributed frame: its reports of the
+ * vertices whose lowest covering held cell it owns (5 doubles each: v, p1,
+ * c1, p2, c2, as top2_held computes them; *out malloc'ed, *count of them),
+ * in cell order.  It works over the union of its held supports (ascending,
+ * O(held support) memory), not over the fine mesh. */
+static int top2_reports(const ms_cells *c, double **out, long *count)
+{
+    long h = 0, m = 0, mine = 0;
+    for (int i = 0; i < c->n; ++i)
+        h += c->cell[i].n;
+    int *u = malloc((size_t)(h ? h : 1) * sizeof(int));
+    *out = NULL;
+    *count = 0;
+    if (!u)
+        return 0;
+    for (int i = 0; i < c->n; ++i) /* the union of the held supports */
+        for (int k = 0; k < c->cell[i].n; ++k)
+            u[m++] = c->cell[i].vid[k];
+    ms_sort_ints(u, (int)m);
+    long nu = 0;
+    for (long k = 0; k < m; ++k)
+        if (nu == 0 || u[k] != u[nu - 1])
+            u[nu++] = u[k];
+    double *p1 = malloc((size_t)(nu ? nu : 1) * sizeof(double)),
+           *p2 = malloc((size_t)(nu ? nu : 1) * sizeof(double));
+    int *c1 = malloc((size_t)(nu ? nu : 1) * sizeof(int)),
+        *c2 = malloc((size_t)(nu ? nu : 1) * sizeof(int)),
+        *low = malloc((size_t)(nu ? nu : 1) * sizeof(int));
+    int ok = p1 && p2 && c1 && c2 && low;
+    for (long q = 0; ok && q < nu; ++q) {
+        c1[q] = c2[q] = low[q] = -1;
+        p1[q] = p2[q] = -1;
+    }
+    for (int i = 0; ok && i < c->n; ++i) { /* top2_held over the union */
+        const ms_cell *cl = &c->cell[i];
+        long at = 0;
+        for (int k = 0; k < cl->n; ++k) {
+            const long q = sorted_find(u, nu, &at, cl->vid[k]);
+            const double f = cl->phi[k];
+            if (low[q] < 0)
+                low[q] = i;
+            if (f > p1[q]) {
+                p2[q] = p1[q];
+                c2[q] = c1[q];
+                p1[q] = f;
+                c1[q] = i;
+            } else if (f > p2[q]) {
+                p2[q] = f;
+                c2[q] = i;
+            }
+        }
+    }
+    for (int i = 0; ok && i < c->n; ++i)
+        if (ms_cells_owns(c, i)) {
+            long at = 0;
+            for (int k = 0; k < c->cell[i].n; ++k)
+                mine += low[sorted_find(u, nu, &at, c->cell[i].vid[k])] == i;
+        }
+    double *sb = ok ? malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double)) : NULL;
+    ok = ok && sb;
+    long r = 0;
+    for (int i = 0; ok && i < c->n; ++i)
+        if (ms_cells_owns(c, i)) {
+            long at = 0;
+            for (int k = 0; k < c->cell[i].n; ++k) {
+                const long q = sorted_find(u, nu, &at, c->cell[i].vid[k]);
+                if (low[q] != i)
+                    continue;
+                double *e = sb + 5 * r++;
+                e[0] = u[q];
+                e[1] = p1[q];
+                e[2] = c1[q];
+                e[3] = p2[q];
+                e[4] = c2[q];
+            }
+        }
+    free(u);
+    free(p1);
+    free(p2);
+    free(c1);
+    free(c2);
+    free(low);
+    if (!ok) {
+        free(sb);
+        return 0;
+    }
+    *out = sb;
+    *count = mine;
+    return 1;
+}
+
 int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err)
 {
     if (ms_par_size() <= 1 || !c->need) {
@@ -3144,18 +3253,36 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
             top2_held(c, p1, c1, p2, c2, NULL);
         return MS_OK;
     }
-    const int P = ms_par_size(), me = ms_par_rank(), nv = c->fm->mesh.nv;
-    int *low = malloc((size_t)nv * sizeof(int));
+    const int P = ms_par_size(), me = ms_par_rank(), nv = c->fm->mesh.nv, root = ms_par_root();
+    int *low = NULL;
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
     int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
     long *cnt = calloc((size_t)P, sizeof(long));
     double *sb = NULL, *rb = NULL;
-    long mine = 0, ok = low && sc && sd && rn && rd && cnt;
+    long mine = 0, ok = sc && sd && rn && rd && cnt, short_of = 0;
+    /* rank 0 writes every vertex; another rank holding a small part of the
+     * fine mesh works over its held supports only (use_lists) */
+    const int lists = !root && use_lists(held_support(c), nv);
+    if (ok && lists)
+        ok = top2_reports(c, &sb, &mine);
+    else if (ok)
+        ok = (low = malloc((size_t)nv * sizeof(int))) != NULL;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* all ranks exchange below, or none */
-    if (ok) {
+    if (ok && !lists) {
         top2_held(c, p1, c1, p2, c2, low);
-        for (int v = 0; v < nv; ++v)
+        for (int v = 0; !root && v < nv; ++v)
             mine += low[v] >= 0 && ms_cells_owns(c, low[v]);
+        if (!root && !(sb = malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double))))
+            short_of = 1; /* agreed on below */
+        for (long q = 0, v = 0; sb && v < nv; ++v)
+            if (low[v] >= 0 && ms_cells_owns(c, low[v])) {
+                double *e = sb + 5 * q++;
+                e[0] = (double)v;
+                e[1] = p1[v];
+                e[2] = c1[v];
+                e[3] = p2[v];
+                e[4] = c2[v];
+            }
     }
     /* the counts of every rank (each fills its own), then the reports to rank 0 */
     long total = 0;
@@ -3165,25 +3292,12 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
         for (int r = 0; r < P; ++r)
             total += cnt[r];
     }
-    const int root = ms_par_root();
-    ok = ok && 5 * total < 2147483647L;
-    if (ok && !root && mine > 0)
-        ok = (sb = malloc((size_t)mine * 5 * sizeof(double))) != NULL;
+    ok = ok && !short_of && 5 * total < 2147483647L;
     if (ok && root)
         ok = (rb = malloc((size_t)(total > 0 ? total : 1) * 5 * sizeof(double))) != NULL;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame fields");
     if (ok) {
-        long q = 0;
-        for (int v = 0; sb && v < nv; ++v)
-            if (low[v] >= 0 && ms_cells_owns(c, low[v])) {
-                double *e = sb + 5 * q++;
-                e[0] = v;
-                e[1] = p1[v];
-                e[2] = c1[v];
-                e[3] = p2[v];
-                e[4] = c2[v];
-            }
         sc[0] = root ? 0 : (int)(5 * mine);
         for (int r = 0; root && r < P; ++r) {
             rn[r] = r == me ? 0 : (int)(5 * cnt[r]);

@@ -258,7 +258,9 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
  * -1), over the cells in index order, the first cell winning a tie.  In a
  * distributed run (collective) the arrays are complete on rank 0 only: each
  * vertex comes from the owner of its lowest covering cell, the serial
- * values bitwise, without moving any cell. */
+ * values bitwise, without moving any cell; another rank that holds a small
+ * part of the fine mesh works over its held supports only and leaves its
+ * arrays untouched. */
 int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err);
 
 /* Forget every cell's stored factorisation (the GMRES preconditioner kept
