@@ -1337,9 +1337,8 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
     ms_par_allgatherv(pairs + dsp[me], cnt[me], pairs, cnt, dsp);
     /* the tag: rank 0 picks the first that no part has */
     struct {
-        int ok;
         char tag[48];
-    } t = {1, ""};
+    } t = {""};
     if (root) {
         if (mkdir(pdir, 0777) != 0 && errno != EEXIST) {
             rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", pdir, strerror(errno));
