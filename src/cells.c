@@ -3098,6 +3098,20 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
  * for the failed state, whose halo copies are not the owners') it computes
  * them alone.
  */
+/* cell i with phi = f at entry q of the two largest (p1, c1; p2, c2) */
+static inline void top2_update(double *p1, int *c1, double *p2, int *c2, long q, double f, int i)
+{
+    if (f > p1[q]) {
+        p2[q] = p1[q];
+        c2[q] = c1[q];
+        p1[q] = f;
+        c1[q] = i;
+    } else if (f > p2[q]) {
+        p2[q] = f;
+        c2[q] = i;
+    }
+}
+
 static void top2_held(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, int *low)
 {
     const int nv = c->fm->mesh.nv;
@@ -3114,15 +3128,7 @@ static void top2_held(const ms_cells *c, double *p1, int *c1, double *p2, int *c
             const double f = cl->phi[k];
             if (low && low[v] < 0)
                 low[v] = i;
-            if (f > p1[v]) {
-                p2[v] = p1[v];
-                c2[v] = c1[v];
-                p1[v] = f;
-                c1[v] = i;
-            } else if (f > p2[v]) {
-                p2[v] = f;
-                c2[v] = i;
-            }
+            top2_update(p1, c1, p2, c2, v, f, i);
         }
     }
 }
@@ -3186,15 +3192,7 @@ static int top2_reports(const ms_cells *c, double **out, long *count)
             const double f = cl->phi[k];
             if (low[q] < 0)
                 low[q] = i;
-            if (f > p1[q]) {
-                p2[q] = p1[q];
-                c2[q] = c1[q];
-                p1[q] = f;
-                c1[q] = i;
-            } else if (f > p2[q]) {
-                p2[q] = f;
-                c2[q] = i;
-            }
+            top2_update(p1, c1, p2, c2, q, f, i);
         }
     }
     for (int i = 0; ok && i < c->n; ++i)
