@@ -79,6 +79,10 @@ typedef struct wctx {
     ms_checkpoint_snap *rec; /* recording instead of writing (loc ids are then group ordinals) */
     hid_t dcpl, gcpl;    /* dataset and group creation properties: no time stamps */
     int without_cells;   /* record the body without the /cells group (cells_at) */
+    const char *fine_tag; /* distributed checkpoints: /fine/x is virtual over the parts of
+                             this tag (in the folder fine_stem), rank r's rows
+                             fine_rows(nv, P, r) ..; NULL: written here */
+    const char *fine_stem;
     int errno_at;        /* errno at the first failure */
     int surface_x;       /* the recording's entry of /surface/x (write_helfrich) */
 } wctx;
@@ -364,6 +368,49 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
     w_close_group(w, g);
 }
 
+/* the first fine vertex of rank r's rows of /fine/x in a distributed
+ * checkpoint (r = P: nv) */
+static hsize_t fine_rows(hsize_t nv, int P, int r)
+{
+    return nv * (hsize_t)r / (hsize_t)P;
+}
+
+/* /fine/x (g) as a virtual dataset [nv][3] over the ranks' parts (dataset
+ * fine_x of each, its rows fine_rows(nv, P, r) ..) */
+static void w_virtual_fine(wctx *w, hid_t g, hsize_t nv, const char *pstem, const char *tag)
+{
+    if (w->bad)
+        return;
+    const int P = ms_par_size();
+    const double nan = NAN;
+    hsize_t dims[2] = {nv, 3};
+    hid_t dcpl = H5Pcopy(w->dcpl), sp = H5Screate_simple(2, dims, NULL), d = -1;
+    int ok = dcpl >= 0 && sp >= 0 && H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan) >= 0;
+    for (int r = 0; ok && r < P; ++r) {
+        hsize_t start[2] = {fine_rows(nv, P, r), 0},
+                cnt[2] = {fine_rows(nv, P, r + 1) - fine_rows(nv, P, r), 3};
+        if (!cnt[0])
+            continue;
+        char src[4400];
+        hid_t ss = H5Screate_simple(2, cnt, NULL);
+        ok = snprintf(src, sizeof src, "%s/%s.rank%d.h5", pstem, tag, r) < (int)sizeof src &&
+             ss >= 0 && H5Sselect_hyperslab(sp, H5S_SELECT_SET, start, NULL, cnt, NULL) >= 0 &&
+             H5Pset_virtual(dcpl, sp, src, "fine_x", ss) >= 0;
+        if (ss >= 0)
+            H5Sclose(ss);
+    }
+    if (ok && H5Sselect_all(sp) >= 0)
+        d = H5Dcreate2(g, "x", H5T_IEEE_F64LE, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    if (d < 0)
+        w_fail(w, "x");
+    else
+        H5Dclose(d);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (dcpl >= 0)
+        H5Pclose(dcpl);
+}
+
 static void write_surface(wctx *w, hid_t f, const ms_model *m)
 {
     write_helfrich(w, f, &m->surf);
@@ -375,6 +422,8 @@ static void write_surface(wctx *w, hid_t f, const ms_model *m)
             e->dims[0] = (hsize_t)m->fm.mesh.nv;
             w->rec->fm = &m->fm;
         }
+    } else if (w->fine_tag) { /* each rank's rows in its part (write_parts) */
+        w_virtual_fine(w, g, (hsize_t)m->fm.mesh.nv, w->fine_stem, w->fine_tag);
     } else {
         w_d2(w, g, "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
     }
@@ -1123,7 +1172,7 @@ static void col_unpack(const double *q, cells_in *a)
 /* This rank's part at path: its cells' indices and per-vertex arrays
  * (the record's cells, nmine of them with S values in all, ascending). */
 static int write_part(const char *path, const char *kept, const ms_cells_record *mine,
-                      int nmine, hsize_t S, ms_err *err)
+                      int nmine, hsize_t S, const ms_finemesh *fm, ms_err *err)
 {
     wctx w = {0};
     w.dcpl = w.gcpl = -1;
@@ -1157,6 +1206,20 @@ static int write_part(const char *path, const char *kept, const ms_cells_record 
                 }
             w_ds(&w, f, vertex_names[a], a < 2 ? H5T_STD_I32LE : H5T_IEEE_F64LE,
                  a < 2 ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE, 1, &S, buf);
+        }
+        if (fm && !w.bad) { /* this rank's rows of /fine/x, wherever its cells are */
+            const hsize_t nv = (hsize_t)fm->mesh.nv, P = (hsize_t)ms_par_size();
+            const hsize_t v0 = fine_rows(nv, (int)P, ms_par_rank()),
+                          v1 = fine_rows(nv, (int)P, ms_par_rank() + 1);
+            double *x = malloc((size_t)(v1 > v0 ? v1 - v0 : 1) * 3 * sizeof(double));
+            if (!x) {
+                w_fail(&w, "fine_x (out of memory)");
+            } else {
+                for (hsize_t q = v0; q < v1; ++q)
+                    ms_finemesh_position(fm, (int)q, x + 3 * (q - v0));
+                w_d2(&w, f, "fine_x", v1 - v0, 3, x);
+                free(x);
+            }
         }
         if (w.bad)
             rc = w_failure(&w, path, kept, err);
@@ -1264,7 +1327,7 @@ static void write_cells_index(wctx *w, hid_t f, const cells_in *k, const int *ow
 /* dir/name from every rank's record of its cells (mine), each writing its
  * part, rank 0 the rest of the file too (rest(arg)); collective and agreed */
 static int write_parts(const char *dir, const char *name, int n, const ms_cells_record *mine,
-                       body_fn rest, const void *arg, ms_err *err)
+                       const ms_finemesh *fm, body_fn rest, const void *arg, ms_err *err)
 {
     const int P = ms_par_size(), me = ms_par_rank(), root = me == 0;
     char path[4200], tmp[4300], pdir[4300], part[4400];
@@ -1360,7 +1423,7 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
     ms_par_bcast(&t, sizeof t, 0);
     /* every rank its part, then rank 0 the file that maps them */
     snprintf(part, sizeof part, "%s/%s.rank%d.h5", pdir, t.tag, me);
-    rc = write_part(part, path, mine, nmine, Smine, err);
+    rc = write_part(part, path, mine, nmine, Smine, fm, err);
     if ((rc = ms_par_agree(rc, err)) < 0)
         goto unlink_part;
     if (root) { /* each cell's owner and support offset */
@@ -1407,6 +1470,10 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
             snprintf(pstem, sizeof pstem, "%s", slash ? slash + 1 : pdir);
             write_cells_index(&w, f, &k, owner, n, P, pstem, t.tag, mine->t, mine->step);
             w.without_cells = 1;
+            if (fm) {
+                w.fine_tag = t.tag;
+                w.fine_stem = pstem;
+            }
             rc = rest(&w, f, arg, err);
             if (rc >= 0 && w.bad)
                 rc = w_failure(&w, tmp, path, err);
@@ -1456,7 +1523,8 @@ int ms_checkpoint_write_dist(const ms_model *m, const char *dir, ms_cells_record
     if (!ok)
         return rc < 0 ? rc : ms_err_set(err, MS_ERR_NOMEM, "checkpoint: another rank failed");
     model_rest a = {m};
-    return write_parts(dir, MS_CHECKPOINT_FILE, m->cells.n, scratch, model_rest_body, &a, err);
+    return write_parts(dir, MS_CHECKPOINT_FILE, m->cells.n, scratch, &m->fm, model_rest_body, &a,
+                       err);
 }
 
 static int snap_rest_body(wctx *w, hid_t f, const void *arg, ms_err *err)
@@ -1473,7 +1541,7 @@ int ms_checkpoint_snap_write_dist(const ms_checkpoint_snap *s, const ms_cells_re
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok)
         return ms_err_set(err, MS_ERR_ARG, "no last good state was recorded without its cells");
-    return write_parts(dir, name, ncells, mine, snap_rest_body, s, err);
+    return write_parts(dir, name, ncells, mine, NULL, snap_rest_body, s, err);
 }
 
 /* ---- reading ------------------------------------------------------------- */

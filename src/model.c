@@ -773,7 +773,8 @@ static int checkpoint(ms_model *m, const char *dir, FILE *series, FILE *cells,
     }
     if (ms_par_size() > 1) {
         MS_TRY(ms_par_agree(rc, err));
-        fine_complete(m); /* /fine/x */
+        /* each rank writes its rows of /fine/x from the surface, no rank
+         * completes its fine mesh for it (checkpoint.c, write_parts) */
         rc = ms_checkpoint_write_dist(m, dir, scratch, err);
     } else if (rc >= 0) {
         rc = ms_checkpoint_write(m, dir, err);
