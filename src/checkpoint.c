@@ -1929,6 +1929,86 @@ static int fine_is_interpolated(hid_t g, const ms_model *m)
  * checks that the positions are those of the surface, slice by slice, and
  * keeps the per-vertex state for its cells to bring up to date
  * (ms_finemesh_move), so it holds none of the whole fine mesh */
+/* the rank number in a part's name (".rankR.h5"), or NULL */
+static const char *part_name_rank(const char *file)
+{
+    const char *k = NULL;
+    for (const char *q = strstr(file, ".rank"); q; q = strstr(q + 1, ".rank"))
+        k = q + 5;
+    return k;
+}
+
+/* A distributed run's /cells/vid ... /cells/mold and /fine/x are virtual
+ * datasets over its ranks' parts (write_parts), and HDF5 reads the fill
+ * value where a part is missing: every part that the datasets names[0 ..
+ * count) of group grp (g) map to must open and hold as many values as are
+ * mapped to it (its whole dataset is).  Relative names are those of the
+ * checkpoint's folder. */
+static int check_parts(const rctx *r, hid_t g, const char *grp, const char *const *names,
+                       int count)
+{
+    int rc = MS_OK;
+    for (int a = 0; a < count && rc >= 0; ++a) {
+        const char *name = names[a];
+        if (H5Lexists(g, name, H5P_DEFAULT) <= 0)
+            continue; /* reported by the readers */
+        hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
+        hid_t p = d >= 0 ? H5Dget_create_plist(d) : -1;
+        size_t nmap = 0;
+        if (p >= 0 && H5Pget_layout(p) == H5D_VIRTUAL && H5Pget_virtual_count(p, &nmap) >= 0)
+            for (size_t q = 0; q < nmap && rc >= 0; ++q) {
+                char file[4096] = "", dset[64] = "", path[8200];
+                hid_t vs = H5Pget_virtual_vspace(p, q);
+                const int named = H5Pget_virtual_filename(p, q, file, sizeof file) > 0 &&
+                                  H5Pget_virtual_dsetname(p, q, dset, sizeof dset) > 0;
+                const char *slash = strrchr(r->path, '/');
+                if (file[0] == '/' || !slash)
+                    snprintf(path, sizeof path, "%s", file);
+                else
+                    snprintf(path, sizeof path, "%.*s/%s", (int)(slash - r->path), r->path, file);
+                hid_t pf = named ? H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT) : -1;
+                hid_t sd = pf >= 0 ? H5Dopen2(pf, dset, H5P_DEFAULT) : -1;
+                hid_t sp = sd >= 0 ? H5Dget_space(sd) : -1;
+                /* write_parts maps a part's whole dataset: as many values as selected here */
+                const hssize_t want = vs >= 0 ? H5Sget_select_npoints(vs) : -1,
+                               have = sp >= 0 ? H5Sget_simple_extent_npoints(sp) : -2;
+                /* a part is the one of its name's rank (its attribute "rank") */
+                const char *rk = part_name_rank(file);
+                long own = -1;
+                hid_t at = pf >= 0 && H5Aexists(pf, "rank") > 0 ? H5Aopen(pf, "rank", H5P_DEFAULT) : -1;
+                if (at < 0 || H5Aread(at, H5T_NATIVE_LONG, &own) < 0)
+                    own = -1;
+                if (at >= 0)
+                    H5Aclose(at);
+                if (pf < 0)
+                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
+                                                   "is missing or unreadable");
+                else if (!rk || own != strtol(rk, NULL, 10))
+                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
+                                              "belongs to another rank");
+                else if (want < 0 || have != want)
+                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
+                                                   "holds fewer values than it should");
+                if (rc < 0) /* which one */
+                    snprintf(r->err->msg + strlen(r->err->msg),
+                             sizeof r->err->msg - strlen(r->err->msg), " (%s)", path);
+                if (sp >= 0)
+                    H5Sclose(sp);
+                if (sd >= 0)
+                    H5Dclose(sd);
+                if (pf >= 0)
+                    H5Fclose(pf);
+                if (vs >= 0)
+                    H5Sclose(vs);
+            }
+        if (p >= 0)
+            H5Pclose(p);
+        if (d >= 0)
+            H5Dclose(d);
+    }
+    return rc;
+}
+
 static int load_fine(const rctx *r, hid_t f, ms_model *m)
 {
     hid_t g = H5Gopen2(f, "fine", H5P_DEFAULT);
@@ -1938,6 +2018,10 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     int rc = r_ai(r, g, "/fine", "levels", &levels);
     if (rc >= 0 && levels != m->fm.levels)
         rc = r_fail(r, "/fine", "levels", "differs from the configuration's fine mesh");
+    static const char *const x_name[1] = {"x"};
+    if (rc >= 0 && ms_par_root()) /* the others take rank 0's verdict */
+        rc = check_parts(r, g, "/fine", x_name, 1);
+    rc = ms_par_agree(rc, r->err);
     ms_err e;
     if (rc >= 0 && !m->fm.all_current && fine_is_interpolated(g, m)) {
         if (ms_finemesh_move(&m->fm, &m->surf.mesh, &e) < 0)
@@ -1953,61 +2037,6 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
     return rc;
 }
 
-/* A distributed run's /cells/vid ... /cells/mold are virtual datasets
- * over its ranks' parts (write_parts), and HDF5 reads the fill value where
- * a part is missing: every part they map to must open and hold the values
- * mapped to it.  Relative names are those of the checkpoint's folder. */
-static int check_parts(const rctx *r, hid_t g)
-{
-    int rc = MS_OK;
-    for (int a = 0; a < 8 && rc >= 0; ++a) {
-        const char *name = vertex_names[a];
-        if (H5Lexists(g, name, H5P_DEFAULT) <= 0)
-            continue; /* reported by the readers */
-        hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
-        hid_t p = d >= 0 ? H5Dget_create_plist(d) : -1;
-        size_t count = 0;
-        if (p >= 0 && H5Pget_layout(p) == H5D_VIRTUAL && H5Pget_virtual_count(p, &count) >= 0)
-            for (size_t q = 0; q < count && rc >= 0; ++q) {
-                char file[4096] = "", dset[64] = "", path[8200];
-                hid_t src = H5Pget_virtual_srcspace(p, q);
-                hsize_t lo = 0, hi = 0, ext = 0;
-                const int named = H5Pget_virtual_filename(p, q, file, sizeof file) > 0 &&
-                                  H5Pget_virtual_dsetname(p, q, dset, sizeof dset) > 0;
-                const char *slash = strrchr(r->path, '/');
-                if (file[0] == '/' || !slash)
-                    snprintf(path, sizeof path, "%s", file);
-                else
-                    snprintf(path, sizeof path, "%.*s/%s", (int)(slash - r->path), r->path, file);
-                hid_t pf = named ? H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT) : -1;
-                hid_t sd = pf >= 0 ? H5Dopen2(pf, dset, H5P_DEFAULT) : -1;
-                hid_t sp = sd >= 0 ? H5Dget_space(sd) : -1;
-                if (pf < 0)
-                    rc = r_fail(r, "/cells", name, "a part of this distributed run's checkpoint "
-                                                   "is missing or unreadable");
-                else if (sp < 0 || H5Sget_simple_extent_dims(sp, &ext, NULL) != 1 || src < 0 ||
-                         H5Sget_select_bounds(src, &lo, &hi) < 0 || hi >= ext)
-                    rc = r_fail(r, "/cells", name, "a part of this distributed run's checkpoint "
-                                                   "holds fewer values than it should");
-                if (rc < 0) /* which one */
-                    snprintf(r->err->msg + strlen(r->err->msg),
-                             sizeof r->err->msg - strlen(r->err->msg), " (%s)", path);
-                if (sp >= 0)
-                    H5Sclose(sp);
-                if (sd >= 0)
-                    H5Dclose(sd);
-                if (pf >= 0)
-                    H5Fclose(pf);
-                if (src >= 0)
-                    H5Sclose(src);
-            }
-        if (p >= 0)
-            H5Pclose(p);
-        if (d >= 0)
-            H5Dclose(d);
-    }
-    return rc;
-}
 
 /* The /cells group into a: everything, or (whole = 0, distributed runs)
  * the offsets and per-cell values only, the per-vertex datasets checked
@@ -2029,7 +2058,7 @@ static int read_cells(const rctx *r, hid_t g, int n, int nvf, int whole, cells_i
     const size_t tot = (size_t)a->ptr[n];
     const hsize_t nt = tot;
     if (whole || ms_par_root()) /* (the others agree on rank 0's verdict) */
-        MS_TRY(check_parts(r, g));
+        MS_TRY(check_parts(r, g, "/cells", vertex_names, 8));
     if (!whole)
         goto per_cell;
     a->vid = malloc(tot * sizeof(int));

@@ -29,7 +29,8 @@
 #     builds its own (MORPHOSURF_NO_NODE_SHARING);
 #  1c. every rank writes its cells into a part of its own, the checkpoint
 #     maps them (virtual datasets); the earlier checkpoints' parts are
-#     deleted; a missing part is refused by name (P = 1 and 2); a serial
+#     deleted; a missing part is refused by name (P = 1 and 2), and one
+#     copied over another rank's (its "rank" attribute); a serial
 #     continuation gives the serial end state and removes the parts; a
 #     stale part goes with the next checkpoint, a file of the user's stays;
 #  8. a full disk while the ranks write a checkpoint: exit 3 naming
@@ -156,6 +157,15 @@ for np in 1 2; do
     bad "a part missing, P = $np: exit $rc: $(head -n 2 <<<"$out")"
   fi
 done
+# a part in another rank's place (copied over it): refused by name
+cp -r "$T/part" "$T/swapped" && cp "$T/swapped/checkpoint.parts/step10.0.rank0.h5" "$T/swapped/checkpoint.parts/step10.0.rank1.h5"
+out=$("$M" run --restart "$T/swapped" 2>&1)
+rc=$?
+if [ "$rc" -eq 2 ] && grep -q "belongs to another rank (.*swapped/checkpoint.parts/step10.0.rank1.h5)" <<<"$out"; then
+  ok "a part in another's place: exit 2, $(grep -m1 morphosurf <<<"$out" | cut -c1-150)"
+else
+  bad "a part in another's place: exit $rc: $(head -n 2 <<<"$out")"
+fi
 # continued by one process: the serial end state, and its checkpoints (one
 # file) replace the parts
 cp -r "$T/part" "$T/partser"
