@@ -1924,11 +1924,6 @@ static int fine_is_interpolated(hid_t g, const ms_model *m)
     return same;
 }
 
-/* /fine: the positions and the geometry.  A rank that follows the surface
- * lazily (a distributed run's ranks but each node's first, model.c) only
- * checks that the positions are those of the surface, slice by slice, and
- * keeps the per-vertex state for its cells to bring up to date
- * (ms_finemesh_move), so it holds none of the whole fine mesh */
 /* the rank number in a part's name (".rankR.h5"), or NULL */
 static const char *part_name_rank(const char *file)
 {
@@ -2009,6 +2004,12 @@ static int check_parts(const rctx *r, hid_t g, const char *grp, const char *cons
     return rc;
 }
 
+/* /fine: the positions and the geometry.  A rank that follows the surface
+ * lazily (a distributed run's ranks but each node's first, model.c) only
+ * checks that the positions are those of the surface, slice by slice, and
+ * keeps the per-vertex state for its cells to bring up to date
+ * (ms_finemesh_move), so it holds none of the whole fine mesh;
+ * a distributed run's parts are checked first (check_parts) */
 static int load_fine(const rctx *r, hid_t f, ms_model *m)
 {
     hid_t g = H5Gopen2(f, "fine", H5P_DEFAULT);

@@ -58,6 +58,18 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export OMPI_MCA_btl=self,vader OMPI_MCA_btl_vader_single_copy_mechanism=none
 MPI=(timeout 300 mpirun --oversubscribe)
 . "$SRC/tests/support/compare_runs.sh" # ok, bad, same
+# refused CODE PATTERN WHAT CMD...: CMD exits with CODE, saying PATTERN (grep -E)
+refused() {
+  local code="$1" pat="$2" what="$3" out rc
+  shift 3
+  out=$("$@" 2>&1)
+  rc=$?
+  if [ "$rc" -eq "$code" ] && grep -Eq "$pat" <<<"$out"; then
+    ok "$what: exit $code, $(grep -m1 morphosurf <<<"$out" | cut -c1-150)"
+  else
+    bad "$what: exit $rc: $(head -n 3 <<<"$out")"
+  fi
+}
 
 # the coupled quick case of test_restart.sh: level 3, eps 0.04, 4 points
 # across the interface, 20 steps: the surface held for 8, then moving with
@@ -148,24 +160,13 @@ fi
 "${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --set time.max_steps=10 --out "$T/part" >/dev/null 2>&1
 # a part missing: the restart refuses it naming the part (exit 2), by any P
 cp -r "$T/part" "$T/nopart" && rm -f "$T/nopart/checkpoint.parts/step10.0.rank1.h5"
-for np in 1 2; do
-  if [ "$np" = 1 ]; then out=$("$M" run --restart "$T/nopart" 2>&1); else out=$("${MPI[@]}" -n 2 "$M" run --restart "$T/nopart" 2>&1); fi
-  rc=$?
-  if [ "$rc" -eq 2 ] && grep -q "missing or unreadable (.*nopart/checkpoint.parts/step10.0.rank1.h5)" <<<"$out"; then
-    ok "a part missing, P = $np: exit 2, $(grep -m1 morphosurf <<<"$out" | cut -c1-150)"
-  else
-    bad "a part missing, P = $np: exit $rc: $(head -n 2 <<<"$out")"
-  fi
-done
+missing="missing or unreadable \(.*nopart/checkpoint.parts/step10.0.rank1.h5\)"
+refused 2 "$missing" "a part missing, P = 1" "$M" run --restart "$T/nopart"
+refused 2 "$missing" "a part missing, P = 2" "${MPI[@]}" -n 2 "$M" run --restart "$T/nopart"
 # a part in another rank's place (copied over it): refused by name
 cp -r "$T/part" "$T/swapped" && cp "$T/swapped/checkpoint.parts/step10.0.rank0.h5" "$T/swapped/checkpoint.parts/step10.0.rank1.h5"
-out=$("$M" run --restart "$T/swapped" 2>&1)
-rc=$?
-if [ "$rc" -eq 2 ] && grep -q "belongs to another rank (.*swapped/checkpoint.parts/step10.0.rank1.h5)" <<<"$out"; then
-  ok "a part in another's place: exit 2, $(grep -m1 morphosurf <<<"$out" | cut -c1-150)"
-else
-  bad "a part in another's place: exit $rc: $(head -n 2 <<<"$out")"
-fi
+refused 2 "belongs to another rank \(.*swapped/checkpoint.parts/step10.0.rank1.h5\)" \
+  "a part in another's place" "$M" run --restart "$T/swapped"
 # continued by one process: the serial end state, and its checkpoints (one
 # file) replace the parts
 cp -r "$T/part" "$T/partser"
@@ -337,13 +338,8 @@ DISK=("$SRC/examples/cells_n12.ini" --set cells.eps=0.04 --set cells.resolution=
   --set output.checkpoint_interval=0.02 --quiet)
 if mkdir -p "$T/mnt" && mount -t tmpfs -o size=4500k tmpfs "$T/mnt" 2>/dev/null; then
   "$M" run "${DISK[@]}" --out "$T/disk1" >/dev/null 2>&1 || bad "serial run for the full disk failed"
-  out=$("${MPI[@]}" -n 2 "$M" run "${DISK[@]}" --out "$T/mnt/full" 2>&1)
-  rc=$?
-  if [ "$rc" -eq 3 ] && grep -Eq "$T/mnt/full/checkpoint\.(h5\.tmp|parts/step[0-9.]*rank[0-9]\.h5)" <<<"$out"; then
-    ok "full disk, P = 2: exit 3, $(grep -m1 morphosurf <<<"$out" | cut -c1-160)"
-  else
-    bad "full disk, P = 2: exit $rc: $(head -n 3 <<<"$out")"
-  fi
+  refused 3 "$T/mnt/full/checkpoint\.(h5\.tmp|parts/step[0-9.]*rank[0-9]\.h5)" "full disk, P = 2" \
+    "${MPI[@]}" -n 2 "$M" run "${DISK[@]}" --out "$T/mnt/full"
   cp -r "$T/mnt/full" "$T/fullcopy"
   umount "$T/mnt"
   if "${MPI[@]}" -n 2 "$M" run --restart "$T/fullcopy" --quiet >/dev/null 2>&1; then
