@@ -375,40 +375,73 @@ static hsize_t fine_rows(hsize_t nv, int P, int r)
     return nv * (hsize_t)r / (hsize_t)P;
 }
 
-/* /fine/x (g) as a virtual dataset [nv][3] over the ranks' parts (dataset
- * fine_x of each, its rows fine_rows(nv, P, r) ..) */
-static void w_virtual_fine(wctx *w, hid_t g, hsize_t nv, const char *pstem, const char *tag)
+/* g/name as a virtual dataset of shape dims (rank 1 or 2, float64 or
+ * int32) over the ranks' parts, DIR/pstem/tag.rankR.h5: rank r's
+ * selection sel[r] of it is the whole dataset src_name of its part, of
+ * shape src + rank * r (none where that is empty).  Missing values read as
+ * the fill value, -1 or NaN (the reader checks the parts first,
+ * check_parts). */
+static void w_virtual(wctx *w, hid_t g, const char *name, const char *src_name, int ints,
+                      int rank, const hsize_t *dims, const hid_t *sel, const hsize_t *src,
+                      const char *pstem, const char *tag)
 {
     if (w->bad)
         return;
-    const int P = ms_par_size();
+    const int P = ms_par_size(), m1 = -1;
     const double nan = NAN;
-    hsize_t dims[2] = {nv, 3};
-    hid_t dcpl = H5Pcopy(w->dcpl), sp = H5Screate_simple(2, dims, NULL), d = -1;
-    int ok = dcpl >= 0 && sp >= 0 && H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan) >= 0;
+    hid_t dcpl = H5Pcopy(w->dcpl), sp = H5Screate_simple(rank, dims, NULL), d = -1;
+    int ok = dcpl >= 0 && sp >= 0 &&
+             H5Pset_fill_value(dcpl, ints ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE,
+                               ints ? (const void *)&m1 : (const void *)&nan) >= 0;
     for (int r = 0; ok && r < P; ++r) {
-        hsize_t start[2] = {fine_rows(nv, P, r), 0},
-                cnt[2] = {fine_rows(nv, P, r + 1) - fine_rows(nv, P, r), 3};
-        if (!cnt[0])
+        const hsize_t *sr = src + (size_t)rank * r;
+        if (!sr[0])
             continue;
-        char src[4400];
-        hid_t ss = H5Screate_simple(2, cnt, NULL);
-        ok = snprintf(src, sizeof src, "%s/%s.rank%d.h5", pstem, tag, r) < (int)sizeof src &&
-             ss >= 0 && H5Sselect_hyperslab(sp, H5S_SELECT_SET, start, NULL, cnt, NULL) >= 0 &&
-             H5Pset_virtual(dcpl, sp, src, "fine_x", ss) >= 0;
+        char file[4400];
+        hid_t ss = H5Screate_simple(rank, sr, NULL);
+        ok = snprintf(file, sizeof file, "%s/%s.rank%d.h5", pstem, tag, r) < (int)sizeof file &&
+             ss >= 0 && H5Pset_virtual(dcpl, sel[r], file, src_name, ss) >= 0;
         if (ss >= 0)
             H5Sclose(ss);
     }
-    if (ok && H5Sselect_all(sp) >= 0)
-        d = H5Dcreate2(g, "x", H5T_IEEE_F64LE, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    if (ok)
+        d = H5Dcreate2(g, name, ints ? H5T_STD_I32LE : H5T_IEEE_F64LE, sp, H5P_DEFAULT, dcpl,
+                       H5P_DEFAULT);
     if (d < 0)
-        w_fail(w, "x");
+        w_fail(w, name);
     else
         H5Dclose(d);
     if (sp >= 0)
         H5Sclose(sp);
     if (dcpl >= 0)
         H5Pclose(dcpl);
+}
+
+/* /fine/x (g) as a virtual dataset [nv][3]: rank r's rows fine_rows(nv, P,
+ * r) .. are dataset fine_x of its part */
+static void w_virtual_fine(wctx *w, hid_t g, hsize_t nv, const char *pstem, const char *tag)
+{
+    const int P = ms_par_size();
+    const hsize_t dims[2] = {nv, 3};
+    hid_t *sel = malloc((size_t)P * sizeof *sel);
+    hsize_t *src = malloc((size_t)P * 2 * sizeof *src);
+    int made = 0;
+    if (!sel || !src)
+        w_fail(w, "x (out of memory)");
+    for (; !w->bad && made < P; ++made) { /* rows [start, start + count) of all 3 columns */
+        const hsize_t start[2] = {fine_rows(nv, P, made), 0};
+        src[2 * made] = fine_rows(nv, P, made + 1) - start[0];
+        src[2 * made + 1] = 3;
+        if ((sel[made] = H5Screate_simple(2, dims, NULL)) < 0 ||
+            H5Sselect_hyperslab(sel[made], H5S_SELECT_SET, start, NULL, src + 2 * made, NULL) < 0)
+            w_fail(w, "x (a selection)");
+    }
+    w_virtual(w, g, "x", "fine_x", 0, 2, dims, sel, src, pstem, tag);
+    for (int r = 0; r < made; ++r)
+        if (sel[r] >= 0)
+            H5Sclose(sel[r]);
+    free(sel);
+    free(src);
 }
 
 static void write_surface(wctx *w, hid_t f, const ms_model *m)
@@ -1232,45 +1265,6 @@ static int write_part(const char *path, const char *kept, const ms_cells_record 
     return rc;
 }
 
-/* /cells/NAME (g) as a virtual dataset of S values: rank r's cells, the
- * selection sel[r], are the Sr[r] values of dataset NAME in its part
- * (parts[r], relative to the folder of the file).  Missing values read as
- * the fill value, -1 or NaN (the reader checks the parts first). */
-static void w_virtual(wctx *w, hid_t g, int a, hsize_t S, int P, const hid_t *sel,
-                      const hsize_t *Sr, const char *pstem, const char *tag)
-{
-    if (w->bad)
-        return;
-    const char *name = vertex_names[a];
-    const int ints = a < 2, m1 = -1;
-    const double nan = NAN;
-    hid_t dcpl = H5Pcopy(w->dcpl), sp = H5Screate_simple(1, &S, NULL), d = -1;
-    int ok = dcpl >= 0 && sp >= 0 &&
-             H5Pset_fill_value(dcpl, ints ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE,
-                               ints ? (const void *)&m1 : (const void *)&nan) >= 0;
-    for (int r = 0; ok && r < P; ++r) {
-        if (!Sr[r])
-            continue;
-        char src[4400];
-        hid_t ss = H5Screate_simple(1, &Sr[r], NULL);
-        ok = snprintf(src, sizeof src, "%s/%s.rank%d.h5", pstem, tag, r) < (int)sizeof src &&
-             ss >= 0 && H5Pset_virtual(dcpl, sel[r], src, name, ss) >= 0;
-        if (ss >= 0)
-            H5Sclose(ss);
-    }
-    if (ok)
-        d = H5Dcreate2(g, name, ints ? H5T_STD_I32LE : H5T_IEEE_F64LE, sp, H5P_DEFAULT, dcpl,
-                       H5P_DEFAULT);
-    if (d < 0)
-        w_fail(w, name);
-    else
-        H5Dclose(d);
-    if (sp >= 0)
-        H5Sclose(sp);
-    if (dcpl >= 0)
-        H5Pclose(dcpl);
-}
-
 /* rank 0: the /cells group of DIR/NAME (f) from every rank's cells
  * (owner[i], the support offsets k->ptr, the per-cell values in k) */
 static void write_cells_index(wctx *w, hid_t f, const cells_in *k, const int *owner, int n,
@@ -1312,7 +1306,7 @@ static void write_cells_index(wctx *w, hid_t f, const cells_in *k, const int *ow
         Sr[r] += hi - lo;
     }
     for (int a = 0; a < 8; ++a)
-        w_virtual(w, g, a, S, P, sel, Sr, pstem, tag);
+        w_virtual(w, g, vertex_names[a], vertex_names[a], a < 2, 1, &S, sel, Sr, pstem, tag);
     write_cell_columns(w, g, k, n, t, step);
     for (int r = 0; sel && r < P; ++r)
         if (sel[r] >= 0)
@@ -1399,30 +1393,28 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
     }
     ms_par_allgatherv(pairs + dsp[me], cnt[me], pairs, cnt, dsp);
     /* the tag: rank 0 picks the first that no part has */
-    struct {
-        char tag[48];
-    } t = {""};
+    char tag[48] = "";
     if (root) {
         if (mkdir(pdir, 0777) != 0 && errno != EEXIST) {
             rc = ms_err_set(err, MS_ERR_IO, "cannot create %s: %s", pdir, strerror(errno));
         } else {
             for (int q = 0; q < 1000; ++q) {
-                snprintf(t.tag, sizeof t.tag, "step%ld.%d", mine->step, q);
-                snprintf(part, sizeof part, "%s/%s.rank0.h5", pdir, t.tag);
+                snprintf(tag, sizeof tag, "step%ld.%d", mine->step, q);
+                snprintf(part, sizeof part, "%s/%s.rank0.h5", pdir, tag);
                 if (access(part, F_OK) != 0 && errno == ENOENT)
                     break;
-                t.tag[0] = 0;
+                tag[0] = 0;
             }
-            if (!t.tag[0])
+            if (!tag[0])
                 rc = ms_err_set(err, MS_ERR_IO, "%s: no free name for the parts of step %ld",
                                 pdir, mine->step);
         }
     }
     if ((rc = ms_par_agree(rc, err)) < 0)
         goto done;
-    ms_par_bcast(&t, sizeof t, 0);
+    ms_par_bcast(tag, sizeof tag, 0);
     /* every rank its part, then rank 0 the file that maps them */
-    snprintf(part, sizeof part, "%s/%s.rank%d.h5", pdir, t.tag, me);
+    snprintf(part, sizeof part, "%s/%s.rank%d.h5", pdir, tag, me);
     rc = write_part(part, path, mine, nmine, Smine, fm, err);
     if ((rc = ms_par_agree(rc, err)) < 0)
         goto unlink_part;
@@ -1468,10 +1460,10 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
             char pstem[4300];
             const char *slash = strrchr(pdir, '/');
             snprintf(pstem, sizeof pstem, "%s", slash ? slash + 1 : pdir);
-            write_cells_index(&w, f, &k, owner, n, P, pstem, t.tag, mine->t, mine->step);
+            write_cells_index(&w, f, &k, owner, n, P, pstem, tag, mine->t, mine->step);
             w.without_cells = 1;
             if (fm) {
-                w.fine_tag = t.tag;
+                w.fine_tag = tag;
                 w.fine_stem = pstem;
             }
             rc = rest(&w, f, arg, err);
@@ -1487,7 +1479,7 @@ static int write_parts(const char *dir, const char *name, int n, const ms_cells_
     }
     if ((rc = ms_par_agree(rc, err)) >= 0) {
         if (root) /* the previous checkpoint's parts, and any stale ones */
-            parts_clean(pdir, t.tag);
+            parts_clean(pdir, tag);
         goto done;
     }
 unlink_part:
