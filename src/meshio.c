@@ -1189,11 +1189,31 @@ int ms_mesh_write_ply(const char *path, const ms_mesh *m, ms_err *err)
 /* VTK XML PolyData                                                         */
 /* ======================================================================== */
 
+/*
+ * The file is a sequence of text pieces and base64 streams: text 0, stream
+ * 0, text 1, ..., stream ns - 1, text ns.  Stream k holds the 8-byte count
+ * and the little-endian bytes of its n_k tuples of s_k bytes each, L_k = 8 +
+ * s_k n_k bytes in 4 ceil(L_k / 3) characters: base64 group g (bytes 3g ..
+ * 3g + 2 of the stream) is characters 4g .. 4g + 3.  Every position in the
+ * file follows from the counts, the names and the component numbers alone,
+ * so writers that hold contiguous ranges of the points and triangles can
+ * each encode their own characters (ms_vtp_part_encode): a writer encodes
+ * the groups that begin in its bytes, the first writer (points and
+ * triangles from 0) the texts and the counts too, and a group that runs
+ * over the end of a writer's bytes takes the one or two bytes it lacks from
+ * the next writer's lead.  ms_vtp_write is the one-writer case, streamed.
+ */
+
 typedef struct b64 {
-    wfile *w;
+    wfile *w;          /* the sink: a file, or */
+    char *mem;         /* memory (w NULL), mem[0 .. nout) */
+    size_t skip;       /* bytes still to be dropped before encoding (a part's first
+                          bytes that belong to the previous writer's group) */
+    unsigned char *raw; /* raw capture (the lead): the first rawcap bytes, no encoding */
+    size_t rawn, rawcap;
     unsigned char in[3];
     int nin;
-    size_t nout;
+    size_t nout, total; /* characters in out (file sink) / written in all */
     char out[4096];
 } b64;
 
@@ -1202,7 +1222,8 @@ static const char b64_alphabet[] =
 
 static void b64_flush(b64 *b)
 {
-    wf_write(b->w, b->out, b->nout);
+    if (b->w)
+        wf_write(b->w, b->out, b->nout);
     b->nout = 0;
 }
 
@@ -1213,17 +1234,32 @@ static void b64_group(b64 *b, int n)
         v |= (unsigned long)b->in[1] << 8;
     if (n > 2)
         v |= b->in[2];
-    b->out[b->nout++] = b64_alphabet[(v >> 18) & 63];
-    b->out[b->nout++] = b64_alphabet[(v >> 12) & 63];
-    b->out[b->nout++] = n > 1 ? b64_alphabet[(v >> 6) & 63] : '=';
-    b->out[b->nout++] = n > 2 ? b64_alphabet[v & 63] : '=';
-    if (b->nout + 4 > sizeof b->out)
-        b64_flush(b);
+    char *o = b->w ? b->out + b->nout : b->mem + b->total;
+    o[0] = b64_alphabet[(v >> 18) & 63];
+    o[1] = b64_alphabet[(v >> 12) & 63];
+    o[2] = n > 1 ? b64_alphabet[(v >> 6) & 63] : '=';
+    o[3] = n > 2 ? b64_alphabet[v & 63] : '=';
+    b->total += 4;
+    if (b->w) {
+        b->nout += 4;
+        if (b->nout + 4 > sizeof b->out)
+            b64_flush(b);
+    }
 }
 
 static void b64_put(b64 *b, const unsigned char *p, size_t n)
 {
-    for (size_t i = 0; i < n; ++i) {
+    if (b->raw) {
+        for (size_t i = 0; i < n && b->rawn < b->rawcap; ++i)
+            b->raw[b->rawn++] = p[i];
+        return;
+    }
+    size_t i = 0;
+    if (b->skip) {
+        i = b->skip < n ? b->skip : n;
+        b->skip -= i;
+    }
+    for (; i < n; ++i) {
         b->in[b->nin++] = p[i];
         if (b->nin == 3) {
             b64_group(b, 3);
@@ -1264,17 +1300,79 @@ static void b64_i32(b64 *b, int v)
     b64_put(b, t, 4);
 }
 
+/* A growable text piece. */
+typedef struct tbuf {
+    char *s;
+    size_t n, cap;
+    int failed;
+} tbuf;
+
+static void tb_add(tbuf *t, const char *s, size_t n)
+{
+    if (t->failed)
+        return;
+    if (t->n + n + 1 > t->cap) {
+        size_t cap = t->cap ? t->cap : 256;
+        while (cap < t->n + n + 1)
+            cap *= 2;
+        char *q = realloc(t->s, cap);
+        if (!q) {
+            t->failed = 1;
+            return;
+        }
+        t->s = q;
+        t->cap = cap;
+    }
+    memcpy(t->s + t->n, s, n);
+    t->n += n;
+    t->s[t->n] = '\0';
+}
+
+static void tb_str(tbuf *t, const char *s) { tb_add(t, s, strlen(s)); }
+
+static void tb_printf(tbuf *t, const char *fmt, ...) MS_PRINTF(2, 3);
+static void tb_printf(tbuf *t, const char *fmt, ...)
+{
+    char buf[256];
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(buf, sizeof buf, fmt, ap); /* short formats only */
+    va_end(ap);
+    if (n < 0 || (size_t)n >= sizeof buf)
+        t->failed = 1;
+    else
+        tb_add(t, buf, (size_t)n);
+}
+
+/* the XML entity of c, or NULL where c stands for itself */
+static const char *xml_entity(char c)
+{
+    switch (c) {
+    case '&': return "&amp;";
+    case '<': return "&lt;";
+    case '>': return "&gt;";
+    case '"': return "&quot;";
+    case '\'': return "&apos;";
+    default: return NULL;
+    }
+}
+
+static void tb_escaped(tbuf *t, const char *s)
+{
+    for (; *s; ++s) {
+        const char *e = xml_entity(*s);
+        if (e)
+            tb_str(t, e);
+        else
+            tb_add(t, s, 1);
+    }
+}
+
 static void xml_escaped(wfile *w, const char *s)
 {
     for (; *s && !w->failed; ++s) {
-        switch (*s) {
-        case '&': wf_printf(w, "&amp;"); break;
-        case '<': wf_printf(w, "&lt;"); break;
-        case '>': wf_printf(w, "&gt;"); break;
-        case '"': wf_printf(w, "&quot;"); break;
-        case '\'': wf_printf(w, "&apos;"); break;
-        default: wf_write(w, s, 1); break;
-        }
+        const char *e = xml_entity(*s);
+        wf_write(w, e ? e : s, e ? strlen(e) : 1);
     }
 }
 
@@ -1289,50 +1387,110 @@ static int xml_text_ok(const char *s)
     return 1;
 }
 
-typedef enum { ARR_F64, ARR_I32 } arr_kind;
+/* The streams of a file, in file order: the point fields (Float64, then
+ * Int32), the cell fields, the points, the triangles' connectivity and
+ * offsets.  sec: the XML section (PointData, CellData, Points, Polys). */
+typedef enum { ST_F64, ST_I32, ST_CONN, ST_OFFS } st_kind;
+typedef struct vstream {
+    st_kind kind;
+    const char *name;
+    int ncomp, cell, sec;
+    const void *data; /* the writer's tuples, from its first */
+} vstream;
 
-static void vtp_array(wfile *w, const char *name, arr_kind kind, int ncomp,
-                      const void *data, size_t ntuple)
+/* bytes per tuple */
+static uint64_t st_size(const vstream *s)
 {
-    wf_printf(w, "        <DataArray type=\"%s\" Name=\"", kind == ARR_F64 ? "Float64" : "Int32");
-    xml_escaped(w, name);
-    wf_printf(w, "\" NumberOfComponents=\"%d\" format=\"binary\">", ncomp);
-    b64 b = {.w = w};
-    size_t nval = ntuple * (size_t)ncomp;
-    b64_u64(&b, (uint64_t)nval * (kind == ARR_F64 ? 8u : 4u));
-    if (kind == ARR_F64) {
-        const double *d = data;
-        for (size_t i = 0; i < nval && !w->failed; ++i)
-            b64_f64(&b, d[i]);
+    return s->kind == ST_F64 ? 8u * (uint64_t)s->ncomp : s->kind == ST_CONN ? 12u : 4u;
+}
+
+/* s[] from the part's arrays (room for npf + npif + ncf + ncif + 3) */
+static int vtp_streams(const ms_vtp_part *p, vstream *s)
+{
+    int n = 0;
+    for (int i = 0; i < p->npf; ++i)
+        s[n++] = (vstream){ST_F64, p->pf[i].name, p->pf[i].ncomp, 0, 0, p->pf[i].data};
+    for (int i = 0; i < p->npif; ++i)
+        s[n++] = (vstream){ST_I32, p->pif[i].name, 1, 0, 0, p->pif[i].data};
+    for (int i = 0; i < p->ncf; ++i)
+        s[n++] = (vstream){ST_F64, p->cf[i].name, p->cf[i].ncomp, 1, 1, p->cf[i].data};
+    for (int i = 0; i < p->ncif; ++i)
+        s[n++] = (vstream){ST_I32, p->cif[i].name, 1, 1, 1, p->cif[i].data};
+    s[n++] = (vstream){ST_F64, "Points", 3, 0, 2, p->x};
+    s[n++] = (vstream){ST_CONN, "connectivity", 1, 1, 3, p->f};
+    s[n++] = (vstream){ST_OFFS, "offsets", 1, 1, 3, NULL};
+    return n;
+}
+
+/* Text piece k (0 .. ns) into t: the end of stream k - 1, the sections
+ * between, and the start of stream k. */
+static void vtp_text(tbuf *t, const vstream *s, int ns, int k, int nv, int nf)
+{
+    static const char *const next_sec[4] = {
+        "      </PointData>\n      <CellData>\n", "      </CellData>\n      <Points>\n",
+        "      </Points>\n      <Polys>\n",
+        "      </Polys>\n    </Piece>\n  </PolyData>\n</VTKFile>\n"};
+    t->n = 0;
+    tb_add(t, "", 0);
+    int sec = 0;
+    if (k == 0) {
+        tb_printf(t, "<?xml version=\"1.0\"?>\n"
+                     "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
+                     "header_type=\"UInt64\">\n");
+        tb_printf(t, "  <PolyData>\n"
+                     "    <Piece NumberOfPoints=\"%d\" NumberOfVerts=\"0\" NumberOfLines=\"0\" "
+                     "NumberOfStrips=\"0\" NumberOfPolys=\"%d\">\n",
+                  nv, nf);
+        tb_str(t, "      <PointData>\n");
     } else {
-        const int *d = data;
-        for (size_t i = 0; i < nval && !w->failed; ++i)
-            b64_i32(&b, d[i]);
+        tb_str(t, "</DataArray>\n");
+        sec = s[k - 1].sec;
     }
-    b64_end(&b);
-    wf_printf(w, "</DataArray>\n");
+    for (const int to = k < ns ? s[k].sec : 4; sec < to; ++sec)
+        tb_str(t, next_sec[sec]);
+    if (k == ns)
+        return;
+    if (s[k].kind == ST_CONN || s[k].kind == ST_OFFS) {
+        tb_printf(t, "        <DataArray type=\"Int32\" Name=\"%s\" format=\"binary\">", s[k].name);
+    } else {
+        tb_printf(t, "        <DataArray type=\"%s\" Name=\"",
+                  s[k].kind == ST_F64 ? "Float64" : "Int32");
+        tb_escaped(t, s[k].name);
+        tb_printf(t, "\" NumberOfComponents=\"%d\" format=\"binary\">", s[k].ncomp);
+    }
 }
 
-/* Polys connectivity (= the face array) or offsets (3, 6, ...). */
-static void vtp_polys(wfile *w, const ms_mesh *m)
+/* the bytes of tuples from .. to - 1 of the writer's (g0: the global number
+ * of its first tuple) */
+static void st_put(b64 *b, const vstream *s, size_t from, size_t to, size_t g0)
 {
-    b64 b = {.w = w};
-    uint64_t nbytes = (uint64_t)m->nf * 3u * 4u;
-    wf_printf(w, "        <DataArray type=\"Int32\" Name=\"connectivity\" format=\"binary\">");
-    b64_u64(&b, nbytes);
-    for (long long i = 0; i < 3LL * m->nf && !w->failed; ++i)
-        b64_i32(&b, m->f[i]);
-    b64_end(&b);
-    wf_printf(w, "</DataArray>\n");
-    wf_printf(w, "        <DataArray type=\"Int32\" Name=\"offsets\" format=\"binary\">");
-    b64_u64(&b, (uint64_t)m->nf * 4u);
-    for (int i = 0; i < m->nf && !w->failed; ++i)
-        b64_i32(&b, 3 * (i + 1));
-    b64_end(&b);
-    wf_printf(w, "</DataArray>\n");
+    switch (s->kind) {
+    case ST_F64: {
+        const double *d = s->data;
+        for (size_t i = from * (size_t)s->ncomp; i < to * (size_t)s->ncomp; ++i)
+            b64_f64(b, d[i]);
+        break;
+    }
+    case ST_I32: {
+        const int *d = s->data;
+        for (size_t i = from; i < to; ++i)
+            b64_i32(b, d[i]);
+        break;
+    }
+    case ST_CONN: {
+        const int *d = s->data;
+        for (size_t i = 3 * from; i < 3 * to; ++i)
+            b64_i32(b, d[i]);
+        break;
+    }
+    case ST_OFFS:
+        for (size_t i = from; i < to; ++i)
+            b64_i32(b, (int)(3 * (g0 + i + 1)));
+        break;
+    }
 }
 
-/* Check one group of fields (point or cell): names, sizes, uniqueness. */
+
 static int check_fields(const char *path, const char *where, size_t n,
                         const ms_field *ff, int nff, const ms_ifield *fi, int nfi,
                         ms_err *err)
@@ -1367,6 +1525,15 @@ static int check_fields(const char *path, const char *where, size_t n,
     return MS_OK;
 }
 
+
+/* The streams of p (malloc'ed, *ns of them), or NULL */
+static vstream *part_streams(const ms_vtp_part *p, int *ns)
+{
+    vstream *s = malloc((size_t)(p->npf + p->npif + p->ncf + p->ncif + 3) * sizeof *s);
+    *ns = s ? vtp_streams(p, s) : 0;
+    return s;
+}
+
 int ms_vtp_write(const char *path, const ms_mesh *m,
                  const ms_field *pf, int npf, const ms_ifield *pif, int npif,
                  const ms_field *cf, int ncf, const ms_ifield *cif, int ncif,
@@ -1379,33 +1546,233 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
     size_t nv = (size_t)m->nv, nf = (size_t)m->nf;
     MS_TRY(check_fields(path, "point", nv, pf, npf, pif, npif, err));
     MS_TRY(check_fields(path, "cell", nf, cf, ncf, cif, ncif, err));
-
+    const ms_vtp_part p = {m->nv, m->nf, 0, m->nv, 0, m->nf, m->x, m->f,
+                           pf, npf, pif, npif, cf, ncf, cif, ncif};
+    int ns;
+    vstream *s = part_streams(&p, &ns);
+    if (!s)
+        return ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
     wfile w;
-    MS_TRY(wf_open(&w, path, err));
-    wf_printf(&w, "<?xml version=\"1.0\"?>\n"
-                  "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
-                  "header_type=\"UInt64\">\n"
-                  "  <PolyData>\n"
-                  "    <Piece NumberOfPoints=\"%d\" NumberOfVerts=\"0\" NumberOfLines=\"0\" "
-                  "NumberOfStrips=\"0\" NumberOfPolys=\"%d\">\n",
-              m->nv, m->nf);
-    wf_printf(&w, "      <PointData>\n");
-    for (int i = 0; i < npf; ++i)
-        vtp_array(&w, pf[i].name, ARR_F64, pf[i].ncomp, pf[i].data, nv);
-    for (int i = 0; i < npif; ++i)
-        vtp_array(&w, pif[i].name, ARR_I32, 1, pif[i].data, nv);
-    wf_printf(&w, "      </PointData>\n      <CellData>\n");
-    for (int i = 0; i < ncf; ++i)
-        vtp_array(&w, cf[i].name, ARR_F64, cf[i].ncomp, cf[i].data, nf);
-    for (int i = 0; i < ncif; ++i)
-        vtp_array(&w, cif[i].name, ARR_I32, 1, cif[i].data, nf);
-    wf_printf(&w, "      </CellData>\n      <Points>\n");
-    vtp_array(&w, "Points", ARR_F64, 3, m->x, nv);
-    wf_printf(&w, "      </Points>\n      <Polys>\n");
-    vtp_polys(&w, m);
-    wf_printf(&w, "      </Polys>\n    </Piece>\n  </PolyData>\n</VTKFile>\n");
-    return wf_close(&w, err);
+    int rc = wf_open(&w, path, err);
+    tbuf t = {0};
+    for (int k = 0; rc == MS_OK && k <= ns && !w.failed; ++k) {
+        vtp_text(&t, s, ns, k, m->nv, m->nf);
+        if (t.failed)
+            break;
+        wf_write(&w, t.s, t.n);
+        if (k == ns)
+            break;
+        const size_t n = s[k].cell ? nf : nv;
+        b64 b = {.w = &w};
+        b64_u64(&b, (uint64_t)n * st_size(&s[k]));
+        st_put(&b, &s[k], 0, n, 0);
+        b64_end(&b);
+    }
+    if (rc == MS_OK && t.failed) {
+        errno = ENOMEM;
+        wf_fail(&w);
+    }
+    if (rc == MS_OK)
+        rc = wf_close(&w, err);
+    free(t.s);
+    free(s);
+    return rc;
 }
+
+/* ---- a file written by several writers together ---- */
+
+int ms_vtp_part_lead_size(const ms_vtp_part *p)
+{
+    return 4 + 3 * (p->npf + p->npif + p->ncf + p->ncif + 3);
+}
+
+void ms_vtp_part_lead(const ms_vtp_part *p, double *lead)
+{
+    lead[0] = p->p0;
+    lead[1] = p->p1;
+    lead[2] = p->f0;
+    lead[3] = p->f1;
+    int ns;
+    vstream *s = part_streams(p, &ns);
+    for (int k = 0; k < (ms_vtp_part_lead_size(p) - 4) / 3; ++k) {
+        double *l = lead + 4 + 3 * k;
+        l[0] = l[1] = l[2] = 0;
+        if (!s || (s[k].cell ? p->f1 == p->f0 : p->p1 == p->p0))
+            continue; /* (out of memory: ms_vtp_part_encode fails too) */
+        unsigned char first[2];
+        b64 b = {.raw = first, .rawcap = 2};
+        st_put(&b, &s[k], 0, 1, (size_t)(s[k].cell ? p->f0 : p->p0));
+        l[0] = 1;
+        l[1] = first[0];
+        l[2] = first[1];
+    }
+    free(s);
+}
+
+void ms_vtp_regions_free(ms_vtp_regions *r)
+{
+    if (!r)
+        return;
+    free(r->off);
+    free(r->len);
+    free(r->buf);
+    memset(r, 0, sizeof *r);
+}
+
+/* the characters writer `me` encodes of stream k: groups g0 .. g1 - 1, from
+ * byte lo of the stream to hi (its last own byte + 1) */
+typedef struct st_share {
+    uint64_t L, lo, hi, g0, g1;
+} st_share;
+
+static st_share share_of(const ms_vtp_part *p, const vstream *s, int first)
+{
+    const uint64_t sz = st_size(s), n = (uint64_t)(s->cell ? p->nf : p->nv),
+                   w0 = (uint64_t)(s->cell ? p->f0 : p->p0),
+                   w1 = (uint64_t)(s->cell ? p->f1 : p->p1);
+    st_share h = {8 + sz * n, first ? 0 : 8 + sz * w0, 8 + sz * w1, 0, 0};
+    h.g0 = (h.lo + 2) / 3;
+    h.g1 = (h.hi + 2) / 3;
+    if (h.g1 < h.g0)
+        h.g1 = h.g0;
+    return h;
+}
+
+/* a region at off of len bytes, after the last one (merged where they touch) */
+static void region_add(ms_vtp_regions *r, long long off, long long len)
+{
+    if (len <= 0)
+        return;
+    if (r->n > 0 && r->off[r->n - 1] + r->len[r->n - 1] == off) {
+        r->len[r->n - 1] += len;
+        return;
+    }
+    r->off[r->n] = off;
+    r->len[r->n] = len;
+    r->n++;
+}
+
+int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me,
+                       ms_vtp_regions *out, ms_err *err)
+{
+    memset(out, 0, sizeof *out);
+    if (!p || !leads || nw < 1 || me < 0 || me >= nw)
+        return ms_err_set(err, MS_ERR_ARG, "vtp part: invalid arguments");
+    if (p->nv < 0 || p->nf < 0 || p->p0 < 0 || p->p0 > p->p1 || p->p1 > p->nv ||
+        p->f0 < 0 || p->f0 > p->f1 || p->f1 > p->nf || (p->p1 > p->p0 && !p->x) ||
+        (p->f1 > p->f0 && !p->f))
+        return ms_err_set(err, MS_ERR_ARG, "vtp part: invalid ranges (points %d..%d of %d, "
+                          "triangles %d..%d of %d) or arrays", p->p0, p->p1, p->nv, p->f0,
+                          p->f1, p->nf);
+    if ((long long)p->nf * 3 > INT32_MAX)
+        return ms_err_set(err, MS_ERR_ARG, "vtp part: %d faces: Int32 offsets would overflow",
+                          p->nf);
+    MS_TRY(check_fields("vtp part", "point", (size_t)(p->p1 - p->p0), p->pf, p->npf, p->pif,
+                        p->npif, err));
+    MS_TRY(check_fields("vtp part", "cell", (size_t)(p->f1 - p->f0), p->cf, p->ncf, p->cif,
+                        p->ncif, err));
+    for (long long i = 0; i < 3LL * (p->f1 - p->f0); ++i)
+        if (p->f[i] < 0 || p->f[i] >= p->nv)
+            return ms_err_set(err, MS_ERR_ARG, "vtp part: triangle %lld has vertex %d, not "
+                              "in [0, %d)", p->f0 + i / 3, p->f[i], p->nv);
+    const int nl = ms_vtp_part_lead_size(p);
+    for (int w = 0; w < nw; ++w) { /* the ranges tile the mesh in writer order */
+        const double *l = leads + (size_t)w * nl, *prev = l - nl;
+        const int ok = (w == 0 ? l[0] == 0 && l[2] == 0 : l[0] == prev[1] && l[2] == prev[3]) &&
+                       l[1] >= l[0] && l[3] >= l[2] &&
+                       (w < nw - 1 || (l[1] == p->nv && l[3] == p->nf)) &&
+                       (w != me || (l[0] == p->p0 && l[1] == p->p1 && l[2] == p->f0 &&
+                                    l[3] == p->f1));
+        if (!ok)
+            return ms_err_set(err, MS_ERR_ARG, "vtp part: writer %d's ranges (points "
+                              "%.0f..%.0f, triangles %.0f..%.0f) do not follow on from the "
+                              "ones before it", w, l[0], l[1], l[2], l[3]);
+    }
+    int ns;
+    vstream *s = part_streams(p, &ns);
+    long long *toff = malloc((size_t)(2 * ns + 1) * sizeof(long long));
+    tbuf t = {0};
+    int rc = MS_OK;
+    if (!s || !toff) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "vtp part: out of memory");
+        goto done;
+    }
+    /* where every text and stream begins: toff[2k] text k, toff[2k + 1] stream k */
+    long long pos = 0, bytes = 0;
+    for (int k = 0; k <= ns && !t.failed; ++k) {
+        vtp_text(&t, s, ns, k, p->nv, p->nf);
+        toff[2 * k] = pos;
+        pos += (long long)t.n;
+        if (me == 0)
+            bytes += (long long)t.n;
+        if (k < ns) {
+            const st_share h = share_of(p, &s[k], me == 0);
+            toff[2 * k + 1] = pos;
+            pos += 4 * (long long)((h.L + 2) / 3);
+            bytes += 4 * (long long)(h.g1 - h.g0);
+        }
+    }
+    out->size = pos;
+    out->off = malloc((size_t)(2 * ns + 1) * sizeof(long long));
+    out->len = malloc((size_t)(2 * ns + 1) * sizeof(long long));
+    out->buf = malloc((size_t)(bytes > 0 ? bytes : 1));
+    if (t.failed || !out->off || !out->len || !out->buf) {
+        rc = ms_err_set(err, MS_ERR_NOMEM, "vtp part: out of memory for %lld bytes", bytes);
+        goto done;
+    }
+    char *o = out->buf;
+    for (int k = 0; k <= ns; ++k) {
+        if (me == 0) {
+            vtp_text(&t, s, ns, k, p->nv, p->nf);
+            memcpy(o, t.s, t.n);
+            o += t.n;
+            region_add(out, toff[2 * k], (long long)t.n);
+        }
+        if (k == ns)
+            break;
+        const st_share h = share_of(p, &s[k], me == 0);
+        if (h.g1 == h.g0)
+            continue;
+        const size_t w0 = (size_t)(s[k].cell ? p->f0 : p->p0),
+                     n = (size_t)(s[k].cell ? p->f1 - p->f0 : p->p1 - p->p0);
+        b64 b = {.mem = o, .skip = (size_t)(3 * h.g0 - h.lo)};
+        if (me == 0)
+            b64_u64(&b, (h.L - 8));
+        st_put(&b, &s[k], 0, n, w0);
+        if (h.hi < h.L) { /* the bytes of the last group from the next writer */
+            const uint64_t have = h.hi - 3 * h.g0, need = have % 3 ? 3 - have % 3 : 0;
+            int w = me + 1;
+            while (w < nw && leads[(size_t)w * nl + 4 + 3 * k] == 0)
+                ++w;
+            if (need > 0 && w == nw) {
+                rc = ms_err_set(err, MS_ERR_INTERNAL, "vtp part: stream %d ends early", k);
+                goto done;
+            }
+            for (uint64_t j = 0; j < need; ++j) {
+                const unsigned char c =
+                    (unsigned char)leads[(size_t)w * nl + 4 + 3 * k + 1 + (size_t)j];
+                b64_put(&b, &c, 1);
+            }
+        }
+        b64_end(&b);
+        if (b.total != 4 * (h.g1 - h.g0)) {
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "vtp part: stream %d: %zu characters, "
+                            "expected %llu", k, b.total,
+                            (unsigned long long)(4 * (h.g1 - h.g0)));
+            goto done;
+        }
+        region_add(out, toff[2 * k + 1] + 4 * (long long)h.g0, (long long)b.total);
+        o += b.total;
+    }
+done:
+    if (rc != MS_OK)
+        ms_vtp_regions_free(out);
+    free(t.s);
+    free(toff);
+    free(s);
+    return rc;
+}
+
 
 /* ======================================================================== */
 /* PVD collection                                                           */

@@ -74,6 +74,54 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
                  const ms_field *cf, int ncf, const ms_ifield *cif, int ncif,
                  ms_err *err);
 
+/*
+ * A .vtp written by several writers together (the frames of a distributed
+ * run): the bytes ms_vtp_write writes for the whole mesh, split by
+ * contiguous ranges of the points, [p0, p1), and of the triangles,
+ * [f0, f1): writer 0 from 0, writer w + 1 where writer w ends, the last to
+ * nv and nf.  A writer's arrays hold only its own tuples: x [p1 - p0][3],
+ * f [f1 - f0][3] (global point numbers), the point fields p1 - p0 tuples,
+ * the cell fields f1 - f0.  Every writer passes the same field names and
+ * component numbers.
+ *
+ * Each writer contributes ms_vtp_part_lead_size values (ms_vtp_part_lead:
+ * its ranges and the first bytes of each of its arrays); with those of all
+ * writers, in writer order, ms_vtp_part_encode gives the writer's byte
+ * regions of the file, disjoint from the others' and together the whole
+ * file of out->size bytes: region k is out->len[k] bytes at file offset
+ * out->off[k] (ascending), the regions one after the other in out->buf.
+ * Writer 0 writes the XML text too.  Ranges that do not tile the mesh
+ * are MS_ERR_ARG; out is then empty.
+ */
+typedef struct ms_vtp_part {
+    int nv, nf;         /* the whole mesh's points and triangles */
+    int p0, p1, f0, f1; /* this writer's */
+    const double *x;
+    const int *f;
+    const ms_field *pf;
+    int npf;
+    const ms_ifield *pif;
+    int npif;
+    const ms_field *cf;
+    int ncf;
+    const ms_ifield *cif;
+    int ncif;
+} ms_vtp_part;
+
+typedef struct ms_vtp_regions {
+    int n;
+    long long *off, *len;
+    char *buf;
+    long long size;
+} ms_vtp_regions;
+
+int ms_vtp_part_lead_size(const ms_vtp_part *p);
+void ms_vtp_part_lead(const ms_vtp_part *p, double *lead);
+int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me,
+                       ms_vtp_regions *out, ms_err *err);
+/* Free and reset to {0}; accepts NULL. */
+void ms_vtp_regions_free(ms_vtp_regions *r);
+
 /* ParaView collection (.pvd) for a time series: an in-memory list of
  * (time, file name relative to the .pvd), rewritten completely (path.tmp,
  * then rename) by ms_pvd_init (empty collection) and after each add, so an

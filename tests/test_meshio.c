@@ -12,6 +12,10 @@
  *    messages are printed with ms_test_note so the log shows them.
  *  - VTP: structural checks and an independent base64 decode of every
  *    DataArray, compared bit for bit (a NaN included).
+ *  - VTP written in parts (ms_vtp_part): 200 splits of the points and
+ *    triangles over 1 to 41 writers (even, random, empty and one-point
+ *    writers) assemble to ms_vtp_write's file byte for byte, each byte
+ *    written once; ranges that do not tile the mesh are refused.
  *  - PVD: after each of 3 adds the collection is complete, with k DataSet
  *    lines and exact timesteps.
  *  - Writes into a missing directory, and writes that hit a file-size limit
@@ -772,6 +776,164 @@ static void test_vtp(void)
 
 /* ---- PVD ----------------------------------------------------------------- */
 
+/* The writers' regions of one split (points at pcut[0..nw], triangles at
+ * fcut[0..nw]) assembled: every byte of the file exactly once, and the
+ * bytes of ms_vtp_write's file (want, wlen).  Returns 1 where they are. */
+static int parts_assemble(const ms_mesh *m, const double *phi, const double *nrm,
+                          const int *vid, const double *fa, const int *fid, const int *pcut,
+                          const int *fcut, int nw, const char *want, size_t wlen)
+{
+    ms_err err = {0};
+    ms_vtp_part *pt = calloc((size_t)nw, sizeof *pt);
+    ms_field (*pf)[2] = calloc((size_t)nw, sizeof *pf), (*cf)[1] = calloc((size_t)nw, sizeof *cf);
+    ms_ifield (*pif)[1] = calloc((size_t)nw, sizeof *pif), (*cif)[1] = calloc((size_t)nw, sizeof *cif);
+    int ok = pt && pf && cf && pif && cif, nl = 0;
+    for (int w = 0; ok && w < nw; ++w) {
+        const int p0 = pcut[w], f0 = fcut[w];
+        pf[w][0] = (ms_field){"phi", 1, phi + p0};
+        pf[w][1] = (ms_field){"normal", 3, nrm + 3 * p0};
+        pif[w][0] = (ms_ifield){"vertex_id", vid + p0};
+        cf[w][0] = (ms_field){"a<b&\"c\"", 1, fa + f0};
+        cif[w][0] = (ms_ifield){"cell_id", fid + f0};
+        pt[w] = (ms_vtp_part){m->nv, m->nf, p0, pcut[w + 1], f0, fcut[w + 1], m->x + 3 * p0,
+                              m->f + 3 * f0, pf[w], 2, pif[w], 1, cf[w], 1, cif[w], 1};
+        nl = ms_vtp_part_lead_size(&pt[w]);
+    }
+    double *leads = ok ? malloc((size_t)nw * (size_t)nl * sizeof(double)) : NULL;
+    unsigned char *cover = calloc(wlen + 1, 1);
+    char *file = calloc(wlen + 1, 1);
+    ok = ok && leads && cover && file;
+    for (int w = 0; ok && w < nw; ++w)
+        ms_vtp_part_lead(&pt[w], leads + (size_t)w * (size_t)nl);
+    for (int w = 0; ok && w < nw; ++w) {
+        ms_vtp_regions r;
+        if (ms_vtp_part_encode(&pt[w], leads, nw, w, &r, &err) != MS_OK) {
+            ms_test_note("writer %d of %d: %s", w, nw, err.msg);
+            ok = 0;
+            break;
+        }
+        ok = r.size == (long long)wlen;
+        const char *b = r.buf;
+        for (int k = 0; ok && k < r.n; ++k) {
+            ok = r.off[k] >= 0 && r.len[k] > 0 && r.off[k] + r.len[k] <= (long long)wlen &&
+                 (k == 0 || r.off[k] > r.off[k - 1] + r.len[k - 1]);
+            for (long long i = 0; ok && i < r.len[k]; ++i) {
+                cover[r.off[k] + i]++;
+                file[r.off[k] + i] = *b++;
+            }
+        }
+        ms_vtp_regions_free(&r);
+    }
+    for (size_t i = 0; ok && i < wlen; ++i)
+        ok = cover[i] == 1;
+    ok = ok && memcmp(file, want, wlen) == 0;
+    free(leads);
+    free(cover);
+    free(file);
+    free(pt);
+    free(pf);
+    free(cf);
+    free(pif);
+    free(cif);
+    return ok;
+}
+
+/* ms_vtp_part: writers that split the points and the triangles between
+ * them give ms_vtp_write's file byte for byte, for every kind of split:
+ * even, one writer, empty writers, one-point writers, random cuts (every
+ * cut position mod 3 against the base64 groups); ranges that do not tile
+ * are refused. */
+static void test_vtp_parts(void)
+{
+    ms_err err = {0};
+    ms_mesh ico = {0};
+    CHECK_INT_EQ(ms_mesh_icosphere(&ico, 2, 1.5, &err), MS_OK);
+    const int nv = ico.nv, nf = ico.nf;
+    double *phi = malloc((size_t)nv * sizeof *phi), *nrm = malloc(3 * (size_t)nv * sizeof *nrm);
+    double *fa = malloc((size_t)nf * sizeof *fa);
+    int *vid = malloc((size_t)nv * sizeof *vid), *fid = malloc((size_t)nf * sizeof *fid);
+    for (int i = 0; i < nv; ++i) {
+        phi[i] = ico.x[3 * i] / 3.0 - i;
+        for (int k = 0; k < 3; ++k)
+            nrm[3 * i + k] = sin(i + 0.1 * k);
+        vid[i] = 7 * i - 300;
+    }
+    phi[5] = NAN;
+    for (int i = 0; i < nf; ++i) {
+        fa[i] = 1.0 / (i + 1);
+        fid[i] = -i;
+    }
+    ms_field pf[2] = {{"phi", 1, phi}, {"normal", 3, nrm}};
+    ms_ifield pif[1] = {{"vertex_id", vid}};
+    ms_field cf[1] = {{"a<b&\"c\"", 1, fa}};
+    ms_ifield cif[1] = {{"cell_id", fid}};
+    CHECK_INT_EQ(ms_vtp_write(tp("whole.vtp"), &ico, pf, 2, pif, 1, cf, 1, cif, 1, &err), MS_OK);
+    size_t wlen = 0;
+    char *want = slurp(tp("whole.vtp"), &wlen);
+    CHECK(want != NULL);
+    int pcut[42], fcut[42], splits = 0, good = 0;
+    unsigned long long seed = 12345;
+    for (int trial = 0; want && trial < 200; ++trial) {
+        const int nw = trial < 6 ? (int[]){1, 2, 3, 4, 8, 40}[trial] : 1 + trial % 41;
+        for (int w = 0; w <= nw; ++w) { /* even, then random cuts */
+            pcut[w] = (int)((long long)nv * w / nw);
+            fcut[w] = (int)((long long)nf * w / nw);
+        }
+        if (trial >= 6) {
+            for (int w = 1; w < nw; ++w) {
+                seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+                pcut[w] = (int)((seed >> 33) % (unsigned long long)(nv + 1));
+                fcut[w] = (int)((seed >> 13) % (unsigned long long)(nf + 1));
+                if (trial % 5 == 0) { /* clustered: empty and one-point writers */
+                    pcut[w] = (int)((seed >> 33) % 4);
+                    fcut[w] = nf - (int)((seed >> 13) % 3);
+                }
+            }
+            for (int a = 1; a < nw; ++a) /* ascending */
+                for (int b = a + 1; b < nw; ++b) {
+                    if (pcut[b] < pcut[a]) { int t = pcut[a]; pcut[a] = pcut[b]; pcut[b] = t; }
+                    if (fcut[b] < fcut[a]) { int t = fcut[a]; fcut[a] = fcut[b]; fcut[b] = t; }
+                }
+        }
+        splits++;
+        good += parts_assemble(&ico, phi, nrm, vid, fa, fid, pcut, fcut, nw, want, wlen);
+    }
+    ms_test_note("%d of %d splits (1 to 41 writers) give the file byte for byte", good, splits);
+    CHECK_INT_EQ(good, splits);
+
+    /* ranges that do not tile the mesh are refused */
+    ms_vtp_part a = {nv, nf, 0, 10, 0, 20, ico.x, ico.f, pf, 2, pif, 1, cf, 1, cif, 1};
+    ms_vtp_part b = a;
+    b.p0 = 11; /* a gap */
+    b.p1 = nv;
+    b.f0 = 20;
+    b.f1 = nf;
+    const int nl = ms_vtp_part_lead_size(&a);
+    double *leads = malloc(2 * (size_t)nl * sizeof(double));
+    ms_vtp_regions r;
+    if (leads) {
+        ms_vtp_part_lead(&a, leads);
+        ms_vtp_part_lead(&b, leads + nl);
+        CHECK_INT_EQ(ms_vtp_part_encode(&a, leads, 2, 0, &r, &err), MS_ERR_ARG);
+        ms_test_note("%s", err.msg);
+        CHECK(r.n == 0 && r.buf == NULL);
+        b.p0 = 10; /* the last writer short of the end */
+        b.f1 = nf - 1;
+        ms_vtp_part_lead(&b, leads + nl);
+        CHECK_INT_EQ(ms_vtp_part_encode(&b, leads, 2, 1, &r, &err), MS_ERR_ARG);
+        ms_test_note("%s", err.msg);
+        CHECK_INT_EQ(ms_vtp_part_encode(&a, leads, 2, 2, &r, &err), MS_ERR_ARG);
+    }
+    free(leads);
+    free(want);
+    free(phi);
+    free(nrm);
+    free(fa);
+    free(vid);
+    free(fid);
+    ms_mesh_free(&ico);
+}
+
 static void test_pvd(void)
 {
     ms_err err = {0};
@@ -881,6 +1043,7 @@ int main(void)
     RUN(test_missing_and_unwritable);
     RUN(test_write_failure);
     RUN(test_vtp);
+    RUN(test_vtp_parts);
     RUN(test_pvd);
     if (getenv("MS_KEEP_TMP"))
         printf("kept %s\n", g_dir);
