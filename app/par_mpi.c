@@ -7,6 +7,7 @@
  */
 #include "par_mpi.h"
 
+#include <errno.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -95,6 +96,53 @@ static void mpi_recv(double *buf, long n, int src, void *ctx)
                  MPI_COMM_WORLD, MPI_STATUS_IGNORE);
 }
 
+/* an errno value for an MPI-IO error */
+static int mpi_file_errno(int rc)
+{
+    int cls = MPI_ERR_OTHER;
+    MPI_Error_class(rc, &cls);
+    if (cls == MPI_ERR_NO_SPACE)
+        return ENOSPC;
+    if (cls == MPI_ERR_QUOTA)
+        return EDQUOT;
+    if (cls == MPI_ERR_ACCESS)
+        return EACCES;
+    if (cls == MPI_ERR_NO_SUCH_FILE)
+        return ENOENT;
+    if (cls == MPI_ERR_READ_ONLY)
+        return EROFS;
+    return EIO;
+}
+
+/* This rank's regions of a frame (par.h, file_write) through MPI-IO, which
+ * knows the parallel file systems (and locks where NFS needs it).  The file
+ * is opened by each rank alone (MPI_COMM_SELF): a rank that cannot open it
+ * reports an error instead of leaving the others in a collective. */
+static int mpi_file_write(const char *path, int n, const long long *off, const long long *len,
+                          const char *buf, void *ctx)
+{
+    (void)ctx;
+    MPI_File fh;
+    int rc = MPI_File_open(MPI_COMM_SELF, path, MPI_MODE_WRONLY, MPI_INFO_NULL, &fh);
+    if (rc != MPI_SUCCESS)
+        return mpi_file_errno(rc);
+    int e = 0;
+    for (int k = 0; k < n && !e; buf += len[k++])
+        for (long long at = 0; at < len[k] && !e;) {
+            const int piece = (int)(len[k] - at < P2P_PIECE ? len[k] - at : P2P_PIECE);
+            MPI_Status st;
+            int got = 0;
+            rc = MPI_File_write_at(fh, (MPI_Offset)(off[k] + at), buf + at, piece, MPI_BYTE, &st);
+            if (rc != MPI_SUCCESS)
+                e = mpi_file_errno(rc);
+            else if (MPI_Get_count(&st, MPI_BYTE, &got) != MPI_SUCCESS || got != piece)
+                e = EIO; /* a short write */
+            at += piece;
+        }
+    rc = MPI_File_close(&fh);
+    return e ? e : rc != MPI_SUCCESS ? mpi_file_errno(rc) : 0;
+}
+
 int app_par_init(int *argc, char ***argv)
 {
     if (launched_size() <= 1)
@@ -115,6 +163,7 @@ int app_par_init(int *argc, char ***argv)
     o.alltoallv = mpi_alltoallv;
     o.send = mpi_send;
     o.recv = mpi_recv;
+    o.file_write = getenv("MS_POSIX") ? NULL : mpi_file_write;
     if (MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, o.rank, MPI_INFO_NULL,
                             &node_comm) == MPI_SUCCESS) {
         MPI_Comm_rank(node_comm, &o.node_rank);

@@ -3092,11 +3092,11 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
  * cell wins a tie.  In a distributed run each vertex is reported by the
  * owner of its lowest covering cell.  That rank holds every cell covering
  * the vertex (their supports meet its cell's there), so its values are the
- * serial ones.  Rank 0 receives 5 doubles per reported vertex instead of
- * the cells themselves; the other ranks' arrays are left partial.  Where
- * rank 0 holds every cell (a small run, or after ms_cells_gather_root, as
- * for the failed state, whose halo copies are not the owners') it computes
- * them alone.
+ * serial ones.  The rank whose range of the fine vertices holds the vertex
+ * receives 5 doubles for it (one alltoallv), instead of the cells
+ * themselves.  Where rank 0 holds every cell (a small run, or after
+ * ms_cells_gather_root, as for the failed state, whose halo copies are not
+ * the owners') it reports every vertex alone.
  */
 /* cell i with phi = f at entry q of the two largest (p1, c1; p2, c2) */
 static inline void top2_update(double *p1, int *c1, double *p2, int *c2, long q, double f, int i)
@@ -3151,40 +3151,44 @@ static long sorted_find(const int *u, long n, long *at, int v)
     return lo;
 }
 
-/* A rank other than rank 0 in a distributed frame: its reports of the
- * vertices whose lowest covering held cell it owns (5 doubles each: v, p1,
- * c1, p2, c2, as top2_held computes them; *out malloc'ed, *count of them),
- * in cell order.  It works over the union of its held supports (ascending,
- * O(held support) memory), not over the fine mesh. */
-static int top2_reports(const ms_cells *c, double **out, long *count)
+/* The reports of this rank in a distributed frame (5 doubles each: v, p1,
+ * c1, p2, c2 as top2_held computes them; *out malloc'ed, *count of them):
+ * the vertices whose lowest covering held cell it owns, or (all) every
+ * vertex its held cells cover.  lists: over the sorted union of the held
+ * supports (O(held support) memory), else by a sweep of the fine mesh.
+ * 0 where out of memory. */
+static int top2_reports(const ms_cells *c, int lists, int all, double **out, long *count)
 {
-    long h = 0, m = 0, mine = 0;
+    const int nv = c->fm->mesh.nv;
+    long h = 0, m = 0, mine = 0, nu = 0;
     for (int i = 0; i < c->n; ++i)
         h += c->cell[i].n;
-    int *u = malloc((size_t)(h ? h : 1) * sizeof(int));
     *out = NULL;
     *count = 0;
-    if (!u)
-        return 0;
-    for (int i = 0; i < c->n; ++i) /* the union of the held supports */
-        for (int k = 0; k < c->cell[i].n; ++k)
-            u[m++] = c->cell[i].vid[k];
-    ms_sort_ints(u, (int)m);
-    long nu = 0;
-    for (long k = 0; k < m; ++k)
-        if (nu == 0 || u[k] != u[nu - 1])
-            u[nu++] = u[k];
-    double *p1 = malloc((size_t)(nu ? nu : 1) * sizeof(double)),
-           *p2 = malloc((size_t)(nu ? nu : 1) * sizeof(double));
-    int *c1 = malloc((size_t)(nu ? nu : 1) * sizeof(int)),
-        *c2 = malloc((size_t)(nu ? nu : 1) * sizeof(int)),
-        *low = malloc((size_t)(nu ? nu : 1) * sizeof(int));
+    int *u = NULL;
+    if (lists) { /* the union of the held supports, ascending */
+        if (!(u = malloc((size_t)(h ? h : 1) * sizeof(int))))
+            return 0;
+        for (int i = 0; i < c->n; ++i)
+            for (int k = 0; k < c->cell[i].n; ++k)
+                u[m++] = c->cell[i].vid[k];
+        ms_sort_ints(u, (int)m);
+        for (long k = 0; k < m; ++k)
+            if (nu == 0 || u[k] != u[nu - 1])
+                u[nu++] = u[k];
+    }
+    const size_t len = (size_t)(lists ? nu : nv) + 1;
+    double *p1 = malloc(len * sizeof(double)), *p2 = malloc(len * sizeof(double));
+    int *c1 = malloc(len * sizeof(int)), *c2 = malloc(len * sizeof(int)),
+        *low = malloc(len * sizeof(int));
     int ok = p1 && p2 && c1 && c2 && low;
-    for (long q = 0; ok && q < nu; ++q) {
+    if (ok && !lists)
+        top2_held(c, p1, c1, p2, c2, low);
+    for (long q = 0; ok && lists && q < nu; ++q) {
         c1[q] = c2[q] = low[q] = -1;
         p1[q] = p2[q] = -1;
     }
-    for (int i = 0; ok && i < c->n; ++i) { /* top2_held over the union */
+    for (int i = 0; ok && lists && i < c->n; ++i) { /* top2_held over the union */
         const ms_cell *cl = &c->cell[i];
         long at = 0;
         for (int k = 0; k < cl->n; ++k) {
@@ -3195,29 +3199,19 @@ static int top2_reports(const ms_cells *c, double **out, long *count)
             top2_update(p1, c1, p2, c2, q, f, i);
         }
     }
-    for (int i = 0; ok && i < c->n; ++i)
-        if (ms_cells_owns(c, i)) {
-            long at = 0;
-            for (int k = 0; k < c->cell[i].n; ++k)
-                mine += low[sorted_find(u, nu, &at, c->cell[i].vid[k])] == i;
-        }
+    const long nq = lists ? nu : nv;
+    for (long q = 0; ok && q < nq; ++q)
+        mine += low[q] >= 0 && (all || ms_cells_owns(c, low[q]));
     double *sb = ok ? malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double)) : NULL;
     ok = ok && sb;
-    long r = 0;
-    for (int i = 0; ok && i < c->n; ++i)
-        if (ms_cells_owns(c, i)) {
-            long at = 0;
-            for (int k = 0; k < c->cell[i].n; ++k) {
-                const long q = sorted_find(u, nu, &at, c->cell[i].vid[k]);
-                if (low[q] != i)
-                    continue;
-                double *e = sb + 5 * r++;
-                e[0] = u[q];
-                e[1] = p1[q];
-                e[2] = c1[q];
-                e[3] = p2[q];
-                e[4] = c2[q];
-            }
+    for (long q = 0, r = 0; ok && q < nq; ++q)
+        if (low[q] >= 0 && (all || ms_cells_owns(c, low[q]))) {
+            double *e = sb + 5 * r++;
+            e[0] = lists ? u[q] : (double)q;
+            e[1] = p1[q];
+            e[2] = c1[q];
+            e[3] = p2[q];
+            e[4] = c2[q];
         }
     free(u);
     free(p1);
@@ -3234,104 +3228,157 @@ static int top2_reports(const ms_cells *c, double **out, long *count)
     return 1;
 }
 
-int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err)
+/* the rank whose range holds v: the last r with start[r] <= v (start[P] = nv) */
+static int range_rank(const long *start, int P, int v)
 {
-    if (ms_par_size() <= 1 || !c->need) {
-        top2_held(c, p1, c1, p2, c2, NULL);
-        return MS_OK;
+    int lo = 0, hi = P - 1;
+    while (lo < hi) {
+        const int mid = (lo + hi + 1) / 2;
+        if (start[mid] <= v)
+            lo = mid;
+        else
+            hi = mid - 1;
     }
+    return lo;
+}
+
+int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int *c1,
+                            double *p2, int *c2, ms_err *err)
+{
+    const int nv = c->fm->mesh.nv;
+    if (ms_par_size() <= 1 || !c->need) { /* every cell here */
+        if (from == 0 && to == nv) {
+            top2_held(c, p1, c1, p2, c2, NULL);
+            return MS_OK;
+        }
+        if (from < 0 || from > to || to > nv)
+            return ms_err_set(err, MS_ERR_ARG, "frame fields: vertices %d..%d of a mesh of %d",
+                              from, to, nv);
+        double *q1 = malloc((size_t)nv * sizeof(double)), *q2 = malloc((size_t)nv * sizeof(double));
+        int *d1 = malloc((size_t)nv * sizeof(int)), *d2 = malloc((size_t)nv * sizeof(int));
+        const int ok = q1 && q2 && d1 && d2;
+        if (ok) {
+            top2_held(c, q1, d1, q2, d2, NULL);
+            memcpy(p1, q1 + from, (size_t)(to - from) * sizeof(double));
+            memcpy(p2, q2 + from, (size_t)(to - from) * sizeof(double));
+            memcpy(c1, d1 + from, (size_t)(to - from) * sizeof(int));
+            memcpy(c2, d2 + from, (size_t)(to - from) * sizeof(int));
+        }
+        free(q1);
+        free(q2);
+        free(d1);
+        free(d2);
+        return ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame fields");
+    }
+    const int P = ms_par_size(), me = ms_par_rank();
     /* rank 0 holding every cell (a small run, or after ms_cells_gather_root)
-     * needs no reports */
+     * reports every vertex, the others none */
     long full = ms_par_root();
     for (int i = 0; full && i < c->n; ++i)
         full = !c->cell[i].absent;
     ms_par_allreduce(&full, 1, MS_PAR_MAX);
-    if (full) {
-        if (ms_par_root())
-            top2_held(c, p1, c1, p2, c2, NULL);
-        return MS_OK;
-    }
-    const int P = ms_par_size(), me = ms_par_rank(), nv = c->fm->mesh.nv, root = ms_par_root();
-    int *low = NULL;
-    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
-    int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
-    long *cnt = calloc((size_t)P, sizeof(long));
-    double *sb = NULL, *rb = NULL;
-    long mine = 0, ok = sc && sd && rn && rd && cnt, short_of = 0;
-    /* rank 0 writes every vertex; another rank holding a small part of the
-     * fine mesh works over its held supports only (use_lists) */
-    const int lists = !root && use_lists(held_support(c), nv);
-    if (ok && lists)
-        ok = top2_reports(c, &sb, &mine);
-    else if (ok)
-        ok = (low = malloc((size_t)nv * sizeof(int))) != NULL;
-    ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* all ranks exchange below, or none */
-    if (ok && !lists) {
-        top2_held(c, p1, c1, p2, c2, low);
-        for (int v = 0; !root && v < nv; ++v)
-            mine += low[v] >= 0 && ms_cells_owns(c, low[v]);
-        if (!root && !(sb = malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double))))
-            short_of = 1; /* agreed on below */
-        for (long q = 0, v = 0; sb && v < nv; ++v)
-            if (low[v] >= 0 && ms_cells_owns(c, low[v])) {
-                double *e = sb + 5 * q++;
-                e[0] = (double)v;
-                e[1] = p1[v];
-                e[2] = c1[v];
-                e[3] = p2[v];
-                e[4] = c2[v];
-            }
-    }
-    /* the counts of every rank (each fills its own), then the reports to rank 0 */
-    long total = 0;
-    if (ok) {
-        cnt[me] = mine;
-        ms_par_allreduce(cnt, P, MS_PAR_SUM);
-        for (int r = 0; r < P; ++r)
-            total += cnt[r];
-    }
-    ok = ok && !short_of && 5 * total < 2147483647L;
-    if (ok && root)
-        ok = (rb = malloc((size_t)(total > 0 ? total : 1) * 5 * sizeof(double))) != NULL;
+    int rc = MS_OK;
+    double *range = malloc(2 * (size_t)P * sizeof(double)), *cnt = malloc(2 * (size_t)P * sizeof(double)),
+           *sb = NULL, *rb = NULL, *sorted = NULL;
+    long *start = malloc((size_t)(P + 1) * sizeof(long)), mine = 0, total = 0;
+    int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int)),
+        *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int)),
+        *two = malloc((size_t)P * sizeof(int)), *dis = malloc((size_t)P * sizeof(int));
+    long ok = range && cnt && start && sc && sd && rn && rd && two && dis;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
-    int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame fields");
-    if (ok) {
-        sc[0] = root ? 0 : (int)(5 * mine);
-        for (int r = 0; root && r < P; ++r) {
-            rn[r] = r == me ? 0 : (int)(5 * cnt[r]);
-            rd[r] = r > 0 ? rd[r - 1] + rn[r - 1] : 0;
-        }
-        ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
-        if (root) { /* keep the own reports, reset the partial ones, add the received */
-            for (int v = 0; v < nv; ++v)
-                if (low[v] >= 0 && !ms_cells_owns(c, low[v])) {
-                    c1[v] = c2[v] = -1;
-                    p1[v] = p2[v] = -1;
-                }
-            long nrecv = rd[P - 1] + rn[P - 1];
-            for (long k = 0; k < nrecv; k += 5) {
-                const double *e = rb + k;
-                const int v = (int)e[0];
-                if (v < 0 || v >= nv) {
-                    rc = ms_err_set(err, MS_ERR_INTERNAL, "frame fields: bad vertex %d", v);
-                    break;
-                }
-                p1[v] = e[1];
-                c1[v] = (int)e[2];
-                p2[v] = e[3];
-                c2[v] = (int)e[4];
-            }
-        }
+    if (!ok)
+        goto done;
+    range[2 * me] = from;
+    range[2 * me + 1] = to;
+    for (int r = 0; r < P; ++r) {
+        two[r] = 2;
+        dis[r] = 2 * r;
     }
-    free(low);
+    ms_par_allgatherv(range + 2 * me, 2, range, two, dis);
+    for (int r = 0; r < P && rc == MS_OK; ++r) /* the ranges tile the mesh in rank order */
+        if (range[2 * r] != (r ? range[2 * r - 1] : 0) || range[2 * r + 1] < range[2 * r] ||
+            (r == P - 1 && range[2 * r + 1] != nv))
+            rc = ms_err_set(err, MS_ERR_ARG, "frame fields: rank %d's vertices %.0f..%.0f do "
+                            "not follow on from the ranks before it (mesh of %d)", r,
+                            range[2 * r], range[2 * r + 1], nv);
+    if (rc != MS_OK) /* the same on every rank */
+        goto done;
+    for (int r = 0; r <= P; ++r)
+        start[r] = r < P ? (long)range[2 * r] : nv;
+    /* the reports, bucketed by the rank whose range holds the vertex */
+    if (!full || ms_par_root())
+        ok = top2_reports(c, use_lists(held_support(c), nv), (int)full, &sb, &mine);
+    for (long k = 0; ok && k < mine; ++k)
+        sc[range_rank(start, P, (int)sb[5 * k])] += 5;
+    for (int r = 1; r < P; ++r)
+        sd[r] = sd[r - 1] + sc[r - 1];
+    ok = ok && (sorted = malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double)));
+    for (int r = 0; ok && r < P; ++r)
+        rd[r] = sd[r]; /* the cursors */
+    for (long k = 0; ok && k < mine; ++k) {
+        const int r = range_rank(start, P, (int)sb[5 * k]);
+        memcpy(sorted + rd[r], sb + 5 * k, 5 * sizeof(double));
+        rd[r] += 5;
+    }
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        goto done;
+    /* the counts to every rank, then the reports */
+    for (int r = 0; r < P; ++r) {
+        cnt[r] = sc[r];
+        two[r] = 1;
+        dis[r] = r;
+    }
+    ms_par_alltoallv(cnt, two, dis, cnt + P, two, dis);
+    for (int r = 0; r < P; ++r) {
+        rn[r] = (int)cnt[P + r];
+        rd[r] = r ? rd[r - 1] + rn[r - 1] : 0;
+        total += rn[r];
+    }
+    ok = total < 2147483647L && (rb = malloc((size_t)(total > 0 ? total : 1) * sizeof(double)));
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        goto done;
+    ms_par_alltoallv(sorted, sc, sd, rb, rn, rd);
+    for (int v = from; v < to; ++v) {
+        c1[v - from] = c2[v - from] = -1;
+        p1[v - from] = p2[v - from] = -1;
+    }
+    for (long k = 0; k < total && rc == MS_OK; k += 5) { /* each vertex reported once */
+        const double *e = rb + k;
+        const int v = (int)e[0];
+        if (v < from || v >= to) {
+            rc = ms_err_set(err, MS_ERR_INTERNAL, "frame fields: vertex %d is not in %d..%d", v,
+                            from, to);
+            break;
+        }
+        p1[v - from] = e[1];
+        c1[v - from] = (int)e[2];
+        p2[v - from] = e[3];
+        c2[v - from] = (int)e[4];
+    }
+done:
+    if (!ok && rc == MS_OK)
+        rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame fields");
+    free(range);
+    free(cnt);
+    free(start);
     free(sc);
     free(sd);
     free(rn);
     free(rd);
-    free(cnt);
+    free(two);
+    free(dis);
     free(sb);
+    free(sorted);
     free(rb);
     return rc;
+}
+
+int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err)
+{
+    const int nv = c->fm->mesh.nv, all = ms_par_root() || ms_par_size() <= 1 || !c->need;
+    return ms_cells_phi_top2_range(c, all ? 0 : nv, nv, p1, c1, p2, c2, err);
 }
 
 void ms_cells_reset_solvers(ms_cells *c)

@@ -256,11 +256,17 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
 /* The fields of a frame: at every fine vertex the largest and the second
  * largest phi_i (p1, p2; -1 where there are none) and their cells (c1, c2;
  * -1), over the cells in index order, the first cell winning a tie.  In a
- * distributed run (collective) the arrays are complete on rank 0 only: each
- * vertex comes from the owner of its lowest covering cell, the serial
- * values bitwise, without moving any cell; another rank that holds a small
- * part of the fine mesh works over its held supports only and leaves its
- * arrays untouched. */
+ * distributed run (collective) each rank passes a range of the fine
+ * vertices, [from, to), the ranges of ranks 0, 1, ... following on from
+ * each other from 0 to nv, and receives the values there (p1[v - from]
+ * ...): each vertex comes from the owner of its lowest covering cell, the
+ * serial values bitwise, without moving any cell; a rank that holds a
+ * small part of the fine mesh works over its held supports only.  One rank
+ * (or every cell on every rank): the whole mesh. */
+int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int *c1,
+                            double *p2, int *c2, ms_err *err);
+/* The same, complete on rank 0 (the other ranks' arrays are not touched
+ * and may be NULL). */
 int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c2, ms_err *err);
 
 /* Forget every cell's stored factorisation (the GMRES preconditioner kept

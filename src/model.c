@@ -482,9 +482,9 @@ void ms_model_phi_top2(const ms_model *m, double *p1, int *c1, double *p2, int *
     ms_cells_phi_top2(&m->cells, p1, c1, p2, c2, NULL); /* one rank: cannot fail */
 }
 
-/* The frame fields at every fine vertex (ms_cells_phi_top2), complete on
- * rank 0.  Collective in a distributed run: the allocation is agreed on
- * before any exchange. */
+/* The fields at every fine vertex (ms_cells_phi_top2), complete on rank 0,
+ * for a run on one rank and the picture.  Collective in a distributed run:
+ * the allocation is agreed on before any exchange. */
 typedef struct {
     double *p1, *p2;
     int *c1, *c2;
@@ -501,11 +501,12 @@ static void top2_free(top2_fields *f)
 
 static int top2_compute(const ms_model *m, top2_fields *f, ms_err *err)
 {
-    const size_t nv = (size_t)m->fm.mesh.nv;
-    f->p1 = malloc(nv * sizeof(double));
-    f->p2 = malloc(nv * sizeof(double));
-    f->c1 = malloc(nv * sizeof(int));
-    f->c2 = malloc(nv * sizeof(int));
+    /* every rank where each holds every cell (ms_cells_phi_top2) */
+    const size_t nv = ms_par_root() || !m->cells.need ? (size_t)m->fm.mesh.nv : 0;
+    f->p1 = malloc((nv + 1) * sizeof(double));
+    f->p2 = malloc((nv + 1) * sizeof(double));
+    f->c1 = malloc((nv + 1) * sizeof(int));
+    f->c2 = malloc((nv + 1) * sizeof(int));
     long ok = f->p1 && f->p2 && f->c1 && f->c2;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     int rc = ok ? ms_cells_phi_top2(&m->cells, f->p1, f->c1, f->p2, f->c2, err)
@@ -515,7 +516,7 @@ static int top2_compute(const ms_model *m, top2_fields *f, ms_err *err)
     return rc;
 }
 
-/* rank 0 writes the whole fine mesh: every vertex up to date (the fine
+/* rank 0 draws the whole fine mesh: every vertex up to date (the fine
  * mesh of a distributed run follows the surface lazily, model_substep) */
 static void fine_complete(ms_model *m)
 {
@@ -523,29 +524,116 @@ static void fine_complete(ms_model *m)
         ms_finemesh_ensure_all(&m->fm);
 }
 
+/* the frame's per-vertex arrays of the cells, for the vertices
+ * from .. to - 1: cell (that of phi_max where it is positive, else -1)
+ * and its neighbour count */
+static void cell_ids(const ms_model *m, const double *p1, const int *c1, int n, int *cell,
+                     int *nn)
+{
+    for (int k = 0; k < n; ++k) {
+        cell[k] = nn[k] = -1;
+        if (p1[k] > 0) {
+            cell[k] = c1[k];
+            nn[k] = m->cells.cell[c1[k]].n_neigh;
+        }
+    }
+}
+
+/* A frame of the cells in a distributed run (collective), written by every
+ * rank: each its share of the fine vertices and triangles (ms_par_share),
+ * with the fields there (ms_cells_phi_top2_range) and the positions
+ * computed where its lazy fine mesh is stale, into the one file -- byte for
+ * byte the serial one (ms_vtp_part) -- as path.tmp, which rank 0 renames
+ * into place once every rank has written.  No rank holds the whole frame. */
+static int write_cells_shared(ms_model *m, const char *path, ms_err *err)
+{
+    const ms_finemesh *fm = &m->fm;
+    const int P = ms_par_size(), me = ms_par_rank(), nv = fm->mesh.nv, nf = fm->mesh.nf;
+    const int v0 = (int)ms_par_share(nv, me), v1 = (int)ms_par_share(nv, me + 1),
+              n = v1 - v0;
+    const size_t len = (size_t)n + 1;
+    double *p1 = malloc(len * sizeof(double)), *p2 = malloc(len * sizeof(double)),
+           *x = malloc(3 * len * sizeof(double)), *leads = NULL;
+    int *c1 = malloc(len * sizeof(int)), *c2 = malloc(len * sizeof(int)),
+        *cell = malloc(len * sizeof(int)), *nn = malloc(len * sizeof(int)),
+        *cnt = malloc((size_t)P * sizeof(int)), *dis = malloc((size_t)P * sizeof(int));
+    char *tmp = malloc(strlen(path) + 5);
+    ms_vtp_regions r = {0};
+    long ok = p1 && p2 && x && c1 && c2 && cell && nn && cnt && dis && tmp;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame %s", path);
+    if (rc == MS_OK)
+        rc = ms_par_agree(ms_cells_phi_top2_range(&m->cells, v0, v1, p1, c1, p2, c2, err), err);
+    if (rc == MS_OK) {
+        for (int v = v0; v < v1; ++v)
+            ms_finemesh_position(fm, v, x + 3 * (size_t)(v - v0));
+        cell_ids(m, p1, c1, n, cell, nn);
+        const ms_field pf[2] = {{"phi_max", 1, p1}, {"phi_second", 1, p2}};
+        const ms_ifield pif[4] = {
+            {"cell", cell}, {"n_neigh", nn}, {"cell_max", c1}, {"cell_second", c2}};
+        const int f0 = (int)ms_par_share(nf, me), f1 = (int)ms_par_share(nf, me + 1);
+        const ms_vtp_part part = {nv, nf, v0, v1, f0, f1, x, fm->mesh.f + 3 * (size_t)f0,
+                                  pf, 2, pif, 4, NULL, 0, NULL, 0};
+        const int nl = ms_vtp_part_lead_size(&part);
+        ok = (leads = malloc((size_t)P * (size_t)nl * sizeof(double))) != NULL;
+        ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+        if (ok) {
+            for (int q = 0; q < P; ++q) {
+                cnt[q] = nl;
+                dis[q] = q * nl;
+            }
+            ms_vtp_part_lead(&part, leads + (size_t)me * (size_t)nl);
+            ms_par_allgatherv(leads + (size_t)me * (size_t)nl, nl, leads, cnt, dis);
+            rc = ms_vtp_part_encode(&part, leads, P, me, &r, err);
+        } else {
+            rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame %s", path);
+        }
+        rc = ms_par_agree(rc, err);
+    }
+    if (rc == MS_OK) {
+        int failed = -1;
+        sprintf(tmp, "%s.tmp", path);
+        const int e = ms_par_file_write(tmp, r.size, r.n, r.off, r.len, r.buf, &failed);
+        if (e)
+            rc = ms_err_set(err, MS_ERR_IO, "%s: write failed on rank %d: %s", path, failed,
+                            strerror(e));
+        else if (ms_par_root() && rename(tmp, path) != 0)
+            rc = ms_err_set(err, MS_ERR_IO, "%s: cannot rename '%s' into place: %s", path, tmp,
+                            strerror(errno));
+        if (rc != MS_OK && ms_par_root())
+            remove(tmp);
+        rc = ms_par_agree(rc, err);
+    }
+    ms_vtp_regions_free(&r);
+    free(p1);
+    free(p2);
+    free(x);
+    free(leads);
+    free(c1);
+    free(c2);
+    free(cell);
+    free(nn);
+    free(cnt);
+    free(dis);
+    free(tmp);
+    return rc;
+}
+
 int ms_model_write_cells_vtp(ms_model *m, const char *path, ms_err *err)
 {
+    if (ms_par_size() > 1)
+        return write_cells_shared(m, path, err);
     top2_fields f = {0};
     fine_complete(m);
     MS_TRY(top2_compute(m, &f, err));
     int rc = MS_OK;
     const int nv = m->fm.mesh.nv;
-    int *cell = NULL, *nn = NULL;
-    if (!ms_par_root())
-        goto done;
-    cell = malloc((size_t)nv * sizeof(int));
-    nn = malloc((size_t)nv * sizeof(int));
+    int *cell = malloc((size_t)nv * sizeof(int)), *nn = malloc((size_t)nv * sizeof(int));
     if (!cell || !nn) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory writing cells");
         goto done;
     }
-    for (int v = 0; v < nv; ++v)
-        cell[v] = nn[v] = -1;
-    for (int v = 0; v < nv; ++v)
-        if (f.p1[v] > 0) {
-            cell[v] = f.c1[v];
-            nn[v] = m->cells.cell[f.c1[v]].n_neigh;
-        }
+    cell_ids(m, f.p1, f.c1, nv, cell, nn);
     ms_field pf[2] = {{"phi_max", 1, f.p1}, {"phi_second", 1, f.p2}};
     ms_ifield pif[4] = {{"cell", cell}, {"n_neigh", nn}, {"cell_max", f.c1}, {"cell_second", f.c2}};
     rc = ms_vtp_write(path, &m->fm.mesh, pf, 2, pif, 4, NULL, 0, NULL, 0, err);
@@ -664,8 +752,8 @@ static int cells_rows(const ms_model *m, FILE *fp, ms_err *err)
 }
 
 /* A frame: the cells' and the surface's .vtp and their .pvd entries.  On
- * every rank of a distributed run (the cells' fields come from their owners,
- * ms_cells_phi_top2); rank 0 writes. */
+ * every rank of a distributed run: every rank writes its share of the
+ * cells' file (write_cells_shared), rank 0 the surface and the .pvd. */
 static int frame(ms_model *m, const char *dir, ms_pvd *pvd, ms_pvd *spvd, ms_err *err)
 {
     char name[64], p[4200];

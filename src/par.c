@@ -4,6 +4,7 @@
  */
 #include "par.h"
 
+#include <errno.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -112,6 +113,63 @@ int ms_par_agree(int rc, ms_err *err)
         memcpy(err->msg, m.msg, sizeof m.msg);
     }
     return m.code;
+}
+
+/* ---- one file from every rank ------------------------------------------- */
+
+/* the errno of the lowest failing rank on every rank (0: none), that rank
+ * in *failed */
+static int agree_errno(int e, int *failed)
+{
+    long who = e ? ops.rank : ops.size;
+    ms_par_allreduce(&who, 1, MS_PAR_MIN);
+    *failed = who < ops.size ? (int)who : -1;
+    if (who == ops.size)
+        return 0;
+    long v = ops.rank == who ? e : 0;
+    ms_par_allreduce(&v, 1, MS_PAR_MAX);
+    return (int)v;
+}
+
+static int pwrite_regions(const char *path, int n, const long long *off, const long long *len,
+                          const char *buf)
+{
+    int fd = open(path, O_WRONLY);
+    if (fd < 0)
+        return errno ? errno : EIO;
+    int e = 0;
+    for (int k = 0; k < n && !e; buf += len[k++])
+        for (long long done = 0; done < len[k] && !e;) {
+            const ssize_t w = pwrite(fd, buf + done, (size_t)(len[k] - done),
+                                     (off_t)(off[k] + done));
+            if (w > 0)
+                done += w;
+            else if (w == 0 || errno != EINTR)
+                e = w == 0 || !errno ? EIO : errno;
+        }
+    if (close(fd) != 0 && !e)
+        e = errno ? errno : EIO;
+    return e;
+}
+
+int ms_par_file_write(const char *path, long long size, int n, const long long *off,
+                      const long long *len, const char *buf, int *failed)
+{
+    int e = 0;
+    if (ops.rank == 0) {
+        int fd = open(path, O_WRONLY | O_CREAT | O_TRUNC, 0666);
+        if (fd < 0 || ftruncate(fd, (off_t)size) != 0)
+            e = errno ? errno : EIO;
+        if (fd >= 0 && close(fd) != 0 && !e)
+            e = errno ? errno : EIO;
+    }
+    if ((e = agree_errno(e, failed)) != 0)
+        return e;
+    if (ops.size > 1 && ops.file_write)
+        e = ops.file_write(path, n, off, len, buf, ops.ctx);
+    else
+        e = pwrite_regions(path, n, off, len, buf);
+    return agree_errno(e, failed);
 }
 
 /* ---- memory shared within a node ---------------------------------------- */

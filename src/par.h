@@ -63,6 +63,11 @@ typedef struct ms_par_ops {
     int node_rank, node_size;
     void (*node_bcast)(void *buf, size_t n, void *ctx);
     void (*node_allreduce)(long *v, int n, ms_par_op op, void *ctx);
+    /* this rank's regions of the file path, which exists (ms_par_file_write):
+     * n of them, len[k] bytes at offset off[k] from buf, one after the other;
+     * 0 or an errno value.  Not collective: each rank writes alone */
+    int (*file_write)(const char *path, int n, const long long *off, const long long *len,
+                      const char *buf, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -89,6 +94,24 @@ void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls
  * Never called on one rank. */
 void ms_par_send(const double *buf, long n, int dest);
 void ms_par_recv(double *buf, long n, int src);
+
+/* The first of rank r's share of n items split evenly over the ranks in
+ * rank order (r = size: n); rank r has items ms_par_share(n, r) ..
+ * ms_par_share(n, r + 1) - 1. */
+static inline long long ms_par_share(long long n, int r)
+{
+    return n * r / ms_par_size();
+}
+
+/* One file written by every rank at once (the frames of a distributed run,
+ * model.c), collective: rank 0 creates path (or truncates it) with `size`
+ * bytes, then every rank writes its n regions (len[k] bytes at offset
+ * off[k], taken one after the other from buf, disjoint from every other
+ * rank's) through the installed file_write (MPI-IO, app/par_mpi.c) or
+ * pwrite.  Returns 0 on every rank, or on every rank the errno of the
+ * lowest failing rank, that rank in *failed. */
+int ms_par_file_write(const char *path, long long size, int n, const long long *off,
+                      const long long *len, const char *buf, int *failed);
 
 /*
  * Memory shared by the ranks of a node, for data that every rank would
