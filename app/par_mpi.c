@@ -114,33 +114,47 @@ static int mpi_file_errno(int rc)
     return EIO;
 }
 
-/* This rank's regions of a frame (par.h, file_write) through MPI-IO, which
- * knows the parallel file systems (and locks where NFS needs it).  The file
- * is opened by each rank alone (MPI_COMM_SELF): a rank that cannot open it
- * reports an error instead of leaving the others in a collective. */
-static int mpi_file_write(const char *path, int n, const long long *off, const long long *len,
-                          const char *buf, void *ctx)
+/* One file written by every rank (par.h, file_open ...) through MPI-IO,
+ * which knows the parallel file systems (and locks where NFS needs it).
+ * Each rank opens the file alone (MPI_COMM_SELF): a rank that cannot open
+ * it reports an error instead of leaving the others in a collective. */
+static void *mpi_file_open(const char *path, int *e, void *ctx)
 {
     (void)ctx;
-    MPI_File fh;
-    int rc = MPI_File_open(MPI_COMM_SELF, path, MPI_MODE_WRONLY, MPI_INFO_NULL, &fh);
-    if (rc != MPI_SUCCESS)
-        return mpi_file_errno(rc);
-    int e = 0;
-    for (int k = 0; k < n && !e; buf += len[k++])
-        for (long long at = 0; at < len[k] && !e;) {
-            const int piece = (int)(len[k] - at < P2P_PIECE ? len[k] - at : P2P_PIECE);
-            MPI_Status st;
-            int got = 0;
-            rc = MPI_File_write_at(fh, (MPI_Offset)(off[k] + at), buf + at, piece, MPI_BYTE, &st);
-            if (rc != MPI_SUCCESS)
-                e = mpi_file_errno(rc);
-            else if (MPI_Get_count(&st, MPI_BYTE, &got) != MPI_SUCCESS || got != piece)
-                e = EIO; /* a short write */
-            at += piece;
-        }
-    rc = MPI_File_close(&fh);
-    return e ? e : rc != MPI_SUCCESS ? mpi_file_errno(rc) : 0;
+    MPI_File *fh = malloc(sizeof *fh);
+    int rc = fh ? MPI_File_open(MPI_COMM_SELF, path, MPI_MODE_WRONLY, MPI_INFO_NULL, fh) : -1;
+    if (rc != MPI_SUCCESS) {
+        *e = fh ? mpi_file_errno(rc) : ENOMEM;
+        free(fh);
+        return NULL;
+    }
+    return fh;
+}
+
+static int mpi_file_write_at(void *h, long long off, const char *buf, size_t n, void *ctx)
+{
+    (void)ctx;
+    for (size_t at = 0; at < n;) {
+        const int piece = (int)(n - at < P2P_PIECE ? n - at : P2P_PIECE);
+        MPI_Status st;
+        int got = 0;
+        const int rc = MPI_File_write_at(*(MPI_File *)h, (MPI_Offset)(off + (long long)at),
+                                         buf + at, piece, MPI_BYTE, &st);
+        if (rc != MPI_SUCCESS)
+            return mpi_file_errno(rc);
+        if (MPI_Get_count(&st, MPI_BYTE, &got) != MPI_SUCCESS || got != piece)
+            return EIO; /* a short write */
+        at += (size_t)piece;
+    }
+    return 0;
+}
+
+static int mpi_file_close(void *h, void *ctx)
+{
+    (void)ctx;
+    const int rc = MPI_File_close((MPI_File *)h);
+    free(h);
+    return rc != MPI_SUCCESS ? mpi_file_errno(rc) : 0;
 }
 
 int app_par_init(int *argc, char ***argv)
@@ -163,7 +177,9 @@ int app_par_init(int *argc, char ***argv)
     o.alltoallv = mpi_alltoallv;
     o.send = mpi_send;
     o.recv = mpi_recv;
-    o.file_write = getenv("MS_POSIX") ? NULL : mpi_file_write;
+    o.file_open = mpi_file_open;
+    o.file_write_at = mpi_file_write_at;
+    o.file_close = mpi_file_close;
     if (MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, o.rank, MPI_INFO_NULL,
                             &node_comm) == MPI_SUCCESS) {
         MPI_Comm_rank(node_comm, &o.node_rank);

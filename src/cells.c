@@ -3152,9 +3152,9 @@ static long sorted_find(const int *u, long n, long *at, int v)
 }
 
 /* The reports of this rank in a distributed frame (5 doubles each: v, p1,
- * c1, p2, c2 as top2_held computes them; *out malloc'ed, *count of them):
- * the vertices whose lowest covering held cell it owns, or (all) every
- * vertex its held cells cover.  lists: over the sorted union of the held
+ * c1, p2, c2 as top2_held computes them; *out malloc'ed, *count of them,
+ * in ascending v): the vertices whose lowest covering held cell it owns,
+ * or (all) every vertex its held cells cover.  lists: over the sorted union of the held
  * supports (O(held support) memory), else by a sweep of the fine mesh.
  * 0 where out of memory. */
 static int top2_reports(const ms_cells *c, int lists, int all, double **out, long *count)
@@ -3279,7 +3279,7 @@ int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int
     ms_par_allreduce(&full, 1, MS_PAR_MAX);
     int rc = MS_OK;
     double *range = malloc(2 * (size_t)P * sizeof(double)), *cnt = malloc(2 * (size_t)P * sizeof(double)),
-           *sb = NULL, *rb = NULL, *sorted = NULL;
+           *sb = NULL, *rb = NULL;
     long *start = malloc((size_t)(P + 1) * sizeof(long)), mine = 0, total = 0;
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int)),
         *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int)),
@@ -3305,21 +3305,14 @@ int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int
         goto done;
     for (int r = 0; r <= P; ++r)
         start[r] = r < P ? (long)range[2 * r] : nv;
-    /* the reports, bucketed by the rank whose range holds the vertex */
+    /* the reports, in ascending vertex order: one block for each rank,
+     * whose range holds its vertices */
     if (!full || ms_par_root())
         ok = top2_reports(c, use_lists(held_support(c), nv), (int)full, &sb, &mine);
     for (long k = 0; ok && k < mine; ++k)
         sc[range_rank(start, P, (int)sb[5 * k])] += 5;
     for (int r = 1; r < P; ++r)
         sd[r] = sd[r - 1] + sc[r - 1];
-    ok = ok && (sorted = malloc((size_t)(mine > 0 ? mine : 1) * 5 * sizeof(double)));
-    for (int r = 0; ok && r < P; ++r)
-        rd[r] = sd[r]; /* the cursors */
-    for (long k = 0; ok && k < mine; ++k) {
-        const int r = range_rank(start, P, (int)sb[5 * k]);
-        memcpy(sorted + rd[r], sb + 5 * k, 5 * sizeof(double));
-        rd[r] += 5;
-    }
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok)
         goto done;
@@ -3339,7 +3332,9 @@ int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (!ok)
         goto done;
-    ms_par_alltoallv(sorted, sc, sd, rb, rn, rd);
+    ms_par_alltoallv(sb, sc, sd, rb, rn, rd);
+    free(sb);
+    sb = NULL;
     for (int v = from; v < to; ++v) {
         c1[v - from] = c2[v - from] = -1;
         p1[v - from] = p2[v - from] = -1;
@@ -3370,7 +3365,6 @@ done:
     free(two);
     free(dis);
     free(sb);
-    free(sorted);
     free(rb);
     return rc;
 }

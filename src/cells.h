@@ -261,8 +261,8 @@ int ms_cells_energy_parts_all(const ms_cells *c, double *F_ch, double *F_int, ms
  * each other from 0 to nv, and receives the values there (p1[v - from]
  * ...): each vertex comes from the owner of its lowest covering cell, the
  * serial values bitwise, without moving any cell; a rank that holds a
- * small part of the fine mesh works over its held supports only.  One rank
- * (or every cell on every rank): the whole mesh. */
+ * small part of the fine mesh works over its held supports only.  On one
+ * rank (or with every cell on every rank) any range, computed here. */
 int ms_cells_phi_top2_range(const ms_cells *c, int from, int to, double *p1, int *c1,
                             double *p2, int *c2, ms_err *err);
 /* The same, complete on rank 0 (the other ranks' arrays are not touched

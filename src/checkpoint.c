@@ -81,7 +81,7 @@ typedef struct wctx {
     int without_cells;   /* record the body without the /cells group (cells_at) */
     const char *fine_tag; /* distributed checkpoints: /fine/x is virtual over the parts of
                              this tag (in the folder fine_stem), rank r's rows
-                             fine_rows(nv, P, r) ..; NULL: written here */
+                             fine_rows(nv, r) ..; NULL: written here */
     const char *fine_stem;
     int errno_at;        /* errno at the first failure */
     int surface_x;       /* the recording's entry of /surface/x (write_helfrich) */
@@ -369,10 +369,10 @@ static void write_helfrich(wctx *w, hid_t f, const ms_helfrich *h)
 }
 
 /* the first fine vertex of rank r's rows of /fine/x in a distributed
- * checkpoint (r = P: nv) */
-static hsize_t fine_rows(hsize_t nv, int P, int r)
+ * checkpoint (r = P: nv): its share of the vertices, as for frames */
+static hsize_t fine_rows(hsize_t nv, int r)
 {
-    return nv * (hsize_t)r / (hsize_t)P;
+    return (hsize_t)ms_par_share((long long)nv, r);
 }
 
 /* g/name as a virtual dataset of shape dims (rank 1 or 2, float64 or
@@ -417,8 +417,8 @@ static void w_virtual(wctx *w, hid_t g, const char *name, const char *src_name, 
         H5Pclose(dcpl);
 }
 
-/* /fine/x (g) as a virtual dataset [nv][3]: rank r's rows fine_rows(nv, P,
- * r) .. are dataset fine_x of its part */
+/* /fine/x (g) as a virtual dataset [nv][3]: rank r's rows fine_rows(nv, r)
+ * .. are dataset fine_x of its part */
 static void w_virtual_fine(wctx *w, hid_t g, hsize_t nv, const char *pstem, const char *tag)
 {
     const int P = ms_par_size();
@@ -429,8 +429,8 @@ static void w_virtual_fine(wctx *w, hid_t g, hsize_t nv, const char *pstem, cons
     if (!sel || !src)
         w_fail(w, "x (out of memory)");
     for (; !w->bad && made < P; ++made) { /* rows [start, start + count) of all 3 columns */
-        const hsize_t start[2] = {fine_rows(nv, P, made), 0};
-        src[2 * made] = fine_rows(nv, P, made + 1) - start[0];
+        const hsize_t start[2] = {fine_rows(nv, made), 0};
+        src[2 * made] = fine_rows(nv, made + 1) - start[0];
         src[2 * made + 1] = 3;
         if ((sel[made] = H5Screate_simple(2, dims, NULL)) < 0 ||
             H5Sselect_hyperslab(sel[made], H5S_SELECT_SET, start, NULL, src + 2 * made, NULL) < 0)
@@ -1241,9 +1241,9 @@ static int write_part(const char *path, const char *kept, const ms_cells_record 
                  a < 2 ? H5T_NATIVE_INT : H5T_NATIVE_DOUBLE, 1, &S, buf);
         }
         if (fm && !w.bad) { /* this rank's rows of /fine/x, wherever its cells are */
-            const hsize_t nv = (hsize_t)fm->mesh.nv, P = (hsize_t)ms_par_size();
-            const hsize_t v0 = fine_rows(nv, (int)P, ms_par_rank()),
-                          v1 = fine_rows(nv, (int)P, ms_par_rank() + 1);
+            const hsize_t nv = (hsize_t)fm->mesh.nv;
+            const hsize_t v0 = fine_rows(nv, ms_par_rank()),
+                          v1 = fine_rows(nv, ms_par_rank() + 1);
             double *x = malloc((size_t)(v1 > v0 ? v1 - v0 : 1) * 3 * sizeof(double));
             if (!x) {
                 w_fail(&w, "fine_x (out of memory)");

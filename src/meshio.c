@@ -1197,24 +1197,28 @@ int ms_mesh_write_ply(const char *path, const ms_mesh *m, ms_err *err)
  * 3g + 2 of the stream) is characters 4g .. 4g + 3.  Every position in the
  * file follows from the counts, the names and the component numbers alone,
  * so writers that hold contiguous ranges of the points and triangles can
- * each encode their own characters (ms_vtp_part_encode): a writer encodes
+ * each encode their own characters (ms_vtp_part_write): a writer encodes
  * the groups that begin in its bytes, the first writer (points and
  * triangles from 0) the texts and the counts too, and a group that runs
  * over the end of a writer's bytes takes the one or two bytes it lacks from
- * the next writer's lead.  ms_vtp_write is the one-writer case, streamed.
+ * the next writer's lead.  The characters go out in pieces of B64_CHUNK
+ * (through a sink: a file, or a writer's share of one); ms_vtp_write is the
+ * one-writer case.
  */
 
 typedef struct b64 {
-    wfile *w;          /* the sink: a file, or */
-    char *mem;         /* memory (w NULL), mem[0 .. nout) */
-    size_t skip;       /* bytes still to be dropped before encoding (a part's first
-                          bytes that belong to the previous writer's group) */
+    ms_vtp_sink sink;   /* where the characters go: sink(ctx, off, out, nout) */
+    void *ctx;
+    long long off;      /* the file offset of out[0] */
+    char *out;          /* cap characters (a multiple of 4) */
+    size_t nout, cap;
+    size_t skip;        /* bytes still to be dropped before encoding (a part's first
+                           bytes, which belong to the previous writer's group) */
     unsigned char *raw; /* raw capture (the lead): the first rawcap bytes, no encoding */
     size_t rawn, rawcap;
     unsigned char in[3];
-    int nin;
-    size_t nout, total; /* characters in out (file sink) / written in all */
-    char out[4096];
+    int nin, failed;    /* failed: the sink refused */
+    size_t total;       /* characters produced */
 } b64;
 
 static const char b64_alphabet[] =
@@ -1222,29 +1226,28 @@ static const char b64_alphabet[] =
 
 static void b64_flush(b64 *b)
 {
-    if (b->w)
-        wf_write(b->w, b->out, b->nout);
+    if (b->nout && !b->failed && b->sink(b->ctx, b->off, b->out, b->nout) != 0)
+        b->failed = 1;
+    b->off += (long long)b->nout;
     b->nout = 0;
 }
 
 static void b64_group(b64 *b, int n)
 {
+    if (b->nout + 4 > b->cap)
+        b64_flush(b);
     unsigned long v = (unsigned long)b->in[0] << 16;
     if (n > 1)
         v |= (unsigned long)b->in[1] << 8;
     if (n > 2)
         v |= b->in[2];
-    char *o = b->w ? b->out + b->nout : b->mem + b->total;
+    char *o = b->out + b->nout;
     o[0] = b64_alphabet[(v >> 18) & 63];
     o[1] = b64_alphabet[(v >> 12) & 63];
     o[2] = n > 1 ? b64_alphabet[(v >> 6) & 63] : '=';
     o[3] = n > 2 ? b64_alphabet[v & 63] : '=';
+    b->nout += 4;
     b->total += 4;
-    if (b->w) {
-        b->nout += 4;
-        if (b->nout + 4 > sizeof b->out)
-            b64_flush(b);
-    }
 }
 
 static void b64_put(b64 *b, const unsigned char *p, size_t n)
@@ -1259,13 +1262,33 @@ static void b64_put(b64 *b, const unsigned char *p, size_t n)
         i = b->skip < n ? b->skip : n;
         b->skip -= i;
     }
-    for (; i < n; ++i) {
+    for (; i < n && b->nin; ++i) { /* complete a started group */
         b->in[b->nin++] = p[i];
         if (b->nin == 3) {
             b64_group(b, 3);
             b->nin = 0;
         }
     }
+    for (size_t ng = (n - i) / 3; ng > 0;) { /* whole groups, straight into out */
+        if (b->nout + 4 > b->cap)
+            b64_flush(b);
+        size_t room = (b->cap - b->nout) / 4;
+        room = room < ng ? room : ng;
+        char *o = b->out + b->nout;
+        for (size_t g = 0; g < room; ++g, i += 3, o += 4) {
+            const unsigned long v =
+                (unsigned long)p[i] << 16 | (unsigned long)p[i + 1] << 8 | p[i + 2];
+            o[0] = b64_alphabet[v >> 18];
+            o[1] = b64_alphabet[(v >> 12) & 63];
+            o[2] = b64_alphabet[(v >> 6) & 63];
+            o[3] = b64_alphabet[v & 63];
+        }
+        b->nout += 4 * room;
+        b->total += 4 * room;
+        ng -= room;
+    }
+    for (; i < n; ++i)
+        b->in[b->nin++] = p[i];
 }
 
 static void b64_end(b64 *b)
@@ -1282,22 +1305,6 @@ static void b64_u64(b64 *b, uint64_t v)
     for (int i = 0; i < 8; ++i)
         t[i] = (unsigned char)(v >> (8 * i));
     b64_put(b, t, 8);
-}
-
-static void b64_f64(b64 *b, double d)
-{
-    uint64_t u;
-    memcpy(&u, &d, sizeof u);
-    b64_u64(b, u);
-}
-
-static void b64_i32(b64 *b, int v)
-{
-    uint32_t u = (uint32_t)v;
-    unsigned char t[4];
-    for (int i = 0; i < 4; ++i)
-        t[i] = (unsigned char)(u >> (8 * i));
-    b64_put(b, t, 4);
 }
 
 /* A growable text piece. */
@@ -1461,32 +1468,34 @@ static void vtp_text(tbuf *t, const vstream *s, int ns, int k, int nv, int nf)
 }
 
 /* the bytes of tuples from .. to - 1 of the writer's (g0: the global number
- * of its first tuple) */
+ * of its first tuple), little endian, through a buffer of whole values */
 static void st_put(b64 *b, const vstream *s, size_t from, size_t to, size_t g0)
 {
-    switch (s->kind) {
-    case ST_F64: {
-        const double *d = s->data;
-        for (size_t i = from * (size_t)s->ncomp; i < to * (size_t)s->ncomp; ++i)
-            b64_f64(b, d[i]);
-        break;
-    }
-    case ST_I32: {
-        const int *d = s->data;
-        for (size_t i = from; i < to; ++i)
-            b64_i32(b, d[i]);
-        break;
-    }
-    case ST_CONN: {
-        const int *d = s->data;
-        for (size_t i = 3 * from; i < 3 * to; ++i)
-            b64_i32(b, d[i]);
-        break;
-    }
-    case ST_OFFS:
-        for (size_t i = from; i < to; ++i)
-            b64_i32(b, (int)(3 * (g0 + i + 1)));
-        break;
+    enum { STAGE = 3 * 4096 };
+    unsigned char stage[STAGE];
+    const size_t vsize = s->kind == ST_F64 ? 8 : 4, per = STAGE / vsize,
+                 nval = s->kind == ST_F64 ? (size_t)s->ncomp : s->kind == ST_CONN ? 3 : 1;
+    for (size_t i = from * nval; i < to * nval;) {
+        const size_t k = to * nval - i < per ? to * nval - i : per;
+        if (s->kind == ST_F64) {
+            const double *d = (const double *)s->data + i;
+            for (size_t j = 0; j < k; ++j) {
+                uint64_t u;
+                memcpy(&u, d + j, 8);
+                for (int q = 0; q < 8; ++q)
+                    stage[8 * j + (size_t)q] = (unsigned char)(u >> (8 * q));
+            }
+        } else {
+            const int *d = (const int *)s->data + i;
+            for (size_t j = 0; j < k; ++j) {
+                const uint32_t u = s->kind == ST_OFFS ? (uint32_t)(3 * (g0 + i + j + 1))
+                                                      : (uint32_t)d[j];
+                for (int q = 0; q < 4; ++q)
+                    stage[4 * j + (size_t)q] = (unsigned char)(u >> (8 * q));
+            }
+        }
+        b64_put(b, stage, k * vsize);
+        i += k;
     }
 }
 
@@ -1534,6 +1543,18 @@ static vstream *part_streams(const ms_vtp_part *p, int *ns)
     return s;
 }
 
+/* the characters of a base64 stream sent through at most this many at a time */
+enum { B64_CHUNK = 1 << 20 };
+
+/* ms_vtp_write's sink: the file, in order */
+static int wf_sink(void *ctx, long long off, const char *buf, size_t n)
+{
+    wfile *w = ctx;
+    (void)off;
+    wf_write(w, buf, n);
+    return w->failed;
+}
+
 int ms_vtp_write(const char *path, const ms_mesh *m,
                  const ms_field *pf, int npf, const ms_ifield *pif, int npif,
                  const ms_field *cf, int ncf, const ms_ifield *cif, int ncif,
@@ -1550,8 +1571,12 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
                            pf, npf, pif, npif, cf, ncf, cif, ncif};
     int ns;
     vstream *s = part_streams(&p, &ns);
-    if (!s)
+    char *out = malloc(B64_CHUNK);
+    if (!s || !out) {
+        free(s);
+        free(out);
         return ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", path);
+    }
     wfile w;
     int rc = wf_open(&w, path, err);
     tbuf t = {0};
@@ -1563,7 +1588,7 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
         if (k == ns)
             break;
         const size_t n = s[k].cell ? nf : nv;
-        b64 b = {.w = &w};
+        b64 b = {.sink = wf_sink, .ctx = &w, .out = out, .cap = B64_CHUNK};
         b64_u64(&b, (uint64_t)n * st_size(&s[k]));
         st_put(&b, &s[k], 0, n, 0);
         b64_end(&b);
@@ -1575,6 +1600,7 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
     if (rc == MS_OK)
         rc = wf_close(&w, err);
     free(t.s);
+    free(out);
     free(s);
     return rc;
 }
@@ -1598,7 +1624,7 @@ void ms_vtp_part_lead(const ms_vtp_part *p, double *lead)
         double *l = lead + 4 + 3 * k;
         l[0] = l[1] = l[2] = 0;
         if (!s || (s[k].cell ? p->f1 == p->f0 : p->p1 == p->p0))
-            continue; /* (out of memory: ms_vtp_part_encode fails too) */
+            continue; /* (out of memory: ms_vtp_part_write fails too) */
         unsigned char first[2];
         b64 b = {.raw = first, .rawcap = 2};
         st_put(&b, &s[k], 0, 1, (size_t)(s[k].cell ? p->f0 : p->p0));
@@ -1607,16 +1633,6 @@ void ms_vtp_part_lead(const ms_vtp_part *p, double *lead)
         l[2] = first[1];
     }
     free(s);
-}
-
-void ms_vtp_regions_free(ms_vtp_regions *r)
-{
-    if (!r)
-        return;
-    free(r->off);
-    free(r->len);
-    free(r->buf);
-    memset(r, 0, sizeof *r);
 }
 
 /* the characters writer `me` encodes of stream k: groups g0 .. g1 - 1, from
@@ -1638,25 +1654,42 @@ static st_share share_of(const ms_vtp_part *p, const vstream *s, int first)
     return h;
 }
 
-/* a region at off of len bytes, after the last one (merged where they touch) */
-static void region_add(ms_vtp_regions *r, long long off, long long len)
+/* where every text and stream of p begins (toff[2k]: text k, toff[2k + 1]:
+ * stream k; toff[2 ns + 1] the file's size); 0 where out of memory */
+static int part_layout(const ms_vtp_part *p, const vstream *s, int ns, tbuf *t, long long *toff)
 {
-    if (len <= 0)
-        return;
-    if (r->n > 0 && r->off[r->n - 1] + r->len[r->n - 1] == off) {
-        r->len[r->n - 1] += len;
-        return;
+    long long pos = 0;
+    for (int k = 0; k <= ns && !t->failed; ++k) {
+        vtp_text(t, s, ns, k, p->nv, p->nf);
+        toff[2 * k] = pos;
+        pos += (long long)t->n;
+        if (k < ns) {
+            toff[2 * k + 1] = pos;
+            pos += 4 * (long long)((share_of(p, &s[k], 1).L + 2) / 3);
+        }
     }
-    r->off[r->n] = off;
-    r->len[r->n] = len;
-    r->n++;
+    toff[2 * ns + 1] = pos;
+    return !t->failed;
 }
 
-int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me,
-                       ms_vtp_regions *out, ms_err *err)
+long long ms_vtp_part_size(const ms_vtp_part *p)
 {
-    memset(out, 0, sizeof *out);
-    if (!p || !leads || nw < 1 || me < 0 || me >= nw)
+    int ns;
+    vstream *s = part_streams(p, &ns);
+    long long *toff = malloc((size_t)(2 * ns + 2) * sizeof(long long)), size = -1;
+    tbuf t = {0};
+    if (s && toff && part_layout(p, s, ns, &t, toff))
+        size = toff[2 * ns + 1];
+    free(t.s);
+    free(toff);
+    free(s);
+    return size;
+}
+
+int ms_vtp_part_write(const ms_vtp_part *p, const double *leads, int nw, int me,
+                      ms_vtp_sink sink, void *ctx, ms_err *err)
+{
+    if (!p || !leads || !sink || nw < 1 || me < 0 || me >= nw)
         return ms_err_set(err, MS_ERR_ARG, "vtp part: invalid arguments");
     if (p->nv < 0 || p->nf < 0 || p->p0 < 0 || p->p0 > p->p1 || p->p1 > p->nv ||
         p->f0 < 0 || p->f0 > p->f1 || p->f1 > p->nf || (p->p1 > p->p0 && !p->x) ||
@@ -1690,43 +1723,21 @@ int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me
     }
     int ns;
     vstream *s = part_streams(p, &ns);
-    long long *toff = malloc((size_t)(2 * ns + 1) * sizeof(long long));
+    long long *toff = malloc((size_t)(2 * ns + 2) * sizeof(long long));
+    char *out = malloc(B64_CHUNK);
     tbuf t = {0};
     int rc = MS_OK;
-    if (!s || !toff) {
+    if (!s || !toff || !out || !part_layout(p, s, ns, &t, toff)) {
         rc = ms_err_set(err, MS_ERR_NOMEM, "vtp part: out of memory");
         goto done;
     }
-    /* where every text and stream begins: toff[2k] text k, toff[2k + 1] stream k */
-    long long pos = 0, bytes = 0;
-    for (int k = 0; k <= ns && !t.failed; ++k) {
-        vtp_text(&t, s, ns, k, p->nv, p->nf);
-        toff[2 * k] = pos;
-        pos += (long long)t.n;
-        if (me == 0)
-            bytes += (long long)t.n;
-        if (k < ns) {
-            const st_share h = share_of(p, &s[k], me == 0);
-            toff[2 * k + 1] = pos;
-            pos += 4 * (long long)((h.L + 2) / 3);
-            bytes += 4 * (long long)(h.g1 - h.g0);
-        }
-    }
-    out->size = pos;
-    out->off = malloc((size_t)(2 * ns + 1) * sizeof(long long));
-    out->len = malloc((size_t)(2 * ns + 1) * sizeof(long long));
-    out->buf = malloc((size_t)(bytes > 0 ? bytes : 1));
-    if (t.failed || !out->off || !out->len || !out->buf) {
-        rc = ms_err_set(err, MS_ERR_NOMEM, "vtp part: out of memory for %lld bytes", bytes);
-        goto done;
-    }
-    char *o = out->buf;
-    for (int k = 0; k <= ns; ++k) {
-        if (me == 0) {
+    for (int k = 0; k <= ns && rc == MS_OK; ++k) {
+        if (me == 0) { /* the texts */
             vtp_text(&t, s, ns, k, p->nv, p->nf);
-            memcpy(o, t.s, t.n);
-            o += t.n;
-            region_add(out, toff[2 * k], (long long)t.n);
+            if (sink(ctx, toff[2 * k], t.s, t.n) != 0) {
+                rc = MS_ERR_IO;
+                break;
+            }
         }
         if (k == ns)
             break;
@@ -1735,7 +1746,8 @@ int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me
             continue;
         const size_t w0 = (size_t)(s[k].cell ? p->f0 : p->p0),
                      n = (size_t)(s[k].cell ? p->f1 - p->f0 : p->p1 - p->p0);
-        b64 b = {.mem = o, .skip = (size_t)(3 * h.g0 - h.lo)};
+        b64 b = {.sink = sink, .ctx = ctx, .off = toff[2 * k + 1] + 4 * (long long)h.g0,
+                 .out = out, .cap = B64_CHUNK, .skip = (size_t)(3 * h.g0 - h.lo)};
         if (me == 0)
             b64_u64(&b, (h.L - 8));
         st_put(&b, &s[k], 0, n, w0);
@@ -1746,7 +1758,7 @@ int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me
                 ++w;
             if (need > 0 && w == nw) {
                 rc = ms_err_set(err, MS_ERR_INTERNAL, "vtp part: stream %d ends early", k);
-                goto done;
+                break;
             }
             for (uint64_t j = 0; j < need; ++j) {
                 const unsigned char c =
@@ -1755,20 +1767,19 @@ int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me
             }
         }
         b64_end(&b);
-        if (b.total != 4 * (h.g1 - h.g0)) {
+        if (b.failed)
+            rc = MS_ERR_IO;
+        else if (b.total != 4 * (h.g1 - h.g0))
             rc = ms_err_set(err, MS_ERR_INTERNAL, "vtp part: stream %d: %zu characters, "
                             "expected %llu", k, b.total,
                             (unsigned long long)(4 * (h.g1 - h.g0)));
-            goto done;
-        }
-        region_add(out, toff[2 * k + 1] + 4 * (long long)h.g0, (long long)b.total);
-        o += b.total;
     }
+    if (rc == MS_ERR_IO)
+        rc = ms_err_set(err, MS_ERR_IO, "vtp part: the sink refused to write");
 done:
-    if (rc != MS_OK)
-        ms_vtp_regions_free(out);
     free(t.s);
     free(toff);
+    free(out);
     free(s);
     return rc;
 }

@@ -86,12 +86,12 @@ int ms_vtp_write(const char *path, const ms_mesh *m,
  *
  * Each writer contributes ms_vtp_part_lead_size values (ms_vtp_part_lead:
  * its ranges and the first bytes of each of its arrays); with those of all
- * writers, in writer order, ms_vtp_part_encode gives the writer's byte
- * regions of the file, disjoint from the others' and together the whole
- * file of out->size bytes: region k is out->len[k] bytes at file offset
- * out->off[k] (ascending), the regions one after the other in out->buf.
- * Writer 0 writes the XML text too.  Ranges that do not tile the mesh
- * are MS_ERR_ARG; out is then empty.
+ * writers, in writer order, ms_vtp_part_write sends the writer's pieces of
+ * the file to sink(ctx, off, buf, n): n bytes at file offset off, disjoint
+ * from the other writers' and together the whole file of
+ * ms_vtp_part_size bytes (-1: out of memory).  A piece is at most 1 MiB.
+ * Writer 0 writes the XML text too.  Ranges that do not tile the mesh are
+ * MS_ERR_ARG, a sink that returns nonzero MS_ERR_IO (the sink knows why).
  */
 typedef struct ms_vtp_part {
     int nv, nf;         /* the whole mesh's points and triangles */
@@ -108,19 +108,13 @@ typedef struct ms_vtp_part {
     int ncif;
 } ms_vtp_part;
 
-typedef struct ms_vtp_regions {
-    int n;
-    long long *off, *len;
-    char *buf;
-    long long size;
-} ms_vtp_regions;
+typedef int (*ms_vtp_sink)(void *ctx, long long off, const char *buf, size_t n);
 
 int ms_vtp_part_lead_size(const ms_vtp_part *p);
 void ms_vtp_part_lead(const ms_vtp_part *p, double *lead);
-int ms_vtp_part_encode(const ms_vtp_part *p, const double *leads, int nw, int me,
-                       ms_vtp_regions *out, ms_err *err);
-/* Free and reset to {0}; accepts NULL. */
-void ms_vtp_regions_free(ms_vtp_regions *r);
+long long ms_vtp_part_size(const ms_vtp_part *p);
+int ms_vtp_part_write(const ms_vtp_part *p, const double *leads, int nw, int me,
+                      ms_vtp_sink sink, void *ctx, ms_err *err);
 
 /* ParaView collection (.pvd) for a time series: an in-memory list of
  * (time, file name relative to the .pvd), rewritten completely (path.tmp,

@@ -33,6 +33,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -539,6 +540,27 @@ static void cell_ids(const ms_model *m, const double *p1, const int *c1, int n, 
     }
 }
 
+/* " (N MB free on its file system)" for the folder of path, or "" (MPI-IO
+ * reports a full disk as an input/output error) */
+static const char *free_space_note(const char *path)
+{
+    static char note[96];
+    char dir[4200];
+    const char *slash = strrchr(path, '/');
+    snprintf(dir, sizeof dir, "%.*s", slash ? (int)(slash - path) : 1, slash ? path : ".");
+    struct statvfs fs;
+    note[0] = '\0';
+    if (statvfs(dir[0] ? dir : "/", &fs) == 0)
+        snprintf(note, sizeof note, " (%.1f MB free on its file system)",
+                 (double)fs.f_bavail * (double)fs.f_frsize / 1e6);
+    return note;
+}
+
+static int file_sink(void *ctx, long long off, const char *buf, size_t n)
+{
+    return ms_par_file_write_at(ctx, off, buf, n);
+}
+
 /* A frame of the cells in a distributed run (collective), written by every
  * rank: each its share of the fine vertices and triangles (ms_par_share),
  * with the fields there (ms_cells_phi_top2_range) and the positions
@@ -552,18 +574,25 @@ static int write_cells_shared(ms_model *m, const char *path, ms_err *err)
     const int v0 = (int)ms_par_share(nv, me), v1 = (int)ms_par_share(nv, me + 1),
               n = v1 - v0;
     const size_t len = (size_t)n + 1;
-    double *p1 = malloc(len * sizeof(double)), *p2 = malloc(len * sizeof(double)),
-           *x = malloc(3 * len * sizeof(double)), *leads = NULL;
-    int *c1 = malloc(len * sizeof(int)), *c2 = malloc(len * sizeof(int)),
-        *cell = malloc(len * sizeof(int)), *nn = malloc(len * sizeof(int)),
-        *cnt = malloc((size_t)P * sizeof(int)), *dis = malloc((size_t)P * sizeof(int));
+    double *p1 = malloc(len * sizeof(double)), *p2 = malloc(len * sizeof(double)), *x = NULL,
+           *leads = NULL;
+    int *c1 = malloc(len * sizeof(int)), *c2 = malloc(len * sizeof(int)), *cell = NULL,
+        *nn = NULL, *cnt = malloc((size_t)P * sizeof(int)), *dis = malloc((size_t)P * sizeof(int));
     char *tmp = malloc(strlen(path) + 5);
-    ms_vtp_regions r = {0};
-    long ok = p1 && p2 && x && c1 && c2 && cell && nn && cnt && dis && tmp;
+    long ok = p1 && p2 && c1 && c2 && cnt && dis && tmp;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     int rc = ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame %s", path);
     if (rc == MS_OK)
         rc = ms_par_agree(ms_cells_phi_top2_range(&m->cells, v0, v1, p1, c1, p2, c2, err), err);
+    if (rc == MS_OK) { /* after the exchange, which has its own peak */
+        x = malloc(3 * len * sizeof(double));
+        cell = malloc(len * sizeof(int));
+        nn = malloc(len * sizeof(int));
+        ok = x && cell && nn;
+        ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+        if (!ok)
+            rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame %s", path);
+    }
     if (rc == MS_OK) {
         for (int v = v0; v < v1; ++v)
             ms_finemesh_position(fm, v, x + 3 * (size_t)(v - v0));
@@ -575,8 +604,11 @@ static int write_cells_shared(ms_model *m, const char *path, ms_err *err)
         const ms_vtp_part part = {nv, nf, v0, v1, f0, f1, x, fm->mesh.f + 3 * (size_t)f0,
                                   pf, 2, pif, 4, NULL, 0, NULL, 0};
         const int nl = ms_vtp_part_lead_size(&part);
-        ok = (leads = malloc((size_t)P * (size_t)nl * sizeof(double))) != NULL;
+        const long long size = ms_vtp_part_size(&part); /* the same on every rank */
+        ok = size >= 0 && (leads = malloc((size_t)P * (size_t)nl * sizeof(double))) != NULL;
         ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+        ms_par_file *fp = NULL;
+        int e = 0, failed = -1;
         if (ok) {
             for (int q = 0; q < P; ++q) {
                 cnt[q] = nl;
@@ -584,27 +616,29 @@ static int write_cells_shared(ms_model *m, const char *path, ms_err *err)
             }
             ms_vtp_part_lead(&part, leads + (size_t)me * (size_t)nl);
             ms_par_allgatherv(leads + (size_t)me * (size_t)nl, nl, leads, cnt, dis);
-            rc = ms_vtp_part_encode(&part, leads, P, me, &r, err);
+            sprintf(tmp, "%s.tmp", path);
+            if (!(fp = ms_par_file_open(tmp, size, &e, &failed)))
+                rc = ms_err_set(err, MS_ERR_IO, "%s: cannot create '%s' (rank %d): %s", path,
+                                tmp, failed, strerror(e));
         } else {
             rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for the frame %s", path);
         }
+        if (fp) { /* every rank here, or none */
+            int wrc = ms_vtp_part_write(&part, leads, P, me, file_sink, fp, err);
+            if ((e = ms_par_file_close(fp, &failed)) != 0)
+                rc = ms_err_set(err, MS_ERR_IO, "%s: write failed (rank %d): %s%s", path, failed,
+                                strerror(e), free_space_note(path));
+            else
+                rc = wrc; /* a failing write is in e */
+            rc = ms_par_agree(rc, err);
+            if (rc == MS_OK && ms_par_root() && rename(tmp, path) != 0)
+                rc = ms_err_set(err, MS_ERR_IO, "%s: cannot rename '%s' into place: %s", path,
+                                tmp, strerror(errno));
+            if (rc != MS_OK && ms_par_root())
+                remove(tmp);
+        }
         rc = ms_par_agree(rc, err);
     }
-    if (rc == MS_OK) {
-        int failed = -1;
-        sprintf(tmp, "%s.tmp", path);
-        const int e = ms_par_file_write(tmp, r.size, r.n, r.off, r.len, r.buf, &failed);
-        if (e)
-            rc = ms_err_set(err, MS_ERR_IO, "%s: write failed on rank %d: %s", path, failed,
-                            strerror(e));
-        else if (ms_par_root() && rename(tmp, path) != 0)
-            rc = ms_err_set(err, MS_ERR_IO, "%s: cannot rename '%s' into place: %s", path, tmp,
-                            strerror(errno));
-        if (rc != MS_OK && ms_par_root())
-            remove(tmp);
-        rc = ms_par_agree(rc, err);
-    }
-    ms_vtp_regions_free(&r);
     free(p1);
     free(p2);
     free(x);

@@ -131,45 +131,66 @@ static int agree_errno(int e, int *failed)
     return (int)v;
 }
 
-static int pwrite_regions(const char *path, int n, const long long *off, const long long *len,
-                          const char *buf)
-{
-    int fd = open(path, O_WRONLY);
-    if (fd < 0)
-        return errno ? errno : EIO;
-    int e = 0;
-    for (int k = 0; k < n && !e; buf += len[k++])
-        for (long long done = 0; done < len[k] && !e;) {
-            const ssize_t w = pwrite(fd, buf + done, (size_t)(len[k] - done),
-                                     (off_t)(off[k] + done));
-            if (w > 0)
-                done += w;
-            else if (w == 0 || errno != EINTR)
-                e = w == 0 || !errno ? EIO : errno;
-        }
-    if (close(fd) != 0 && !e)
-        e = errno ? errno : EIO;
-    return e;
-}
+struct ms_par_file {
+    void *h; /* the installed operations' handle, or */
+    int fd;  /* POSIX */
+    int e;   /* the first error of a write */
+};
 
-int ms_par_file_write(const char *path, long long size, int n, const long long *off,
-                      const long long *len, const char *buf, int *failed)
+ms_par_file *ms_par_file_open(const char *path, long long size, int *e, int *failed)
 {
-    int e = 0;
+    *e = 0;
     if (ops.rank == 0) {
         int fd = open(path, O_WRONLY | O_CREAT | O_TRUNC, 0666);
         if (fd < 0 || ftruncate(fd, (off_t)size) != 0)
-            e = errno ? errno : EIO;
-        if (fd >= 0 && close(fd) != 0 && !e)
-            e = errno ? errno : EIO;
+            *e = errno ? errno : EIO;
+        if (fd >= 0 && close(fd) != 0 && !*e)
+            *e = errno ? errno : EIO;
     }
-    if ((e = agree_errno(e, failed)) != 0)
-        return e;
-    if (ops.size > 1 && ops.file_write)
-        e = ops.file_write(path, n, off, len, buf, ops.ctx);
-    else
-        e = pwrite_regions(path, n, off, len, buf);
-    return agree_errno(e, failed);
+    if ((*e = agree_errno(*e, failed)) != 0)
+        return NULL;
+    ms_par_file *f = calloc(1, sizeof *f);
+    const int hooks = ops.size > 1 && ops.file_open && ops.file_write_at && ops.file_close;
+    if (!f)
+        *e = ENOMEM;
+    else if (hooks && !(f->h = ops.file_open(path, e, ops.ctx)))
+        *e = *e ? *e : EIO;
+    else if (!hooks && (f->fd = open(path, O_WRONLY)) < 0)
+        *e = errno ? errno : EIO;
+    if ((*e = agree_errno(*e, failed)) != 0) { /* those that opened it close it */
+        if (f && f->h)
+            ops.file_close(f->h, ops.ctx);
+        else if (f && !hooks && f->fd >= 0)
+            close(f->fd);
+        free(f);
+        return NULL;
+    }
+    return f;
+}
+
+int ms_par_file_write_at(ms_par_file *f, long long off, const char *buf, size_t n)
+{
+    if (f->e)
+        return f->e;
+    if (f->h) {
+        f->e = ops.file_write_at(f->h, off, buf, n, ops.ctx);
+        return f->e;
+    }
+    for (size_t done = 0; done < n && !f->e;) {
+        const ssize_t w = pwrite(f->fd, buf + done, n - done, (off_t)(off + (long long)done));
+        if (w > 0)
+            done += (size_t)w;
+        else if (w == 0 || errno != EINTR)
+            f->e = w == 0 || !errno ? EIO : errno;
+    }
+    return f->e;
+}
+
+int ms_par_file_close(ms_par_file *f, int *failed)
+{
+    int e = f->e, c = f->h ? ops.file_close(f->h, ops.ctx) : close(f->fd) != 0 ? errno : 0;
+    free(f);
+    return agree_errno(e ? e : c, failed);
 }
 
 /* ---- memory shared within a node ---------------------------------------- */

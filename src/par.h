@@ -22,11 +22,13 @@
  * A cell moves to a less loaded rank only at a step where its next solve
  * keeps nothing of its owner's (cells.c, migrate), so a cell's history --
  * and hence the whole run -- is bitwise the same for any number of ranks
- * and threads.  Output files are written by rank 0 without holding every
- * cell: a frame's fields at each fine vertex come from the owner of its
- * lowest covering cell (cells.c, ms_cells_phi_top2), and the cells of a
- * checkpoint or of last_good.h5 are written by their owners into parts
- * that the file maps (checkpoint.c, write_parts).  The last good state is recorded by each
+ * and threads.  No output funnels the cells through rank 0: every rank
+ * writes its share of the fine vertices and triangles of a frame into the
+ * one file (model.c, write_cells_shared; ms_par_file_open below), their
+ * fields coming from the owner of each vertex's lowest covering cell
+ * (cells.c, ms_cells_phi_top2_range), and the cells of a checkpoint or of
+ * last_good.h5 are written by their owners into parts that the file maps
+ * (checkpoint.c, write_parts).  The last good state is recorded by each
  * cell's owner; a restart reads on each rank only its cells and their halo.
  */
 #ifndef MS_PAR_H
@@ -63,11 +65,12 @@ typedef struct ms_par_ops {
     int node_rank, node_size;
     void (*node_bcast)(void *buf, size_t n, void *ctx);
     void (*node_allreduce)(long *v, int n, ms_par_op op, void *ctx);
-    /* this rank's regions of the file path, which exists (ms_par_file_write):
-     * n of them, len[k] bytes at offset off[k] from buf, one after the other;
-     * 0 or an errno value.  Not collective: each rank writes alone */
-    int (*file_write)(const char *path, int n, const long long *off, const long long *len,
-                      const char *buf, void *ctx);
+    /* one file written by every rank (ms_par_file_open): each rank opens
+     * it alone (not collective; NULL and *e an errno value where it fails),
+     * writes n bytes at off (0 or an errno value), closes (0 or errno) */
+    void *(*file_open)(const char *path, int *e, void *ctx);
+    int (*file_write_at)(void *h, long long off, const char *buf, size_t n, void *ctx);
+    int (*file_close)(void *h, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -104,14 +107,18 @@ static inline long long ms_par_share(long long n, int r)
 }
 
 /* One file written by every rank at once (the frames of a distributed run,
- * model.c), collective: rank 0 creates path (or truncates it) with `size`
- * bytes, then every rank writes its n regions (len[k] bytes at offset
- * off[k], taken one after the other from buf, disjoint from every other
- * rank's) through the installed file_write (MPI-IO, app/par_mpi.c) or
- * pwrite.  Returns 0 on every rank, or on every rank the errno of the
- * lowest failing rank, that rank in *failed. */
-int ms_par_file_write(const char *path, long long size, int n, const long long *off,
-                      const long long *len, const char *buf, int *failed);
+ * model.c), through the installed file operations (MPI-IO, app/par_mpi.c)
+ * or POSIX.  ms_par_file_open, collective: rank 0 creates path (or
+ * truncates it) with `size` bytes, then every rank opens it; where any rank
+ * fails, NULL on every rank, with the errno of the lowest failing rank in
+ * *e and that rank in *failed.  ms_par_file_write_at: n bytes at offset off
+ * (local; nonzero where it failed, the first error is kept for the close).
+ * ms_par_file_close, collective: 0 on every rank, or the errno of the
+ * lowest rank whose writes or close failed, that rank in *failed. */
+typedef struct ms_par_file ms_par_file;
+ms_par_file *ms_par_file_open(const char *path, long long size, int *e, int *failed);
+int ms_par_file_write_at(ms_par_file *f, long long off, const char *buf, size_t n);
+int ms_par_file_close(ms_par_file *f, int *failed);
 
 /*
  * Memory shared by the ranks of a node, for data that every rank would

@@ -15,7 +15,8 @@
  *  - VTP written in parts (ms_vtp_part): 200 splits of the points and
  *    triangles over 1 to 41 writers (even, random, empty and one-point
  *    writers) assemble to ms_vtp_write's file byte for byte, each byte
- *    written once; ranges that do not tile the mesh are refused.
+ *    written once; ranges that do not tile the mesh are refused, a
+ *    failing sink is MS_ERR_IO.
  *  - PVD: after each of 3 adds the collection is complete, with k DataSet
  *    lines and exact timesteps.
  *  - Writes into a missing directory, and writes that hit a file-size limit
@@ -776,10 +777,31 @@ static void test_vtp(void)
 
 /* ---- PVD ----------------------------------------------------------------- */
 
-/* The writers' regions of one split (points at pcut[0..nw], triangles at
+/* a file assembled from the writers' pieces, each byte counted */
+typedef struct assembly {
+    char *file;
+    unsigned char *cover;
+    size_t len;
+    int bad;
+} assembly;
+
+static int assembly_sink(void *ctx, long long off, const char *buf, size_t n)
+{
+    assembly *a = ctx;
+    if (off < 0 || (size_t)off + n > a->len || n > (1u << 20)) {
+        a->bad = 1;
+        return 1;
+    }
+    memcpy(a->file + off, buf, n);
+    for (size_t i = 0; i < n; ++i)
+        a->cover[(size_t)off + i]++;
+    return 0;
+}
+
+/* The writers' pieces of one split (points at pcut[0..nw], triangles at
  * fcut[0..nw]) assembled: every byte of the file exactly once, and the
  * bytes of ms_vtp_write's file (want, wlen).  Returns 1 where they are. */
-static int parts_assemble(const ms_mesh *m, const double *phi, const double *nrm,
+static int parts_assemble(const ms_mesh *m, const double *phi, const double *nrm, int ncn,
                           const int *vid, const double *fa, const int *fid, const int *pcut,
                           const int *fcut, int nw, const char *want, size_t wlen)
 {
@@ -791,45 +813,31 @@ static int parts_assemble(const ms_mesh *m, const double *phi, const double *nrm
     for (int w = 0; ok && w < nw; ++w) {
         const int p0 = pcut[w], f0 = fcut[w];
         pf[w][0] = (ms_field){"phi", 1, phi + p0};
-        pf[w][1] = (ms_field){"normal", 3, nrm + 3 * p0};
+        pf[w][1] = (ms_field){"normal", ncn, nrm + (size_t)ncn * (size_t)p0};
         pif[w][0] = (ms_ifield){"vertex_id", vid + p0};
         cf[w][0] = (ms_field){"a<b&\"c\"", 1, fa + f0};
         cif[w][0] = (ms_ifield){"cell_id", fid + f0};
         pt[w] = (ms_vtp_part){m->nv, m->nf, p0, pcut[w + 1], f0, fcut[w + 1], m->x + 3 * p0,
                               m->f + 3 * f0, pf[w], 2, pif[w], 1, cf[w], 1, cif[w], 1};
         nl = ms_vtp_part_lead_size(&pt[w]);
+        ok = ms_vtp_part_size(&pt[w]) == (long long)wlen;
     }
     double *leads = ok ? malloc((size_t)nw * (size_t)nl * sizeof(double)) : NULL;
-    unsigned char *cover = calloc(wlen + 1, 1);
-    char *file = calloc(wlen + 1, 1);
-    ok = ok && leads && cover && file;
+    assembly a = {calloc(wlen + 1, 1), calloc(wlen + 1, 1), wlen, 0};
+    ok = ok && leads && a.cover && a.file;
     for (int w = 0; ok && w < nw; ++w)
         ms_vtp_part_lead(&pt[w], leads + (size_t)w * (size_t)nl);
-    for (int w = 0; ok && w < nw; ++w) {
-        ms_vtp_regions r;
-        if (ms_vtp_part_encode(&pt[w], leads, nw, w, &r, &err) != MS_OK) {
+    for (int w = 0; ok && w < nw; ++w)
+        if (ms_vtp_part_write(&pt[w], leads, nw, w, assembly_sink, &a, &err) != MS_OK) {
             ms_test_note("writer %d of %d: %s", w, nw, err.msg);
             ok = 0;
-            break;
         }
-        ok = r.size == (long long)wlen;
-        const char *b = r.buf;
-        for (int k = 0; ok && k < r.n; ++k) {
-            ok = r.off[k] >= 0 && r.len[k] > 0 && r.off[k] + r.len[k] <= (long long)wlen &&
-                 (k == 0 || r.off[k] > r.off[k - 1] + r.len[k - 1]);
-            for (long long i = 0; ok && i < r.len[k]; ++i) {
-                cover[r.off[k] + i]++;
-                file[r.off[k] + i] = *b++;
-            }
-        }
-        ms_vtp_regions_free(&r);
-    }
     for (size_t i = 0; ok && i < wlen; ++i)
-        ok = cover[i] == 1;
-    ok = ok && memcmp(file, want, wlen) == 0;
+        ok = a.cover[i] == 1;
+    ok = ok && !a.bad && memcmp(a.file, want, wlen) == 0;
     free(leads);
-    free(cover);
-    free(file);
+    free(a.cover);
+    free(a.file);
     free(pt);
     free(pf);
     free(cf);
@@ -896,10 +904,53 @@ static void test_vtp_parts(void)
                 }
         }
         splits++;
-        good += parts_assemble(&ico, phi, nrm, vid, fa, fid, pcut, fcut, nw, want, wlen);
+        good += parts_assemble(&ico, phi, nrm, 3, vid, fa, fid, pcut, fcut, nw, want, wlen);
     }
     ms_test_note("%d of %d splits (1 to 41 writers) give the file byte for byte", good, splits);
     CHECK_INT_EQ(good, splits);
+    free(want);
+
+    /* streams of several 1 MiB pieces: a field of 60 components on a
+     * level-5 sphere (10242 points, 6.6 MB of base64) */
+    ms_mesh big = {0};
+    CHECK_INT_EQ(ms_mesh_icosphere(&big, 5, 1.0, &err), MS_OK);
+    const int bv = big.nv, bf = big.nf;
+    double *bphi = malloc((size_t)bv * sizeof(double)), *bwide = malloc((size_t)bv * 60 * sizeof(double)),
+           *bfa = malloc((size_t)bf * sizeof(double));
+    int *bvid = malloc((size_t)bv * sizeof(int)), *bfid = malloc((size_t)bf * sizeof(int));
+    for (int i = 0; i < bv; ++i) {
+        bphi[i] = i * 0.5;
+        bvid[i] = -i;
+        for (int k = 0; k < 60; ++k)
+            bwide[60 * i + k] = cos(i * 61.0 + k);
+    }
+    for (int i = 0; i < bf; ++i) {
+        bfa[i] = i;
+        bfid[i] = i ^ 5;
+    }
+    ms_field bpf[2] = {{"phi", 1, bphi}, {"normal", 60, bwide}};
+    ms_ifield bpif[1] = {{"vertex_id", bvid}};
+    ms_field bcf[1] = {{"a<b&\"c\"", 1, bfa}};
+    ms_ifield bcif[1] = {{"cell_id", bfid}};
+    CHECK_INT_EQ(ms_vtp_write(tp("big.vtp"), &big, bpf, 2, bpif, 1, bcf, 1, bcif, 1, &err), MS_OK);
+    want = slurp(tp("big.vtp"), &wlen);
+    int bgood = 0;
+    for (int nw = 1; want && nw <= 3; ++nw) {
+        for (int w = 0; w <= nw; ++w) {
+            pcut[w] = (int)((long long)bv * w / nw);
+            fcut[w] = (int)((long long)bf * w / nw);
+        }
+        bgood += parts_assemble(&big, bphi, bwide, 60, bvid, bfa, bfid, pcut, fcut, nw, want, wlen);
+    }
+    ms_test_note("a %zu-byte file in 1 MiB pieces: %d of 3 splits byte for byte", wlen, bgood);
+    CHECK_INT_EQ(bgood, 3);
+    CHECK(wlen > 5u << 20);
+    free(bphi);
+    free(bwide);
+    free(bfa);
+    free(bvid);
+    free(bfid);
+    ms_mesh_free(&big);
 
     /* ranges that do not tile the mesh are refused */
     ms_vtp_part a = {nv, nf, 0, 10, 0, 20, ico.x, ico.f, pf, 2, pif, 1, cf, 1, cif, 1};
@@ -910,19 +961,25 @@ static void test_vtp_parts(void)
     b.f1 = nf;
     const int nl = ms_vtp_part_lead_size(&a);
     double *leads = malloc(2 * (size_t)nl * sizeof(double));
-    ms_vtp_regions r;
+    assembly none = {NULL, NULL, 0, 0}; /* takes nothing */
     if (leads) {
         ms_vtp_part_lead(&a, leads);
         ms_vtp_part_lead(&b, leads + nl);
-        CHECK_INT_EQ(ms_vtp_part_encode(&a, leads, 2, 0, &r, &err), MS_ERR_ARG);
+        CHECK_INT_EQ(ms_vtp_part_write(&a, leads, 2, 0, assembly_sink, &none, &err), MS_ERR_ARG);
         ms_test_note("%s", err.msg);
-        CHECK(r.n == 0 && r.buf == NULL);
         b.p0 = 10; /* the last writer short of the end */
         b.f1 = nf - 1;
         ms_vtp_part_lead(&b, leads + nl);
-        CHECK_INT_EQ(ms_vtp_part_encode(&b, leads, 2, 1, &r, &err), MS_ERR_ARG);
+        CHECK_INT_EQ(ms_vtp_part_write(&b, leads, 2, 1, assembly_sink, &none, &err), MS_ERR_ARG);
         ms_test_note("%s", err.msg);
-        CHECK_INT_EQ(ms_vtp_part_encode(&a, leads, 2, 2, &r, &err), MS_ERR_ARG);
+        CHECK_INT_EQ(ms_vtp_part_write(&a, leads, 2, 2, assembly_sink, &none, &err), MS_ERR_ARG);
+        CHECK(!none.bad); /* nothing was written */
+        /* a sink that fails: MS_ERR_IO */
+        b.f1 = nf;
+        ms_vtp_part_lead(&b, leads + nl);
+        CHECK_INT_EQ(ms_vtp_part_write(&a, leads, 2, 0, assembly_sink, &none, &err), MS_ERR_IO);
+        ms_test_note("%s", err.msg);
+        CHECK(none.bad);
     }
     free(leads);
     free(want);

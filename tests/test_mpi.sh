@@ -35,7 +35,9 @@
 #     stale part goes with the next checkpoint, a file of the user's stays;
 #  8. a full disk while the ranks write a checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
-#     the serial end state (where a tmpfs can be mounted).
+#     the serial end state (where a tmpfs can be mounted); and while they
+#     write a frame together: exit 3 naming the frame, no temporary file
+#     left, the frames before it the serial ones.
 # Exit 77 (skipped) where mpirun is not installed.
 #   usage: test_mpi.sh MORPHOSURF SOURCE_DIR
 set -u
@@ -349,6 +351,30 @@ if mkdir -p "$T/mnt" && mount -t tmpfs -o size=4500k tmpfs "$T/mnt" 2>/dev/null;
   fi
 else
   echo "skip full disk: cannot mount a tmpfs here"
+fi
+
+# 8b. a full disk under a distributed frame (model.c, write_cells_shared):
+# 3 MB hold two frames (1.3 MB each with the surface's) but not a third.
+# The run stops naming the frame (exit 3, no rank left waiting), leaves no
+# temporary file, and the frames before it are the serial run's.
+FR=("$SRC/examples/cells_n12.ini" --set cells.eps=0.04 --set cells.resolution=4
+  --set time.t_end=0.06 --set output.frame_interval=0.02 --set output.series_interval=0
+  --set output.checkpoint_interval=0 --quiet)
+if mkdir -p "$T/mnt2" && mount -t tmpfs -o size=3000k tmpfs "$T/mnt2" 2>/dev/null; then
+  "$M" run "${FR[@]}" --out "$T/fr1" >/dev/null 2>&1 || bad "serial run for the full disk under a frame failed"
+  refused 3 "$T/mnt2/fr/cells_000002\.vtp: write failed \(rank [0-9]\): .*(No space left|0\.[0-9] MB free)" \
+    "full disk under a frame, P = 2" "${MPI[@]}" -n 2 "$M" run "${FR[@]}" --out "$T/mnt2/fr"
+  left=$(ls "$T/mnt2/fr" | grep -c '\.tmp$')
+  if [ "$left" -eq 0 ]; then ok "full disk under a frame: no temporary file left"; else bad "full disk under a frame: $left temporary files left"; fi
+  if cmp -s "$T/fr1/cells_000000.vtp" "$T/mnt2/fr/cells_000000.vtp" &&
+    cmp -s "$T/fr1/cells_000001.vtp" "$T/mnt2/fr/cells_000001.vtp"; then
+    ok "full disk under a frame: the frames before it are the serial run's"
+  else
+    bad "full disk under a frame: the frames before it differ from the serial run's"
+  fi
+  umount "$T/mnt2"
+else
+  echo "skip full disk under a frame: cannot mount a tmpfs here"
 fi
 
 # 4. refusals: every rank exits with the same code, no hang
