@@ -208,7 +208,7 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
     /* lazy: the ranks other than the node's first compute the fine
      * positions and geometry only where their cells read them (finemesh.h,
      * ms_finemesh_ensure), from the start on; node rank 0 builds the whole
-     * mesh (and global rank 0 keeps it whole for the outputs) */
+     * mesh */
     const int lazy = ms_par_size() > 1;
     if ((rc = ms_par_agree(ms_finemesh_build_shared(&m->fm, &mesh, k, lazy, err), err)) < 0) {
         ms_mesh_free(&mesh);
@@ -216,8 +216,10 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
         return rc;
     }
     /* a rank that moves the fine mesh lazily (model_substep) keeps resident
-     * only what it brings up to date; rank 0 completes it for the outputs */
-    m->fm.release_stale = ms_par_size() > 1 && !ms_par_root();
+     * only what it brings up to date: rank 0 too, whose outputs compute the
+     * rest on the side (write_cells_shared, the checkpoint's /fine/x, the
+     * picture) */
+    m->fm.release_stale = ms_par_size() > 1;
     m->fm.macro_x = m->surf.mesh.x; /* the same positions as mesh's, which goes */
     ms_mesh_free(&mesh);
     ms_cell_params p;
@@ -383,8 +385,7 @@ static int model_substep(ms_model *m, double dt, int *surface_failed, ms_err *er
         memcpy(m->fine_prev, m->fm.mesh.x, (size_t)nvm * 3 * sizeof(double));
         /* lazily where a rank's cells read a small part of the fine mesh (a
          * distributed run): it then updates only the fine vertices they read
-         * (finemesh.h, ms_finemesh_move; cells.c, ensure_geometry), and rank
-         * 0 the rest when it writes them */
+         * (finemesh.h, ms_finemesh_move; cells.c, ensure_geometry) */
         rc = ms_par_size() > 1 && ms_cells_read_part_of_fine(&m->cells)
                  ? ms_finemesh_move(&m->fm, &m->surf.mesh, err)
                  : ms_finemesh_update(&m->fm, &m->surf.mesh, err);
@@ -517,12 +518,11 @@ static int top2_compute(const ms_model *m, top2_fields *f, ms_err *err)
     return rc;
 }
 
-/* rank 0 draws the whole fine mesh: every vertex up to date (the fine
- * mesh of a distributed run follows the surface lazily, model_substep) */
+/* every fine vertex up to date for a frame on one rank (only a
+ * distributed run's fine mesh follows the surface lazily, model_substep) */
 static void fine_complete(ms_model *m)
 {
-    if (ms_par_root())
-        ms_finemesh_ensure_all(&m->fm);
+    ms_finemesh_ensure_all(&m->fm);
 }
 
 /* the frame's per-vertex arrays of the cells, for the vertices
@@ -702,14 +702,23 @@ int ms_model_write_surface_vtp(ms_model *m, const char *path, ms_err *err)
 int ms_model_write_png(ms_model *m, const char *path, ms_err *err)
 {
     top2_fields f = {0};
-    fine_complete(m);
     MS_TRY(top2_compute(m, &f, err));
-    const int nv = m->fm.mesh.nv;
-    double *id = ms_par_root() ? malloc((size_t)nv * sizeof(double)) : NULL;
-    if (!id) {
+    const ms_finemesh *fm = &m->fm;
+    const int nv = fm->mesh.nv;
+    /* the positions of a lazy fine mesh computed on the side, not made
+     * resident (a distributed run's rank 0 holds only what its cells read) */
+    ms_mesh pic = fm->mesh;
+    double *id = ms_par_root() ? malloc((size_t)nv * sizeof(double)) : NULL,
+           *x = id && !fm->all_current ? malloc((size_t)nv * 3 * sizeof(double)) : NULL;
+    if (!id || (!fm->all_current && !x)) {
         top2_free(&f);
+        free(id);
         return ms_par_root() ? ms_err_set(err, MS_ERR_NOMEM, "out of memory for the picture")
                              : MS_OK;
+    }
+    if (x) {
+        ms_finemesh_interpolate_range(fm, fm->macro_x, 0, nv, x);
+        pic.x = x;
     }
     for (int v = 0; v < nv; ++v) /* the cell with the largest phi, where it is positive */
         id[v] = f.p1[v] > 0 ? f.c1[v] : -1;
@@ -726,8 +735,9 @@ int ms_model_write_png(ms_model *m, const char *path, ms_err *err)
     ro.colormap = MS_CMAP_CATEGORICAL;
     ro.field_name = "cell";
     ro.title = title;
-    int rc = ms_render_png(path, &m->fm.mesh, id, NULL, &ro, err);
+    int rc = ms_render_png(path, &pic, id, NULL, &ro, err);
     free(id);
+    free(x);
     return rc;
 }
 

@@ -21,8 +21,9 @@ same_checkpoint() {
 
 # same A B WHAT: the two run directories end in the same state -- checkpoint
 # datasets (h5diff, the embedded configuration aside), series.csv, cells.csv,
-# the .pvd collections and every .vtp frame of A, byte for byte.  (A without
-# frames fails: the unmatched glob names no file.)
+# the .pvd collections, every .vtp frame of A and its final.png (where it has
+# one), byte for byte.  (A without frames fails: the unmatched glob names no
+# file.)
 same() {
   local a="$1" b="$2" what="$3" f
   same_checkpoint "$a" "$b" "$what"
@@ -35,4 +36,7 @@ same() {
     cmp -s "$f" "$b/$(basename "$f")" || nd=$((nd + 1))
   done
   if [ "$nd" -eq 0 ]; then ok "$what: all $nf .vtp frames equal"; else bad "$what: $nd of $nf .vtp frames differ"; fi
+  if [ -f "$a/final.png" ]; then
+    if cmp -s "$a/final.png" "$b/final.png"; then ok "$what: final.png equal"; else bad "$what: final.png differs"; fi
+  fi
 }
