@@ -1876,11 +1876,14 @@ done:
     return rc;
 }
 
-/* 1 where /fine/x holds the interpolation of the loaded surface, bitwise
- * (every checkpoint this code writes: the fine positions always are),
- * read in slices of 64 k vertices; 0 where it differs or cannot be read as
- * slices (the whole read then says why) */
-static int fine_is_interpolated(hid_t g, const ms_model *m)
+/* 1 where this rank's share of /fine/x (ms_par_share: rows v0 .. v1 - 1)
+ * holds the interpolation of the loaded surface, bitwise (every checkpoint
+ * this code writes: the fine positions always are), read in slices of 64 k
+ * vertices; 0 where it differs or cannot be read as slices (the whole read
+ * then says why).  The ranks agree on it (load_fine), so each reads 1/P
+ * of /fine/x -- of a distributed checkpoint, the part its rank wrote,
+ * where the number of ranks is the same. */
+static int fine_is_interpolated(hid_t g, const ms_model *m, int v0, int v1)
 {
     const ms_finemesh *fm = &m->fm;
     const int nv = fm->mesh.nv, chunk = 65536;
@@ -1895,16 +1898,16 @@ static int fine_is_interpolated(hid_t g, const ms_model *m)
     double *got = same ? malloc((size_t)chunk * 3 * sizeof(double)) : NULL;
     double *want = same ? malloc((size_t)chunk * 3 * sizeof(double)) : NULL;
     same = same && got && want;
-    for (int v0 = 0; same && v0 < nv; v0 += chunk) {
-        const int n = nv - v0 < chunk ? nv - v0 : chunk;
-        hsize_t off[2] = {(hsize_t)v0, 0}, cnt[2] = {(hsize_t)n, 3};
+    for (int v = v0; same && v < v1; v += chunk) {
+        const int n = v1 - v < chunk ? v1 - v : chunk;
+        hsize_t off[2] = {(hsize_t)v, 0}, cnt[2] = {(hsize_t)n, 3};
         hid_t ms = H5Screate_simple(2, cnt, NULL);
         same = ms >= 0 && H5Sselect_hyperslab(fs, H5S_SELECT_SET, off, NULL, cnt, NULL) >= 0 &&
                H5Dread(d, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, got) >= 0;
         if (ms >= 0)
             H5Sclose(ms);
         if (same) {
-            ms_finemesh_interpolate_range(fm, m->surf.mesh.x, v0, v0 + n, want);
+            ms_finemesh_interpolate_range(fm, m->surf.mesh.x, v, v + n, want);
             same = !memcmp(got, want, (size_t)n * 3 * sizeof(double));
         }
     }
@@ -1914,6 +1917,17 @@ static int fine_is_interpolated(hid_t g, const ms_model *m)
         H5Sclose(fs);
     H5Dclose(d);
     return same;
+}
+
+/* the path of a part named file in a checkpoint's mapping: relative names
+ * are those of the checkpoint's folder */
+static void part_path(const rctx *r, const char *file, char *out, size_t n)
+{
+    const char *slash = strrchr(r->path, '/');
+    if (file[0] == '/' || !slash)
+        snprintf(out, n, "%s", file);
+    else
+        snprintf(out, n, "%.*s/%s", (int)(slash - r->path), r->path, file);
 }
 
 /* the rank number in a part's name (".rankR.h5"), or NULL */
@@ -1930,68 +1944,86 @@ static const char *part_name_rank(const char *file)
  * value where a part is missing: every part that the datasets names[0 ..
  * count) of group grp (g) map to must open and hold as many values as are
  * mapped to it (its whole dataset is).  Relative names are those of the
- * checkpoint's folder. */
+ * checkpoint's folder.  Each part file is opened once, for all the
+ * datasets. */
 static int check_parts(const rctx *r, hid_t g, const char *grp, const char *const *names,
                        int count)
 {
     int rc = MS_OK;
-    for (int a = 0; a < count && rc >= 0; ++a) {
-        const char *name = names[a];
-        if (H5Lexists(g, name, H5P_DEFAULT) <= 0)
-            continue; /* reported by the readers */
-        hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
-        hid_t p = d >= 0 ? H5Dget_create_plist(d) : -1;
-        size_t nmap = 0;
-        if (p >= 0 && H5Pget_layout(p) == H5D_VIRTUAL && H5Pget_virtual_count(p, &nmap) >= 0)
-            for (size_t q = 0; q < nmap && rc >= 0; ++q) {
-                char file[4096] = "", dset[64] = "", path[8200];
-                hid_t vs = H5Pget_virtual_vspace(p, q);
-                const int named = H5Pget_virtual_filename(p, q, file, sizeof file) > 0 &&
-                                  H5Pget_virtual_dsetname(p, q, dset, sizeof dset) > 0;
-                const char *slash = strrchr(r->path, '/');
-                if (file[0] == '/' || !slash)
-                    snprintf(path, sizeof path, "%s", file);
-                else
-                    snprintf(path, sizeof path, "%.*s/%s", (int)(slash - r->path), r->path, file);
-                hid_t pf = named ? H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT) : -1;
-                hid_t sd = pf >= 0 ? H5Dopen2(pf, dset, H5P_DEFAULT) : -1;
-                hid_t sp = sd >= 0 ? H5Dget_space(sd) : -1;
-                /* write_parts maps a part's whole dataset: as many values as selected here */
-                const hssize_t want = vs >= 0 ? H5Sget_select_npoints(vs) : -1,
-                               have = sp >= 0 ? H5Sget_simple_extent_npoints(sp) : -2;
-                /* a part is the one of its name's rank (its attribute "rank") */
-                const char *rk = part_name_rank(file);
-                long own = -1;
-                hid_t at = pf >= 0 && H5Aexists(pf, "rank") > 0 ? H5Aopen(pf, "rank", H5P_DEFAULT) : -1;
-                if (at < 0 || H5Aread(at, H5T_NATIVE_LONG, &own) < 0)
-                    own = -1;
-                if (at >= 0)
-                    H5Aclose(at);
-                if (pf < 0)
-                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
-                                                   "is missing or unreadable");
-                else if (!rk || own != strtol(rk, NULL, 10))
-                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
-                                              "belongs to another rank");
-                else if (want < 0 || have != want)
-                    rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint "
-                                                   "holds fewer values than it should");
-                if (rc < 0) /* which one */
-                    snprintf(r->err->msg + strlen(r->err->msg),
-                             sizeof r->err->msg - strlen(r->err->msg), " (%s)", path);
-                if (sp >= 0)
-                    H5Sclose(sp);
-                if (sd >= 0)
-                    H5Dclose(sd);
-                if (pf >= 0)
-                    H5Fclose(pf);
-                if (vs >= 0)
-                    H5Sclose(vs);
-            }
-        if (p >= 0)
-            H5Pclose(p);
-        if (d >= 0)
-            H5Dclose(d);
+    hid_t d[9], p[9];
+    size_t nmap[9] = {0};
+    if (count > 9)
+        return ms_err_set(r->err, MS_ERR_INTERNAL, "check_parts: %d datasets", count);
+    for (int a = 0; a < count; ++a) { /* the mappings of every dataset */
+        d[a] = H5Lexists(g, names[a], H5P_DEFAULT) > 0 ? H5Dopen2(g, names[a], H5P_DEFAULT) : -1;
+        p[a] = d[a] >= 0 ? H5Dget_create_plist(d[a]) : -1;
+        if (p[a] < 0 || H5Pget_layout(p[a]) != H5D_VIRTUAL || H5Pget_virtual_count(p[a], &nmap[a]) < 0)
+            nmap[a] = 0; /* not virtual, or missing: reported by the readers */
+    }
+    /* every part once: mapping q of each dataset is rank q's part
+     * (write_parts), which holds all of them */
+    size_t most = 0;
+    for (int a = 0; a < count; ++a)
+        most = nmap[a] > most ? nmap[a] : most;
+    for (size_t q = 0; q < most && rc >= 0; ++q) {
+        char file[4096] = "", path[8200];
+        int a0 = 0;
+        while (nmap[a0] <= q)
+            ++a0;
+        const int named = H5Pget_virtual_filename(p[a0], q, file, sizeof file) > 0;
+        part_path(r, file, path, sizeof path);
+        hid_t pf = named ? H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT) : -1;
+        /* a part is the one of its name's rank (its attribute "rank") */
+        const char *rk = part_name_rank(file);
+        long own = -1;
+        hid_t at = pf >= 0 && H5Aexists(pf, "rank") > 0 ? H5Aopen(pf, "rank", H5P_DEFAULT) : -1;
+        if (at < 0 || H5Aread(at, H5T_NATIVE_LONG, &own) < 0)
+            own = -1;
+        if (at >= 0)
+            H5Aclose(at);
+        const char *name = names[a0];
+        if (pf < 0)
+            rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint is missing or "
+                                      "unreadable");
+        else if (!rk || own != strtol(rk, NULL, 10))
+            rc = r_fail(r, grp, name, "a part of this distributed run's checkpoint belongs to "
+                                      "another rank");
+        for (int a = a0; a < count && rc >= 0; ++a) {
+            if (nmap[a] <= q)
+                continue;
+            char fa[4096] = "", dset[64] = "";
+            hid_t vs = H5Pget_virtual_vspace(p[a], q);
+            const int same = H5Pget_virtual_filename(p[a], q, fa, sizeof fa) > 0 &&
+                             !strcmp(fa, file) &&
+                             H5Pget_virtual_dsetname(p[a], q, dset, sizeof dset) > 0;
+            hid_t sd = same ? H5Dopen2(pf, dset, H5P_DEFAULT) : -1;
+            hid_t sp = sd >= 0 ? H5Dget_space(sd) : -1;
+            /* write_parts maps a part's whole dataset: as many values as selected here */
+            const hssize_t want = vs >= 0 ? H5Sget_select_npoints(vs) : -1,
+                           have = sp >= 0 ? H5Sget_simple_extent_npoints(sp) : -2;
+            if (!same)
+                rc = r_fail(r, grp, names[a], "its parts are not those of the other datasets");
+            else if (want < 0 || have != want)
+                rc = r_fail(r, grp, names[a], "a part of this distributed run's checkpoint "
+                                              "holds fewer values than it should");
+            if (sp >= 0)
+                H5Sclose(sp);
+            if (sd >= 0)
+                H5Dclose(sd);
+            if (vs >= 0)
+                H5Sclose(vs);
+        }
+        if (rc < 0) /* which one */
+            snprintf(r->err->msg + strlen(r->err->msg), sizeof r->err->msg - strlen(r->err->msg),
+                     " (%s)", path);
+        if (pf >= 0)
+            H5Fclose(pf);
+    }
+    for (int a = 0; a < count; ++a) {
+        if (p[a] >= 0)
+            H5Pclose(p[a]);
+        if (d[a] >= 0)
+            H5Dclose(d[a]);
     }
     return rc;
 }
@@ -2016,7 +2048,15 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
         rc = check_parts(r, g, "/fine", x_name, 1);
     rc = ms_par_agree(rc, r->err);
     ms_err e;
-    if (rc >= 0 && !m->fm.all_current && fine_is_interpolated(g, m)) {
+    /* a lazy fine mesh (all ranks but each node's first) keeps only the
+     * surface, where every rank found its share of /fine/x interpolated */
+    long interpolated = 1;
+    if (rc >= 0 && !m->fm.all_current)
+        interpolated = fine_is_interpolated(g, m, (int)ms_par_share(m->fm.mesh.nv, ms_par_rank()),
+                                            (int)ms_par_share(m->fm.mesh.nv, ms_par_rank() + 1));
+    if (rc >= 0)
+        ms_par_allreduce(&interpolated, 1, MS_PAR_MIN);
+    if (rc >= 0 && !m->fm.all_current && interpolated) {
         if (ms_finemesh_move(&m->fm, &m->surf.mesh, &e) < 0)
             rc = r_fail(r, "/fine", "x", e.msg);
         H5Gclose(g);
@@ -2188,20 +2228,168 @@ static int rebuild_cells(const rctx *r, ms_model *m, const cells_in *a, int n, d
  * the distribution then reads only the fields of its own cells and their
  * halo, as hyperslabs of the /cells datasets (dist_load).
  */
+/*
+ * A distributed checkpoint's cells straight from the parts.  HDF5 opens
+ * every source file of a virtual dataset that a read touches, once per
+ * dataset, and keeps it open: 8 opens of a part for the 8 arrays, and a
+ * rank that reads cells of every part (its share of the balls, below) opens
+ * every part -- 8 P^2 opens over a restart on P ranks.  So a rank reads its
+ * cells from the parts themselves, each part opened once and only where it
+ * holds a cell the rank reads: the mappings of /cells/vid (in the main
+ * file; reading them opens nothing) say which part holds each cell and
+ * where, the k-th selected value of a mapping being the k-th of its part
+ * (write_parts maps a part's whole dataset).  Where the mappings are not
+ * the parts of whole cells, every dataset's the same, the cells are read
+ * through the virtual datasets as before.
+ */
+typedef struct part_map {
+    int nparts;
+    char **path;         /* [nparts] the part files */
+    char (*dset)[8][64]; /* [nparts][8] the arrays' source dataset names */
+    int *part;           /* [n] the part of cell i */
+    int64_t *off;        /* [n] where its support begins in the part */
+    hid_t *pf, *pd;      /* [nparts], [nparts][8]: opened where needed, or -1 */
+} part_map;
+
+static void part_map_free(part_map *pm)
+{
+    for (int q = 0; q < pm->nparts; ++q) {
+        for (int a = 0; pm->pd && a < 8; ++a)
+            if (pm->pd[8 * q + a] >= 0)
+                H5Dclose(pm->pd[8 * q + a]);
+        if (pm->pf && pm->pf[q] >= 0)
+            H5Fclose(pm->pf[q]);
+        if (pm->path)
+            free(pm->path[q]);
+    }
+    free(pm->path);
+    free(pm->dset);
+    free(pm->part);
+    free(pm->off);
+    free(pm->pf);
+    free(pm->pd);
+    memset(pm, 0, sizeof *pm);
+}
+
+static int block_cmp(const void *x, const void *y)
+{
+    const hsize_t a = ((const hsize_t *)x)[0], b = ((const hsize_t *)y)[0];
+    return a < b ? -1 : a > b;
+}
+
+/* pm from the mappings of the datasets ds[0 .. 7] (ds[5] may be -1): 1, or
+ * 0 where they are not the parts of whole cells (pm empty) */
+static int part_map_build(const rctx *r, const hid_t *ds, const int64_t *ptr, int n, part_map *pm)
+{
+    memset(pm, 0, sizeof *pm);
+    hid_t pl[8];
+    size_t nmap = 0;
+    int ok = 1;
+    for (int a = 0; a < 8; ++a) {
+        pl[a] = ds[a] >= 0 ? H5Dget_create_plist(ds[a]) : -1;
+        size_t m = 0;
+        if (ds[a] >= 0 && (pl[a] < 0 || H5Pget_layout(pl[a]) != H5D_VIRTUAL ||
+                           H5Pget_virtual_count(pl[a], &m) < 0 || (a > 0 && m != nmap)))
+            ok = 0;
+        if (a == 0)
+            nmap = m;
+    }
+    ok = ok && nmap > 0 && nmap < 1u << 30;
+    pm->nparts = ok ? (int)nmap : 0;
+    if (ok) {
+        pm->path = calloc(nmap, sizeof *pm->path);
+        pm->dset = calloc(nmap, sizeof *pm->dset);
+        pm->pf = malloc(nmap * sizeof *pm->pf);
+        pm->pd = malloc(nmap * 8 * sizeof *pm->pd);
+        pm->part = malloc(((size_t)n + 1) * sizeof *pm->part);
+        pm->off = malloc(((size_t)n + 1) * sizeof *pm->off);
+        ok = pm->path && pm->dset && pm->pf && pm->pd && pm->part && pm->off;
+    }
+    for (size_t q = 0; ok && q < nmap; ++q)
+        pm->pf[q] = -1;
+    for (size_t q = 0; ok && q < 8 * nmap; ++q)
+        pm->pd[q] = -1;
+    for (int i = 0; ok && i < n; ++i)
+        pm->part[i] = -1;
+    for (size_t q = 0; ok && q < nmap; ++q) {
+        char file[4096] = "", fa[4096];
+        ok = H5Pget_virtual_filename(pl[0], q, file, sizeof file) > 0 &&
+             (pm->path[q] = malloc(strlen(r->path) + strlen(file) + 2)) != NULL;
+        for (int a = 0; ok && a < 8; ++a) /* the same part in every dataset */
+            ok = ds[a] < 0 ||
+                 (H5Pget_virtual_filename(pl[a], q, fa, sizeof fa) > 0 && !strcmp(fa, file) &&
+                  H5Pget_virtual_dsetname(pl[a], q, pm->dset[q][a], sizeof pm->dset[q][a]) > 0);
+        if (ok)
+            part_path(r, file, pm->path[q], strlen(r->path) + strlen(file) + 2);
+        /* its blocks, ascending: each the supports of consecutive whole cells */
+        hid_t vs = ok ? H5Pget_virtual_vspace(pl[0], q) : -1;
+        const hssize_t nb = vs >= 0 && H5Sget_select_type(vs) == H5S_SEL_HYPERSLABS
+                                ? H5Sget_select_hyper_nblocks(vs)
+                                : -1;
+        hsize_t *b = nb > 0 ? malloc((size_t)nb * 2 * sizeof(hsize_t)) : NULL;
+        ok = b && H5Sget_select_hyper_blocklist(vs, 0, (hsize_t)nb, b) >= 0;
+        if (ok)
+            qsort(b, (size_t)nb, 2 * sizeof(hsize_t), block_cmp);
+        int64_t at = 0;
+        for (hssize_t k = 0; ok && k < nb; ++k) {
+            int lo = 0, hi = n; /* the cell whose support begins at the block */
+            while (lo < hi) {
+                const int mid = lo + (hi - lo) / 2;
+                if ((hsize_t)ptr[mid] < b[2 * k])
+                    lo = mid + 1;
+                else
+                    hi = mid;
+            }
+            ok = lo < n && (hsize_t)ptr[lo] == b[2 * k];
+            for (int i = lo; ok && i < n && (hsize_t)ptr[i] <= b[2 * k + 1]; ++i) {
+                ok = pm->part[i] < 0 && (hsize_t)ptr[i + 1] <= b[2 * k + 1] + 1;
+                pm->part[i] = (int)q;
+                pm->off[i] = at;
+                at += ptr[i + 1] - ptr[i];
+            }
+        }
+        free(b);
+        if (vs >= 0)
+            H5Sclose(vs);
+    }
+    for (int i = 0; ok && i < n; ++i)
+        ok = pm->part[i] >= 0; /* every cell in a part */
+    for (int a = 0; a < 8; ++a)
+        if (pl[a] >= 0)
+            H5Pclose(pl[a]);
+    if (!ok)
+        part_map_free(pm);
+    return ok;
+}
+
 typedef struct dist_in {
     const rctx *r;
     const cells_in *a;
     hid_t ds[8]; /* vid, hop, phi, mu, phi_old, mu_old (or -1: mu), mloc, mold */
     int *ibuf;
     long nmax;
+    part_map pm; /* the parts (nparts 0: read through ds) */
 } dist_in;
 
-static int read_slice(const dist_in *d, int a, hid_t mtype, hsize_t off, hsize_t cnt, void *buf)
+/* array a of cell i (n values) into buf, from its part or through ds */
+static int read_slice(dist_in *d, int a, hid_t mtype, int i, hsize_t cnt, void *buf)
 {
-    hid_t fs = H5Dget_space(d->ds[a]), ms = H5Screate_simple(1, &cnt, NULL);
+    part_map *pm = &d->pm;
+    hid_t src = d->ds[a];
+    hsize_t off = (hsize_t)d->a->ptr[i];
+    if (pm->nparts > 0) {
+        const int q = pm->part[i];
+        if (pm->pf[q] < 0)
+            pm->pf[q] = H5Fopen(pm->path[q], H5F_ACC_RDONLY, H5P_DEFAULT);
+        if (pm->pf[q] >= 0 && pm->pd[8 * q + a] < 0)
+            pm->pd[8 * q + a] = H5Dopen2(pm->pf[q], pm->dset[q][a], H5P_DEFAULT);
+        src = pm->pd[8 * q + a];
+        off = (hsize_t)pm->off[i];
+    }
+    hid_t fs = src >= 0 ? H5Dget_space(src) : -1, ms = H5Screate_simple(1, &cnt, NULL);
     int ok = fs >= 0 && ms >= 0 &&
              H5Sselect_hyperslab(fs, H5S_SELECT_SET, &off, NULL, &cnt, NULL) >= 0 &&
-             H5Dread(d->ds[a], mtype, ms, fs, H5P_DEFAULT, buf) >= 0;
+             H5Dread(src, mtype, ms, fs, H5P_DEFAULT, buf) >= 0;
     if (ms >= 0)
         H5Sclose(ms);
     if (fs >= 0)
@@ -2214,23 +2402,23 @@ static int read_slice(const dist_in *d, int a, hid_t mtype, hsize_t off, hsize_t
 /* ms_cells_distribute_loading's loader: cell i as a pack */
 static int dist_load(void *ctx, int i, double **pack, ms_err *err)
 {
-    const dist_in *d = ctx;
+    dist_in *d = ctx;
     ms_cell_packed v;
     packed_values(d->a, i, &v);
-    const hsize_t off = (hsize_t)d->a->ptr[i], n = (hsize_t)v.n;
+    const hsize_t n = (hsize_t)v.n;
     double *f = malloc((size_t)(n ? n : 1) * 8 * sizeof(double));
     int rc = f ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "%s: out of memory", d->r->path);
     for (int a = 0; a < 8 && rc >= 0; ++a) {
         double *dst = f + (size_t)a * n;
         v.vertex[a] = dst;
         if (a < 2) { /* vid, hop: integers */
-            rc = read_slice(d, a, H5T_NATIVE_INT, off, n, d->ibuf);
+            rc = read_slice(d, a, H5T_NATIVE_INT, i, n, d->ibuf);
             for (hsize_t k = 0; rc >= 0 && k < n; ++k)
                 dst[k] = d->ibuf[k];
         } else if (d->ds[a] < 0) { /* mu_old absent (older checkpoints): mu */
             memcpy(dst, f + 3 * n, (size_t)n * sizeof(double));
         } else {
-            rc = read_slice(d, a, H5T_NATIVE_DOUBLE, off, n, dst);
+            rc = read_slice(d, a, H5T_NATIVE_DOUBLE, i, n, dst);
         }
     }
     if (rc >= 0 && !(*pack = ms_cells_pack_make(&v)))
@@ -2245,7 +2433,7 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
     ms_cell_params p = m->cells.p;
     const int nvf = m->fm.mesh.nv;
     const hsize_t S = (hsize_t)a->ptr[n];
-    dist_in d = {r, a, {-1, -1, -1, -1, -1, -1, -1, -1}, NULL, 1};
+    dist_in d = {r, a, {-1, -1, -1, -1, -1, -1, -1, -1}, NULL, 1, {0}};
     int rc = MS_OK;
     for (int i = 0; i < n; ++i)
         d.nmax = a->ptr[i + 1] - a->ptr[i] > d.nmax ? a->ptr[i + 1] - a->ptr[i] : d.nmax;
@@ -2271,30 +2459,40 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
         rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
     if (rc >= 0 && !(d.ibuf = malloc((size_t)d.nmax * sizeof(int))))
         rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
+    if (rc >= 0)
+        part_map_build(r, d.ds, a->ptr, n, &d.pm); /* the same on every rank */
     /* the supports' balls: each rank reads and checks the supports of its
-     * share of the cells (consecutive ones, split by support size), and
-     * all share the balls (4 doubles a cell) */
+     * share of the cells (consecutive ones in the order of the parts, then
+     * of the cells, split by support size), and all share the balls (4
+     * doubles a cell) */
     const int P = ms_par_size(), me = ms_par_rank();
     int *from = malloc(((size_t)P + 1) * sizeof(int)), *cnt = malloc((size_t)P * sizeof(int)),
-        *dsp = malloc((size_t)P * sizeof(int));
-    double *balls = malloc(((size_t)n + 1) * 4 * sizeof(double));
-    if (rc >= 0 && !(from && cnt && dsp && balls))
+        *dsp = malloc((size_t)P * sizeof(int)), *order = malloc(((size_t)n + 1) * sizeof(int));
+    double *balls = malloc(((size_t)n + 1) * 4 * sizeof(double)),
+           *got = malloc(((size_t)n + 1) * 4 * sizeof(double));
+    if (rc >= 0 && !(from && cnt && dsp && order && balls && got))
         rc = ms_err_set(r->err, MS_ERR_NOMEM, "%s: out of memory", r->path);
     if (rc >= 0) {
-        for (int q = 0, i = 0; q <= P; ++q) { /* share q: cells from[q] .. from[q + 1] - 1 */
-            while (q < P && i < n && (int64_t)a->ptr[i] * P < (int64_t)S * q)
-                ++i;
-            from[q] = q < P ? i : n;
+        int placed = 0; /* the cells by part (stable: ascending within one) */
+        for (int q = 0; q < (d.pm.nparts ? d.pm.nparts : 1); ++q)
+            for (int i = 0; i < n; ++i)
+                if (!d.pm.nparts || d.pm.part[i] == q)
+                    order[placed++] = i;
+        int64_t sum = 0;
+        for (int q = 0, j = 0; q <= P; ++q) { /* share q: order[from[q] .. from[q + 1] - 1] */
+            while (q < P && j < n && sum * P < (int64_t)S * q)
+                sum += a->ptr[order[j] + 1] - a->ptr[order[j]], ++j;
+            from[q] = q < P ? j : n;
         }
-        for (int i = from[me]; i < from[me + 1] && rc >= 0; ++i) {
-            const int len = (int)(a->ptr[i + 1] - a->ptr[i]);
-            rc = read_slice(&d, 0, H5T_NATIVE_INT, (hsize_t)a->ptr[i], (hsize_t)len, d.ibuf);
+        for (int j = from[me]; j < from[me + 1] && rc >= 0; ++j) {
+            const int i = order[j], len = (int)(a->ptr[i + 1] - a->ptr[i]);
+            rc = read_slice(&d, 0, H5T_NATIVE_INT, i, (hsize_t)len, d.ibuf);
             for (int k = 0; rc >= 0 && k < len; ++k)
                 if (d.ibuf[k] < 0 || d.ibuf[k] >= nvf || (k > 0 && d.ibuf[k] <= d.ibuf[k - 1]))
                     rc = r_fail(r, "/cells", "vid", "a support is not an ascending list of "
                                                     "distinct fine vertices");
             if (rc >= 0)
-                ms_cells_support_ball(&m->cells, d.ibuf, len, balls + 4 * (size_t)i);
+                ms_cells_support_ball(&m->cells, d.ibuf, len, got + 4 * (size_t)j);
         }
     }
     rc = ms_par_agree(rc, r->err);
@@ -2303,7 +2501,9 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
             cnt[q] = 4 * (from[q + 1] - from[q]);
             dsp[q] = 4 * from[q];
         }
-        ms_par_allgatherv(balls + dsp[me], cnt[me], balls, cnt, dsp);
+        ms_par_allgatherv(got + dsp[me], cnt[me], got, cnt, dsp);
+        for (int j = 0; j < n; ++j)
+            memcpy(balls + 4 * (size_t)order[j], got + 4 * (size_t)j, 4 * sizeof(double));
     }
     for (int i = 0; i < n && rc >= 0; ++i) { /* the placeholders */
         ms_cell_packed v;
@@ -2314,10 +2514,13 @@ static int load_cells_dist(const rctx *r, hid_t g, ms_model *m, const cells_in *
     free(from);
     free(cnt);
     free(dsp);
+    free(order);
     free(balls);
+    free(got);
     rc = ms_par_agree(rc, r->err); /* all ranks go on, or none */
     if (rc >= 0 && ms_cells_distribute_loading(&m->cells, dist_load, &d, &e) < 0)
         rc = ms_err_set(r->err, e.code, "%s: /cells: %s", r->path, e.msg);
+    part_map_free(&d.pm);
     for (int k = 0; k < 8; ++k)
         if (d.ds[k] >= 0)
             H5Dclose(d.ds[k]);
