@@ -16,7 +16,8 @@
  *    triangles over 1 to 41 writers (even, random, empty and one-point
  *    writers) assemble to ms_vtp_write's file byte for byte, each byte
  *    written once; ranges that do not tile the mesh are refused, a
- *    failing sink is MS_ERR_IO.
+ *    failing sink is MS_ERR_IO; through ms_par_file (one rank, pwrite) the
+ *    same bytes, and a missing folder refused with ENOENT.
  *  - PVD: after each of 3 adds the collection is complete, with k DataSet
  *    lines and exact timesteps.
  *  - Writes into a missing directory, and writes that hit a file-size limit
@@ -44,6 +45,7 @@
 #include "harness.h"
 #include "meshio.h"
 #include "morphosurf.h"
+#include "par.h"
 
 static char g_dir[64];
 
@@ -980,6 +982,15 @@ static void test_vtp_parts(void)
         CHECK_INT_EQ(ms_vtp_part_write(&a, leads, 2, 0, assembly_sink, &none, &err), MS_ERR_IO);
         ms_test_note("%s", err.msg);
         CHECK(none.bad);
+        /* a triangle with a vertex outside the mesh */
+        int badf[3] = {0, 1, nv};
+        ms_vtp_part c = a;
+        c.f = badf;
+        c.f0 = 0;
+        c.f1 = 1;
+        ms_vtp_part_lead(&c, leads);
+        CHECK_INT_EQ(ms_vtp_part_write(&c, leads, 2, 0, assembly_sink, &none, &err), MS_ERR_ARG);
+        ms_test_note("%s", err.msg);
     }
     free(leads);
     free(want);
@@ -988,6 +999,49 @@ static void test_vtp_parts(void)
     free(fa);
     free(vid);
     free(fid);
+    ms_mesh_free(&ico);
+}
+
+static int par_sink(void *ctx, long long off, const char *buf, size_t n)
+{
+    return ms_par_file_write_at(ctx, off, buf, n);
+}
+
+/* The file of one writer through ms_par_file (src/par.h, the POSIX path of
+ * a run without MPI): ms_vtp_write's bytes; a file in a missing folder is
+ * refused at the open with the system's reason. */
+static void test_vtp_par_file(void)
+{
+    ms_err err = {0};
+    ms_mesh ico = {0};
+    CHECK_INT_EQ(ms_mesh_icosphere(&ico, 3, 1.0, &err), MS_OK);
+    double *phi = malloc((size_t)ico.nv * sizeof(double));
+    for (int i = 0; phi && i < ico.nv; ++i)
+        phi[i] = ico.x[3 * i + 2];
+    ms_field pf[1] = {{"phi", 1, phi}};
+    CHECK_INT_EQ(ms_vtp_write(tp("one.vtp"), &ico, pf, 1, NULL, 0, NULL, 0, NULL, 0, &err), MS_OK);
+    ms_vtp_part p = {ico.nv, ico.nf, 0, ico.nv, 0, ico.nf, ico.x, ico.f, pf, 1, NULL, 0,
+                     NULL, 0, NULL, 0};
+    double lead[64];
+    CHECK(ms_vtp_part_lead_size(&p) <= 64);
+    ms_vtp_part_lead(&p, lead);
+    int e = -1, failed = -2;
+    ms_par_file *f = ms_par_file_open(tp("par.vtp"), ms_vtp_part_size(&p), &e, &failed);
+    CHECK(f != NULL);
+    if (f) {
+        CHECK_INT_EQ(ms_vtp_part_write(&p, lead, 1, 0, par_sink, f, &err), MS_OK);
+        CHECK_INT_EQ(ms_par_file_close(f, &failed), 0);
+        size_t la = 0, lb = 0;
+        char *a = slurp(tp("one.vtp"), &la), *b = slurp(tp("par.vtp"), &lb);
+        CHECK(a && b && la == lb && memcmp(a, b, la) == 0);
+        free(a);
+        free(b);
+    }
+    CHECK(ms_par_file_open(tp("no-such-dir/par.vtp"), 10, &e, &failed) == NULL);
+    CHECK_INT_EQ(e, ENOENT);
+    CHECK_INT_EQ(failed, 0);
+    ms_test_note("missing folder: %s (rank %d)", strerror(e), failed);
+    free(phi);
     ms_mesh_free(&ico);
 }
 
@@ -1101,6 +1155,7 @@ int main(void)
     RUN(test_write_failure);
     RUN(test_vtp);
     RUN(test_vtp_parts);
+    RUN(test_vtp_par_file);
     RUN(test_pvd);
     if (getenv("MS_KEEP_TMP"))
         printf("kept %s\n", g_dir);
