@@ -2379,9 +2379,14 @@ int ms_cells_gather_root(ms_cells *c, ms_err *err)
         free(want);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory gathering the cells");
     }
-    for (int j = 0; ms_par_root() && j < c->n; ++j)
+    /* the owners' versions of the halo copies too: those missed the step's
+     * last exchange where it failed (the owners' solves went on) */
+    for (int j = 0; ms_par_root() && j < c->n; ++j) {
+        if (!ms_cells_owns(c, j) && !c->cell[j].absent)
+            cell_drop(&c->cell[j]);
         if (c->cell[j].absent)
             want[nwant++] = j;
+    }
     int rc = send_cells(c, c->owner, want, nwant, err);
     free(want);
     return rc;

@@ -276,9 +276,10 @@ int ms_cells_phi_top2(const ms_cells *c, double *p1, int *c1, double *p2, int *c
 void ms_cells_reset_solvers(ms_cells *c);
 
 /* Distributed runs (collective; no-ops on one rank): rank 0 receives every
- * cell it does not hold, so that the outputs that read all fields (frames,
- * checkpoints, the summary) run there unchanged.  The extra
- * cells are dropped at the start of the next step. */
+ * cell it does not own from its owner (its halo copies are replaced: after
+ * a failed step they lack the step's last exchange), for the failed state's
+ * frame (model.c, cells_failed.vtp).  The extra cells are dropped at the
+ * start of the next step. */
 int ms_cells_gather_root(ms_cells *c, ms_err *err);
 
 /* The record of the last good state in a distributed run: each rank keeps

@@ -17,7 +17,7 @@
 #     results without --force (exit 2), a run without cells (exit 2);
 #  5. a blow-up: the serial diagnosis, and last_good.h5 written from the
 #     cells every rank recorded (a part from each rank) equals the serial one,
-#     with P = 2 and P = 4;
+#     with P = 2 and P = 4, and so does cells_failed.vtp (the failed state);
 #  6. the halo: 48 cells over 4 ranks, each holding some of them only and
 #     receiving others whole during the run, owners changed a lot by
 #     pseudo-random cell costs, bitwise the serial results; stopped by P = 4
@@ -261,14 +261,20 @@ if [ -s "$T/fail2/last_good.h5" ] && h5diff --exclude-path /config_ini "$T/fail1
 else
   bad "blow-up: last_good.h5 differs from the serial one or is missing"
 fi
-if [ -s "$T/fail2/cells_failed.vtp" ]; then ok "blow-up: cells_failed.vtp"; else bad "blow-up: no cells_failed.vtp"; fi
+# the failed state's frame, from the owners' cells (ms_cells_gather_root)
+if [ -s "$T/fail2/cells_failed.vtp" ] && cmp -s "$T/fail1/cells_failed.vtp" "$T/fail2/cells_failed.vtp"; then
+  ok "blow-up: cells_failed.vtp equal to the serial one"
+else
+  bad "blow-up: cells_failed.vtp missing or not the serial one"
+fi
 # the same on 4 ranks, one of them without surface factors (helfrich.c,
 # solves_none), through the halved surface steps before the blow-up
 s4=$("${MPI[@]}" -n 4 "$M" run - "${FAIL[@]}" --out "$T/fail4" </dev/null 2>&1 | grep -m1 '^morphosurf:')
-if [ -n "$s1" ] && [ "$s1" = "$s4" ] && h5diff --exclude-path /config_ini "$T/fail1/last_good.h5" "$T/fail4/last_good.h5" >/dev/null 2>&1; then
-  ok "blow-up, P = 4: the serial diagnosis and last_good.h5"
+if [ -n "$s1" ] && [ "$s1" = "$s4" ] && h5diff --exclude-path /config_ini "$T/fail1/last_good.h5" "$T/fail4/last_good.h5" >/dev/null 2>&1 &&
+  cmp -s "$T/fail1/cells_failed.vtp" "$T/fail4/cells_failed.vtp"; then
+  ok "blow-up, P = 4: the serial diagnosis, last_good.h5 and cells_failed.vtp"
 else
-  bad "blow-up, P = 4: '$s4' against '$s1', or last_good.h5 differs"
+  bad "blow-up, P = 4: '$s4' against '$s1', or last_good.h5 or cells_failed.vtp differs"
 fi
 
 # 6. the halo (cells.c): 48 cells over 4 ranks, where a rank holds only
