@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "checkpoint.h"
 #include "cli.h"
 #include "par_mpi.h"
 #include "morphosurf.h"
@@ -35,6 +36,7 @@ static void usage(FILE *fp)
 
 int main(int argc, char **argv)
 {
+    ms_checkpoint_skip_hdf5_atexit(); /* before any HDF5 call (checkpoint.h) */
     if (argc < 2) {
         usage(stderr);
         return EXIT_USAGE;

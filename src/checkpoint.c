@@ -987,6 +987,11 @@ static void parts_clean_all(const char *dir, const char *name)
 /* Flush, close and fsync the file f, written to tmp (kept: the file that
  * stays as it was if this fails); rc: the result so far, returned or
  * replaced by the first failure. */
+void ms_checkpoint_skip_hdf5_atexit(void)
+{
+    H5dont_atexit();
+}
+
 static int close_durable(hid_t f, const char *tmp, const char *kept, int rc, ms_err *err)
 {
     /* On a full disk the flush at the close fails, and HDF5 (1.10) then
@@ -997,7 +1002,10 @@ static int close_durable(hid_t f, const char *tmp, const char *kept, int rc, ms_
      * first flush after emptying still fails, the second succeeds, and
      * then the close.  In test_mpi's "full disk" case under load the
      * process crashed at exit in 8 of 15 runs with a bare close, in 3 of 20
-     * after emptying without flushing again, in 0 of 20 now) */
+     * after emptying without flushing again, in 0 of 20 then.  With two
+     * ranks on one full disk the other may take the room again: it crashed
+     * once more in a CI run of session 19, so the program also turns HDF5's
+     * clean-up at exit off, ms_checkpoint_skip_hdf5_atexit) */
     if (H5Fflush(f, H5F_SCOPE_LOCAL) < 0) {
         const int e = errno;
         if (rc >= 0)

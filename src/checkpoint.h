@@ -100,6 +100,13 @@ int ms_checkpoint_write_bytes(const char *dir, const char *name, const void *buf
  * ms_checkpoint_write_bytes does), written straight to the file: byte for
  * byte ms_checkpoint_image. */
 int ms_checkpoint_write(const ms_model *m, const char *dir, ms_err *err);
+
+/* HDF5's clean-up at exit closes the files still open.  After a close that
+ * failed on a full disk HDF5 (1.10) keeps a half-closed file and may crash
+ * there (close_durable); every file this library opens it also closes, so
+ * a program can turn that clean-up off.  Call it before any other HDF5
+ * call (the morphosurf program does, first thing); later it does nothing. */
+void ms_checkpoint_skip_hdf5_atexit(void);
 /* Distributed runs (collective): the checkpoint of m to dir/checkpoint.h5,
  * each rank's own cells packed into scratch (ms_cells_record_take) and
  * written by that rank into dir/checkpoint.parts/stepS.K.rankR.h5; rank 0
