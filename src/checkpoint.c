@@ -2056,16 +2056,20 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
         rc = check_parts(r, g, "/fine", x_name, 1);
     rc = ms_par_agree(rc, r->err);
     ms_err e;
-    /* a lazy fine mesh (all ranks but each node's first) keeps only the
-     * surface, where every rank found its share of /fine/x interpolated */
-    long interpolated = 1;
-    if (rc >= 0 && !m->fm.all_current)
+    /* where every rank of a distributed run found its share of /fine/x
+     * interpolated, none reads it: a lazy fine mesh (all ranks but each
+     * node's first) keeps only the surface, a whole one (each node's first)
+     * computes the positions from it, the same bits */
+    long interpolated = 0;
+    const int dist = ms_par_size() > 1 || !m->fm.all_current;
+    if (rc >= 0 && dist)
         interpolated = fine_is_interpolated(g, m, (int)ms_par_share(m->fm.mesh.nv, ms_par_rank()),
                                             (int)ms_par_share(m->fm.mesh.nv, ms_par_rank() + 1));
-    if (rc >= 0)
+    if (rc >= 0 && dist)
         ms_par_allreduce(&interpolated, 1, MS_PAR_MIN);
-    if (rc >= 0 && !m->fm.all_current && interpolated) {
-        if (ms_finemesh_move(&m->fm, &m->surf.mesh, &e) < 0)
+    if (rc >= 0 && interpolated) {
+        if ((m->fm.all_current ? ms_finemesh_update(&m->fm, &m->surf.mesh, &e)
+                               : ms_finemesh_move(&m->fm, &m->surf.mesh, &e)) < 0)
             rc = r_fail(r, "/fine", "x", e.msg);
         H5Gclose(g);
         return rc;
