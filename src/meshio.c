@@ -1411,10 +1411,14 @@ static uint64_t st_size(const vstream *s)
     return s->kind == ST_F64 ? 8u * (uint64_t)s->ncomp : s->kind == ST_CONN ? 12u : 4u;
 }
 
-/* s[] from the part's arrays (room for npf + npif + ncf + ncif + 3) */
-static int vtp_streams(const ms_vtp_part *p, vstream *s)
+/* The streams of p (malloc'ed, *ns of them), or NULL */
+static vstream *part_streams(const ms_vtp_part *p, int *ns)
 {
+    vstream *s = malloc((size_t)(p->npf + p->npif + p->ncf + p->ncif + 3) * sizeof *s);
     int n = 0;
+    *ns = 0;
+    if (!s)
+        return NULL;
     for (int i = 0; i < p->npf; ++i)
         s[n++] = (vstream){ST_F64, p->pf[i].name, p->pf[i].ncomp, 0, 0, p->pf[i].data};
     for (int i = 0; i < p->npif; ++i)
@@ -1426,7 +1430,8 @@ static int vtp_streams(const ms_vtp_part *p, vstream *s)
     s[n++] = (vstream){ST_F64, "Points", 3, 0, 2, p->x};
     s[n++] = (vstream){ST_CONN, "connectivity", 1, 1, 3, p->f};
     s[n++] = (vstream){ST_OFFS, "offsets", 1, 1, 3, NULL};
-    return n;
+    *ns = n;
+    return s;
 }
 
 /* Text piece k (0 .. ns) into t: the end of stream k - 1, the sections
@@ -1499,7 +1504,7 @@ static void st_put(b64 *b, const vstream *s, size_t from, size_t to, size_t g0)
     }
 }
 
-
+/* Check one group of fields (point or cell): names, sizes, uniqueness. */
 static int check_fields(const char *path, const char *where, size_t n,
                         const ms_field *ff, int nff, const ms_ifield *fi, int nfi,
                         ms_err *err)
@@ -1532,15 +1537,6 @@ static int check_fields(const char *path, const char *where, size_t n,
         }
     }
     return MS_OK;
-}
-
-
-/* The streams of p (malloc'ed, *ns of them), or NULL */
-static vstream *part_streams(const ms_vtp_part *p, int *ns)
-{
-    vstream *s = malloc((size_t)(p->npf + p->npif + p->ncf + p->ncif + 3) * sizeof *s);
-    *ns = s ? vtp_streams(p, s) : 0;
-    return s;
 }
 
 /* the characters of a base64 stream sent through at most this many at a time */
