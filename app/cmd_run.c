@@ -295,6 +295,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
     if (m->cfg.surface.evolve) {
         ms_json_int(&j, "surface_factorisations", m->surf.n_factor);
         ms_json_int(&j, "surface_factorisations_ahead", m->surf.n_prefactor);
+        ms_json_int(&j, "kappa_smoothing_factorisations", m->smooth_factorisations);
     }
     if (ms_par_size() > 1) { /* summed over the ranks, the whole run (docs/performance.md) */
         ms_json_int(&j, "mpi_bytes_sent", mpi_bytes_sent);

@@ -73,6 +73,7 @@ void ms_model_free(ms_model *m)
     ms_csr_free(&m->smooth);
     free(m->smooth_slots);
     ms_lu_free(&m->smooth_lu);
+    ms_gmres_ws_free(&m->smooth_ws);
     free(m->prev_com);
     free(m->frame_t);
     ms_cells_free(&m->cells);
@@ -272,6 +273,8 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
             rc = ms_fem_matrix(&m->smooth, &m->surf.topo, err);
         if (rc >= 0 && !(m->smooth_slots = ms_fem_slots(&m->smooth, &m->surf.mesh, err)))
             rc = MS_ERR_NOMEM;
+        if (rc >= 0)
+            rc = ms_gmres_ws_init(&m->smooth_ws, nvs, MS_MODEL_SMOOTH_ITERS, err);
         double rc_cell = sqrt(area_each / M_PI);
         m->smooth_time = c->surface.kappa_smoothing > 0 ? c->surface.kappa_smoothing
                                                         : rc_cell * rc_cell / 4;
@@ -318,16 +321,44 @@ static int update_kappa(ms_model *m, ms_err *err)
     for (int i = 0; i < nv; ++i)
         m->kappa_raw[i] = ms_kappa_of_neighbours(m->cells.cell[m->nearest[i]].n_neigh,
                                                  m->cfg.surface.k_fac, m->cfg.surface.k_lower);
-    /* one implicit heat step (M + s S) kappa = M kappa_raw */
+    /* one implicit heat step (M + s S) kappa = M kappa_raw, by GMRES
+     * preconditioned with the factors of an earlier step's matrix: the
+     * surface moves little in a step, so one or two iterations reach the
+     * tolerance (a factorisation of the level-4 matrix costs as much as
+     * about 40 of them).  Factorised afresh where there are no factors
+     * (the first step, after a restart or a checkpoint: reset_solvers, so
+     * that both runs go on alike), after a step that took more than
+     * MS_MODEL_SMOOTH_STALE iterations, and where GMRES did not converge.
+     * The start is kappa_raw, so the result depends only on the state and
+     * the factors, as on every rank. */
     ms_fem_assemble(&m->smooth, &h->mesh, &h->geom, m->smooth_slots, m->smooth_time, NULL, 0.0);
     for (int i = 0; i < nv; ++i)
         m->smooth.val[ms_csr_slot(&m->smooth, i, i)] += h->geom.mass[i];
-    int rc = ms_lu_factor(&m->smooth_lu, &m->smooth, err);
     double *rhs = m->fine_vel; /* scratch, overwritten below */
-    for (int i = 0; i < nv && rc >= 0; ++i)
+    for (int i = 0; i < nv; ++i)
         rhs[i] = h->geom.mass[i] * m->kappa_raw[i];
-    if (rc >= 0)
-        rc = ms_lu_solve(&m->smooth_lu, &m->smooth, h->kappa, rhs, err);
+    int rc = MS_OK;
+    for (int attempt = 0; attempt < 2; ++attempt) {
+        const int fresh = !m->smooth_lu.numeric || m->smooth_refactor || attempt > 0;
+        if (fresh) {
+            if ((rc = ms_lu_factor(&m->smooth_lu, &m->smooth, err)) < 0)
+                break;
+            m->smooth_factorisations++;
+            m->smooth_refactor = 0;
+        }
+        memcpy(h->kappa, m->kappa_raw, (size_t)nv * sizeof(double));
+        int its = 0;
+        rc = ms_gmres(&m->smooth, &m->smooth_lu, &m->smooth, rhs, h->kappa,
+                      MS_MODEL_SMOOTH_RTOL, MS_MODEL_SMOOTH_ITERS, &its, &m->smooth_ws, err);
+        if (rc == MS_WARN_NOT_CONVERGED && !fresh)
+            continue;
+        if (rc == MS_WARN_NOT_CONVERGED)
+            rc = ms_err_set(err, MS_ERR_SOLVE, "GMRES did not converge in %d iterations with "
+                            "fresh factors", MS_MODEL_SMOOTH_ITERS);
+        if (its > MS_MODEL_SMOOTH_STALE)
+            m->smooth_refactor = 1;
+        break;
+    }
     for (int i = 0; i < nv && rc >= 0; ++i)
         if (!isfinite(h->kappa[i]))
             rc = ms_err_set(err, MS_ERR_NUMERIC, "kappa = %g at surface vertex %d", h->kappa[i], i);

@@ -40,7 +40,10 @@ typedef struct ms_model {
     double *fine_vel;      /* [nv_macro][3] their velocity over the step */
     ms_csr smooth;         /* M + s S on the surface pattern */
     int *smooth_slots;
-    ms_lu smooth_lu;
+    ms_lu smooth_lu;       /* the factors of an earlier step's M + s S (update_kappa) */
+    ms_gmres_ws smooth_ws; /* GMRES preconditioned with them */
+    int smooth_refactor;   /* 1: factorise M + s S at the next step */
+    long smooth_factorisations;
     double smooth_time;    /* s, the smoothing pseudo time */
     /* output schedule of ms_model_run (kept in checkpoints, checkpoint.h) */
     double next_frame, next_row, next_ckpt; /* times of the next frame, row, checkpoint */
@@ -92,6 +95,13 @@ void ms_model_reset_solvers(ms_model *m);
  * the state of the last completed (sub)step kept. */
 int ms_model_step(ms_model *m, double dt, ms_err *err);
 #define MS_MODEL_MAX_SPLIT 6
+
+/* the rigidity's smoothing solve (update_kappa, model.c): GMRES to this
+ * relative residual in at most this many iterations, and the iterations
+ * after which the next step factorises afresh */
+#define MS_MODEL_SMOOTH_RTOL 1e-13
+#define MS_MODEL_SMOOTH_ITERS 30
+#define MS_MODEL_SMOOTH_STALE 12
 
 /* kappa(n) = k_fac (tanh(-|n - 6|) + 1) + k_lower */
 double ms_kappa_of_neighbours(int n, double k_fac, double k_lower);

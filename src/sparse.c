@@ -206,11 +206,19 @@ int ms_lu_factor(ms_lu *lu, const ms_csr *A, ms_err *err)
     }
     lu->n_numeric++;
     /* cost of a factorisation in units of solves: the flop ratio, divided
-     * by 5 because the dense kernels of the factorisation (BLAS-3, OpenBLAS)
-     * run about five times more flops per second than the sparse triangular
-     * solves (measured on levels 4-5: 0.39 s vs 13 ms at 194x the flops) */
+     * by MS_LU_FACTOR_SPEEDUP, the factorisation's flop rate (dense BLAS-3
+     * kernels) over the solves' (sparse triangular, bound by memory).  The
+     * ratio depends on whether the factors fit the cache: on the surface
+     * systems (one thread, GMRES iterations timed against factorisations,
+     * docs/performance.md, session 20) it is 1.2 at level 4 (16 MB of
+     * factors; a factorisation costs 0.10 s = 91 iterations of 1.1 ms, at
+     * 112 times the flops) and 4.5 at level 5 (0.52 s = 43 iterations of
+     * 12 ms, at 194 times the flops).  The
+     * renewal rule's optimum is flat (refactor about every sqrt(F) steps),
+     * so one value between, 2.5, is within 5 % of the best surface cost at
+     * both; 5 (before) made level 4 refactor twice as often as it pays. */
     double solve_flops = 2.0 * (lu->info[UMFPACK_LNZ] + lu->info[UMFPACK_UNZ]) + 1.0;
-    lu->factor_over_solve = lu->info[UMFPACK_FLOPS] / solve_flops / 5.0;
+    lu->factor_over_solve = lu->info[UMFPACK_FLOPS] / solve_flops / MS_LU_FACTOR_SPEEDUP;
     return MS_OK;
 }
 

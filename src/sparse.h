@@ -35,6 +35,9 @@ int ms_csr_slot(const ms_csr *A, int i, int j);
 /* y = A x */
 void ms_csr_matvec(const ms_csr *A, const double *x, double *y);
 
+/* the flop rate of a factorisation over that of a solve (sparse.c) */
+#define MS_LU_FACTOR_SPEEDUP 2.5
+
 typedef struct ms_lu {
     int n, nnz;
     void *symbolic;
@@ -42,7 +45,8 @@ typedef struct ms_lu {
     double control[20];
     double info[90];
     int n_symbolic, n_numeric; /* how often each was computed */
-    double factor_over_solve;  /* flops of a factorisation / flops of a solve */
+    double factor_over_solve;  /* a factorisation's cost in solves: its flops over a
+                                  solve's, / MS_LU_FACTOR_SPEEDUP (sparse.c) */
     int use_amd;               /* set before the first factorisation: AMD instead of
                                   METIS ordering.  METIS keeps global state and is
                                   not reentrant: factorisations that run in parallel

@@ -106,6 +106,79 @@ static void test_threads_bitwise(void)
 #endif
 }
 
+/* The smoothed rigidity of each step against a direct solve of the same
+ * implicit heat step, (M + s S) kappa = M kappa_raw, factorised afresh
+ * from the state before the step (an oracle by another method): the
+ * model's GMRES, preconditioned with the factors of an earlier step, must
+ * agree to 1e-11, and it must reuse the factors (at most two
+ * factorisations in eight steps).  Before the fourth step the model's
+ * factors are replaced by those of a 1e8 times stronger smoothing, with
+ * which GMRES does not converge: that step must factorise afresh and still
+ * agree. */
+static void test_kappa_smoothing(void)
+{
+    ms_model m;
+    CHECK_INT_EQ(coupled(&m, 0.97, 0.05), MS_OK);
+    const int nv = m.surf.mesh.nv;
+    int *nearest = malloc((size_t)nv * sizeof(int)), *slots = NULL;
+    double *raw = malloc((size_t)nv * sizeof(double)), *rhs = malloc((size_t)nv * sizeof(double));
+    double *oracle = malloc((size_t)nv * sizeof(double));
+    ms_csr A = {0};
+    ms_lu lu = {0};
+    ms_err e;
+    CHECK(nearest && raw && rhs && oracle);
+    CHECK_INT_EQ(ms_fem_matrix(&A, &m.surf.topo, &e), MS_OK);
+    CHECK((slots = ms_fem_slots(&A, &m.surf.mesh, &e)) != NULL);
+    const long f0 = m.smooth_factorisations;
+    double worst = 0;
+    int rc = MS_OK;
+    for (int k = 0; k < 8 && rc >= 0 && slots; ++k) {
+        ms_model_nearest_cells(&m, nearest);
+        for (int i = 0; i < nv; ++i)
+            raw[i] = ms_kappa_of_neighbours(m.cells.cell[nearest[i]].n_neigh,
+                                            m.cfg.surface.k_fac, m.cfg.surface.k_lower);
+        ms_fem_assemble(&A, &m.surf.mesh, &m.surf.geom, slots, m.smooth_time, NULL, 0.0);
+        for (int i = 0; i < nv; ++i) {
+            A.val[ms_csr_slot(&A, i, i)] += m.surf.geom.mass[i];
+            rhs[i] = m.surf.geom.mass[i] * raw[i];
+        }
+        CHECK_INT_EQ(ms_lu_factor(&lu, &A, &e), MS_OK);
+        CHECK_INT_EQ(ms_lu_solve(&lu, &A, oracle, rhs, &e), MS_OK);
+        if (k == 3) { /* the model's factors for a far stronger smoothing: a poor preconditioner */
+            ms_fem_assemble(&m.smooth, &m.surf.mesh, &m.surf.geom, m.smooth_slots,
+                            1e8 * m.smooth_time, NULL, 0.0);
+            for (int i = 0; i < nv; ++i)
+                m.smooth.val[ms_csr_slot(&m.smooth, i, i)] += m.surf.geom.mass[i];
+            CHECK_INT_EQ(ms_lu_factor(&m.smooth_lu, &m.smooth, &e), MS_OK);
+        }
+        const long fk = m.smooth_factorisations;
+        if ((rc = ms_model_step(&m, 0.005, &e)) < 0)
+            ms_test_note("step %d: %s", k, e.msg);
+        for (int i = 0; i < nv; ++i)
+            worst = fmax(worst, fabs(m.surf.kappa[i] - oracle[i]) / oracle[i]);
+        if (k == 3) { /* GMRES does not converge with them: it factorises afresh */
+            ms_test_note("step 4 with the poor factors: %ld factorisation(s)",
+                         m.smooth_factorisations - fk);
+            CHECK_INT_EQ(m.smooth_factorisations - fk, 1);
+        }
+    }
+    CHECK_INT_EQ(rc, MS_OK);
+    const long nf = m.smooth_factorisations - f0;
+    ms_test_note("8 coupled steps: kappa against a fresh direct solve, largest relative "
+                 "difference %.2e; %ld factorisations of the smoothing matrix",
+                 worst, nf);
+    CHECK(worst < 1e-11);
+    CHECK(nf >= 1 && nf <= 2);
+    ms_lu_free(&lu);
+    ms_csr_free(&A);
+    free(slots);
+    free(nearest);
+    free(raw);
+    free(rhs);
+    free(oracle);
+    ms_model_free(&m);
+}
+
 /* Lowering the volume close to a sphere with a non-uniform kappa (N = 32:
  * twelve soft five-fold cells) from a 2 % perturbation: the full first
  * steps cannot meet the constraints (the area and volume responses are
@@ -249,6 +322,7 @@ int main(void)
 {
     RUN(test_kappa_values);
     RUN(test_threads_bitwise);
+    RUN(test_kappa_smoothing);
     RUN(test_split_near_sphere);
     RUN(test_hold_time);
     RUN(test_conservation);
