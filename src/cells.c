@@ -1423,20 +1423,34 @@ static void cell_reset_solver(ms_cell *cl)
  * seconds than the other's in every step), and a rank's speed can differ
  * too, so the owners' measured seconds decide: every rank keeps each
  * cell's running mean (weight 1/4 on the last step) of the thread-seconds
- * its owner shared in the exchange (steps that set up a whole new
- * hierarchy left out), and the ranks' loads are their cells' sums.  While the most loaded rank's load exceeds the least loaded one's
- * by more than migrate_gap of the mean, it gives that rank the movable
- * cell whose cost is nearest half the gap (only one that narrows it; at
- * most MIGRATE_MAX per step; with migrate_gap < 0, for the tests, a cell
- * moves at every chance).  A cell is movable when its next solve
- * starts from nothing its owner keeps: fresh multigrid levels (rebuilt
- * from its support, which the new owner holds or receives, "Halo") and no
- * LU.  Its old owner drops its solver state, and the new owner's first
- * solve is the one the old owner would have done, so a move changes no bit
- * of the results.  All ranks compute the same moves from the same numbers;
- * the move goes preferably to a cell on the rim of the receiving patch.
+ * its owner shared after the support updates (steps that set up a whole
+ * new hierarchy left out).  What is balanced is the next step: a cell
+ * whose support was just updated sets up a whole new hierarchy there, at
+ * MIGRATE_SETUP_COST times its mean (measured at N = 92 on 2 ranks: 1.7 to
+ * 3.4 times, median 1.9), and so does a cell that moves.  Without that the
+ * set-ups, a few cells of either rank at every step, left the ranks 27 ms
+ * apart on average in steps of 0.33 s.  While the most loaded rank's load
+ * exceeds the least loaded one's by more than migrate_gap of the mean, the
+ * movable cell of the most loaded rank that leaves the larger of the two
+ * loads smallest goes to the least loaded one (only one that lowers it; a
+ * cell on the rim of the receiving patch first; at most MIGRATE_MAX per
+ * step; with migrate_gap < 0, for the tests, a cell moves at every
+ * chance).  A cell is movable when its next solve starts from nothing its
+ * owner keeps: fresh multigrid levels (rebuilt from its support, which the
+ * new owner holds or receives, "Halo") and no LU -- every cell whose
+ * support was updated, at no extra cost.  Its old owner drops its solver
+ * state, and the new owner's first solve is the one the old owner would
+ * have done, so a move changes no bit of the results.  All ranks compute
+ * the same moves from the same numbers.
  */
 #define MIGRATE_MAX 8
+#define MIGRATE_SETUP_COST 2.0
+
+/* a cell's expected cost at the next step */
+static double next_cost(const ms_cell *cl)
+{
+    return cl->setup_due ? MIGRATE_SETUP_COST * cl->cost : cl->cost;
+}
 
 static void migrate(ms_cells *c)
 {
@@ -1457,7 +1471,7 @@ static void migrate(ms_cells *c)
         for (int r = 0; r < P; ++r)
             load[r] = 0;
         for (int i = 0; i < c->n; ++i)
-            load[c->owner[i]] += c->cell[i].cost;
+            load[c->owner[i]] += next_cost(&c->cell[i]);
         int hi = 0, lo = 0;
         double mean = 0;
         for (int r = 0; r < P; ++r) {
@@ -1474,21 +1488,25 @@ static void migrate(ms_cells *c)
         if (hi == lo)
             hi = (lo + 1) % P;
         /* a cell on the rim of lo's patch (its ball meets one of lo's cells'),
-         * so that the patches stay compact; among those, the cost nearest
-         * half the gap */
+         * so that the patches stay compact; among those, the one that leaves
+         * the larger of the two loads smallest */
         int best = -1, best_rim = 0;
+        double best_max = 0;
         for (int i = 0; i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
-            if (c->owner[i] != hi || !cl->movable || !(always || (cl->cost > 0 && cl->cost < gap)))
+            if (c->owner[i] != hi || !cl->movable || !(always || cl->cost > 0))
+                continue;
+            const double after = fmax(load[hi] - next_cost(cl),
+                                      load[lo] + MIGRATE_SETUP_COST * cl->cost);
+            if (!always && !(after < load[hi]))
                 continue;
             int rim = 0;
             for (int j = 0; j < c->n && !rim && c->spheres_valid; ++j)
                 rim = c->owner[j] == lo && spheres_meet(cl, &c->cell[j]);
-            if (best < 0 || rim > best_rim ||
-                (rim == best_rim &&
-                 fabs(cl->cost - 0.5 * gap) < fabs(c->cell[best].cost - 0.5 * gap))) {
+            if (best < 0 || rim > best_rim || (rim == best_rim && after < best_max)) {
                 best = i;
                 best_rim = rim;
+                best_max = after;
             }
         }
         if (best < 0)
@@ -1497,6 +1515,7 @@ static void migrate(ms_cells *c)
         if (me == hi || me == lo) /* nothing of the old owner's solver goes along */
             cell_reset_solver(cl);
         cl->movable = 0;
+        cl->setup_due = 1;
         c->owner[best] = lo;
         c->n_moves++;
     }
@@ -1681,7 +1700,7 @@ static int share_cell_data(const ms_cells *c, double *data, const long *off, ms_
  * direction and random stream (rng_pack), its support's size and ball,
  * the solver counters, the step's thread-seconds and whether it may move
  * (migrate) */
-enum { CENTRE_DOUBLES = 31 };
+enum { CENTRE_DOUBLES = 32 };
 
 /* a random stream as 8 doubles: its 64-bit words as 32-bit halves, exact */
 static void rng_pack(const ms_rng *r, double *v)
@@ -1718,6 +1737,7 @@ static void centre_pack(const ms_cell *cl, double *v)
     v[28] = cl->t_step;
     v[29] = cl->movable;
     v[30] = cl->support_updates;
+    v[31] = cl->setup_due;
 }
 
 static void centre_unpack(ms_cell *cl, const double *v)
@@ -1740,6 +1760,7 @@ static void centre_unpack(ms_cell *cl, const double *v)
     cl->t_step = v[28];
     cl->movable = (int)v[29];
     cl->support_updates = (int)v[30];
+    cl->setup_due = (int)v[31];
 }
 
 /* a ball around the vertices of the cell's support: their mean and the
@@ -1787,6 +1808,10 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
         cell_centre(c, cl, nrm);
         if (split)
             support_sphere(c, cl);
+        /* for migrate, after the support updates (which drop the solver) */
+        cl->setup_due = cl->mg.nlev == 0;
+        cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
+                      !cl->lu.numeric && !cl->lu.symbolic;
         tangent_dir(cl->e, nrm);
         if (c->p.D_r > 0)
             rotate_about(cl->e, nrm, sqrt(2 * c->p.D_r * dt) * ms_rng_normal(&cl->rng));
@@ -2399,11 +2424,16 @@ int ms_cells_record_take(const ms_cells *c, ms_cells_record *r, ms_err *err)
         if (ms_cells_owns(c, i))
             need += pack_doubles(c->cell[i].n);
     if ((size_t)need > r->cap) {
-        double *b = realloc(r->buf, (size_t)(need ? need : 1) * sizeof(double));
-        if (!b)
+        /* with room to grow: the supports grow a little now and then, and
+         * every new size cost a new buffer (60 ms at N = 92 on 2 ranks,
+         * twice in 20 steps); its old contents are not needed */
+        const size_t cap = (size_t)need + (size_t)need / 4 + 1;
+        free(r->buf);
+        r->cap = 0;
+        r->len = 0;
+        if (!(r->buf = malloc(cap * sizeof(double))))
             return ms_err_set(err, MS_ERR_NOMEM, "out of memory recording the cells");
-        r->buf = b;
-        r->cap = (size_t)need;
+        r->cap = cap;
     }
     size_t at = 0;
     for (int i = 0; i < c->n; ++i)
@@ -2642,8 +2672,6 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             if (test_seed && cl->t_step > 0)
                 cl->t_step = test_cost(test_seed, c->step, i);
             cl->full_setup = 0;
-            cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
-                          !cl->lu.numeric && !cl->lu.symbolic;
         }
         cl->t_assemble = cl->t_factor = cl->t_gmres = 0;
     }

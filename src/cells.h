@@ -106,11 +106,12 @@ typedef struct ms_cell {
                                        did not converge (LU used) */
     double t_assemble, t_factor, t_gmres; /* this step's thread-seconds (ms_cells_step sums them) */
     /* distributed runs (cells.c, migrate): the last step's thread-seconds on
-     * the owner, their running mean, and whether the next solve starts from
-     * fresh multigrid levels without an LU (so that the cell may move) --
-     * shared by the owner with every rank */
+     * the owner, their running mean, whether the next solve starts from
+     * fresh multigrid levels without an LU (so that the cell may move), and
+     * whether it sets up a whole new hierarchy (after a support update) --
+     * shared by the owner with every rank after the support updates */
     double t_step, cost; /* t_step < 0: a step with a new hierarchy, not counted */
-    int movable, full_setup;
+    int movable, full_setup, setup_due;
     int support_updates;
     long n_convex;      /* steps redone with the convex splitting (cells.c) */
     double bad_value;   /* the out-of-range value of the last rejected solve, and where */
