@@ -224,8 +224,10 @@ static const ms_config_entry entries[] = {
     {.section = "cells", .key = "migrate_gap", .type = MS_CFG_DOUBLE, FIELD(cells, migrate_gap),
      .def = "0.03", GE(-1), LE(1e9), .unit = "",
      .doc = "distributed runs (mpirun): after each step a cell moves from the most to the least "
-            "loaded rank when their loads (the measured seconds of their cells' solves) differ "
-            "by more than this fraction of the mean, and only a cell whose next solve starts "
+            "loaded rank when their loads (the measured seconds of their cells' solves, as "
+            "expected at the next step: twice for a cell that sets up new multigrid levels "
+            "there) differ by more than this fraction of the mean, and only a cell whose next "
+            "solve starts "
             "from fresh multigrid levels, so the results stay bitwise the same (0: whenever a "
             "move narrows the gap; 1 or more: never; negative: at every chance, also where "
             "that widens the gap, which tests the bitwise independence); docs/performance.md"},
