@@ -323,12 +323,13 @@ static int update_kappa(ms_model *m, ms_err *err)
                                                  m->cfg.surface.k_fac, m->cfg.surface.k_lower);
     /* one implicit heat step (M + s S) kappa = M kappa_raw, by GMRES
      * preconditioned with the factors of an earlier step's matrix: the
-     * surface moves little in a step, so one or two iterations reach the
-     * tolerance (a factorisation of the level-4 matrix costs as much as
-     * about 40 of them).  Factorised afresh where there are no factors
-     * (the first step, after a restart or a checkpoint: reset_solvers, so
-     * that both runs go on alike), after a step that took more than
-     * MS_MODEL_SMOOTH_STALE iterations, and where GMRES did not converge.
+     * surface moves little in a step, so 5 to 8 iterations reach the
+     * tolerance for 20 steps and more (N = 92, level 4: about 0.6 ms,
+     * where the factorisation took 3.5 ms).  Factorised afresh where there
+     * are no factors (the first step, after a restart or a checkpoint:
+     * reset_solvers, so that both runs go on alike), after a step that took
+     * more than MS_MODEL_SMOOTH_STALE iterations, and where GMRES did not
+     * converge.
      * The start is kappa_raw, so the result depends only on the state and
      * the factors, as on every rank. */
     ms_fem_assemble(&m->smooth, &h->mesh, &h->geom, m->smooth_slots, m->smooth_time, NULL, 0.0);
