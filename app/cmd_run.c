@@ -269,6 +269,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
     ms_json_num(&j, "structure_mb_per_copy",
                 (double)ms_finemesh_structure_bytes(&m->fm) / (1024.0 * 1024.0));
     ms_json_int(&j, "structure_shared_by", m->fm.structure_shared ? ms_par_node_size() : 1);
+    ms_json_int(&j, "state_shared_by", m->fm.state ? ms_par_node_size() : 1);
     ms_json_end(&j, 0);
     long total = 0, convex = 0, nfac = 0, nsol = 0, nmg = 0, nfall = 0;
     for (int i = 0; i < m->cells.n; ++i) {

@@ -2074,8 +2074,14 @@ static int load_fine(const rctx *r, hid_t f, ms_model *m)
         H5Gclose(g);
         return rc;
     }
-    if (rc >= 0)
+    /* a node's shared fine state (finemesh.h, ms_finemesh_share_state):
+     * its first rank reads the positions, and the geometry is computed in
+     * shares by all of them */
+    const int shared = m->fm.state != NULL;
+    if (rc >= 0 && (!shared || ms_par_node_rank() == 0))
         rc = r_d2(r, g, "/fine", "x", (hsize_t)m->fm.mesh.nv, 3, m->fm.mesh.x);
+    if (shared)
+        rc = ms_par_agree(rc, r->err);
     if (rc >= 0 && ms_finemesh_geometry(&m->fm, &e) < 0)
         rc = r_fail(r, "/fine", "x", e.msg);
     H5Gclose(g);

@@ -22,6 +22,10 @@ void ms_finemesh_free(ms_finemesh *fm)
 {
     if (!fm)
         return;
+    if (fm->state) { /* the node's shared per-vertex state (ms_finemesh_share_state) */
+        fm->mesh.x = fm->geom.mass = fm->geom.normal = NULL;
+        ms_par_node_free(fm->state, fm->state_bytes);
+    }
     if (fm->structure) { /* not fm's own allocations (finemesh.h) */
         fm->mesh.f = fm->topo.adj_ptr = fm->topo.adj = fm->par = fm->edge_par = NULL;
         fm->vf_ptr = fm->vf_face = fm->face_ptr = fm->face_at = NULL;
@@ -295,8 +299,32 @@ static inline void vertex_position(const ms_finemesh *fm, const double *X, int v
     ms_finemesh_interpolate_one(fm, X, v, fm->mesh.x + 3 * v);
 }
 
+/* ms_finemesh_geometry of a node's shared state: the positions are
+ * complete when every rank of the node is past the first barrier; each
+ * computes the macro tables (its own) and its share of the vertices; the
+ * lowest vertex without a normal is agreed on at the second */
+static int shared_geometry(ms_finemesh *fm, ms_err *err)
+{
+    long bad = 1;
+    ms_par_node_allreduce(&bad, 1, MS_PAR_MIN);
+    bad = fm->mesh.nv;
+    int rc = macro_geometry(fm, err); /* the same on every rank */
+    for (int v = fm->state_from; v < fm->state_to && rc >= 0; ++v)
+        if (!vertex_geometry(fm, v) && v < bad)
+            bad = v;
+    ms_par_node_allreduce(&bad, 1, MS_PAR_MIN);
+    if (rc < 0)
+        return rc;
+    if (bad < fm->mesh.nv)
+        return ms_err_set(err, MS_ERR_NUMERIC, "fine vertex %ld has a zero normal", bad);
+    fm->all_current = 1;
+    return MS_OK;
+}
+
 int ms_finemesh_geometry(ms_finemesh *fm, ms_err *err)
 {
+    if (fm->state)
+        return shared_geometry(fm, err);
     MS_TRY(macro_geometry(fm, err));
     /* 2. per fine vertex; the lowest vertex without a normal is reported */
     const int nv = fm->mesh.nv;
@@ -617,6 +645,14 @@ void ms_finemesh_interpolate_range(const ms_finemesh *fm, const double *X, int f
 
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
+    if (fm->state) { /* after every rank of the node is done with the old state */
+        long done = 1;
+        ms_par_node_allreduce(&done, 1, MS_PAR_MIN);
+        for (int v = fm->state_from; v < fm->state_to; ++v)
+            ms_finemesh_interpolate_one(fm, macro->x, v, fm->mesh.x + 3 * v);
+        fm->macro_x = macro->x;
+        return shared_geometry(fm, err);
+    }
     ms_finemesh_interpolate(fm, macro->x, fm->mesh.x);
     fm->macro_x = macro->x;
     if (fm->geom.nv)
@@ -649,8 +685,34 @@ static void release_stale(ms_finemesh *fm, int first)
     release_pages(fm->geom.normal, 3 * f * sizeof(double), 3 * nv * sizeof(double));
 }
 
+int ms_finemesh_share_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
+{
+    const size_t nv = (size_t)fm->mesh.nv, bytes = nv * 7 * sizeof(double);
+    void *block = ms_par_node_alloc_writable(bytes); /* collective: NULL on all or none */
+    if (!block)
+        return 0;
+    double *x = block;
+    free(fm->mesh.x);
+    free(fm->geom.mass);
+    free(fm->geom.normal);
+    fm->mesh.x = x;
+    fm->geom.mass = x + 3 * nv;
+    fm->geom.normal = x + 4 * nv;
+    fm->state = block;
+    fm->state_bytes = bytes;
+    const long long q = ms_par_node_rank(), Q = ms_par_node_size();
+    fm->state_from = (int)((long long)nv * q / Q);
+    fm->state_to = (int)((long long)nv * (q + 1) / Q);
+    fm->release_stale = 0; /* madvise would zero the node's copy */
+    fm->all_current = 0;
+    MS_TRY(ms_finemesh_update(fm, macro, err));
+    return 1;
+}
+
 int ms_finemesh_move(ms_finemesh *fm, const ms_mesh *macro, ms_err *err)
 {
+    if (fm->state) /* the node's copy, all of it, in shares */
+        return ms_finemesh_update(fm, macro, err);
     const int nprobe = fm->nv_level[fm->levels > 0 ? 1 : 0];
     /* every vertex stale first, so that after a failure below the positions
      * completed by ms_finemesh_ensure_all are the new ones, as after a

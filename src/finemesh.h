@@ -104,6 +104,13 @@ typedef struct ms_finemesh {
     void *structure;
     size_t structure_bytes;
     int structure_shared;
+    /* where it is not NULL, the per-vertex state (mesh.x, geom.mass,
+     * geom.normal) lies in this block of state_bytes, shared and writable by
+     * the ranks of a node, each of which computes the vertices state_from
+     * .. state_to - 1 at every update (ms_finemesh_share_state) */
+    void *state;
+    size_t state_bytes;
+    int state_from, state_to;
 } ms_finemesh;
 
 /* per macro triangle T (ms_finemesh_geometry): the area of each of its fine
@@ -161,6 +168,25 @@ int ms_finemesh_structure_attach(ms_finemesh *fm, void *block, const ms_mesh *ma
                                  ms_err *err);
 /* Recompute positions (and geometry) from the moved macro mesh. */
 int ms_finemesh_update(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
+
+/*
+ * One copy of the per-vertex state for the ranks of a node, computed in
+ * shares: collective over the node (par.h).  The positions, masses and
+ * normals move into memory that the node's ranks share
+ * (ms_par_node_alloc_writable); from then on every update
+ * (ms_finemesh_update, ms_finemesh_move, ms_finemesh_geometry) is
+ * collective over the node: node rank q computes the vertices of its
+ * share, an even split of their numbering, between two barriers of the
+ * node (so that no rank writes while another still reads the old state,
+ * and none reads before all have written), and every vertex is current
+ * afterwards (no lazy vertices, no release_stale).  The values are those
+ * of ms_finemesh_update, bitwise.  Where a node's ranks together read
+ * most of the mesh (a run on one node) this replaces one update per rank
+ * by one per node and one copy per rank by one per node.  Returns 1
+ * where the state is shared, 0 where the node cannot share memory (fm
+ * unchanged), < 0 on an error of the first update (on every rank).
+ */
+int ms_finemesh_share_state(ms_finemesh *fm, const ms_mesh *macro, ms_err *err);
 
 /*
  * The same, lazily, for a rank that reads only part of the fine mesh (a

@@ -222,6 +222,20 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
      * picture) */
     m->fm.release_stale = ms_par_size() > 1;
     m->fm.macro_x = m->surf.mesh.x; /* the same positions as mesh's, which goes */
+    /* a run on one node: its ranks keep one copy of the fine positions,
+     * masses and normals, each rank updating a share of it (finemesh.h,
+     * ms_finemesh_share_state), instead of each the part its cells read.
+     * Not with MORPHOSURF_TEST_SPARSE, which stands for many ranks (each
+     * reading a small part), so that the tests keep the lazy path */
+    if (ms_par_size() > 1 && ms_par_node_size() == ms_par_size() &&
+        !getenv("MORPHOSURF_TEST_SPARSE")) {
+        const int shared = ms_par_agree(ms_finemesh_share_state(&m->fm, &m->surf.mesh, err), err);
+        if (shared < 0) {
+            ms_mesh_free(&mesh);
+            ms_model_free(m);
+            return shared;
+        }
+    }
     ms_mesh_free(&mesh);
     ms_cell_params p;
     ms_cell_params_default(&p);

@@ -210,7 +210,24 @@ static void node_allreduce(long *v, int n, ms_par_op op)
         ops.node_allreduce(v, n, op, ops.ctx);
 }
 
+void ms_par_node_allreduce(long *v, int n, ms_par_op op)
+{
+    node_allreduce(v, n, op);
+}
+
+static void *node_map(size_t bytes, int writable);
+
 void *ms_par_node_alloc(size_t bytes)
+{
+    return node_map(bytes, 0);
+}
+
+void *ms_par_node_alloc_writable(size_t bytes)
+{
+    return node_map(bytes, 1);
+}
+
+static void *node_map(size_t bytes, int writable)
 {
     if (ms_par_node_size() <= 1 || !ops.node_bcast || !ops.node_allreduce)
         return NULL;
@@ -246,9 +263,10 @@ void *ms_par_node_alloc(size_t bytes)
     if (!h.ok)
         return NULL;
     if (!leader) {
-        int fd = shm_open(h.name, O_RDONLY, 0);
+        int fd = shm_open(h.name, writable ? O_RDWR : O_RDONLY, 0);
         if (fd >= 0) {
-            p = mmap(NULL, (size_t)h.bytes, PROT_READ, MAP_SHARED, fd, 0);
+            p = mmap(NULL, (size_t)h.bytes, writable ? PROT_READ | PROT_WRITE : PROT_READ,
+                     MAP_SHARED, fd, 0);
             if (p == MAP_FAILED)
                 p = NULL;
             close(fd);

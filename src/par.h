@@ -132,12 +132,18 @@ int ms_par_file_close(ms_par_file *f, int *failed);
  * /dev/shm gives NULL on every rank of the node instead of a crash later;
  * so does a serial run, a node of one rank, or the environment variable
  * MORPHOSURF_NO_NODE_SHARING set on node rank 0.  ms_par_node_free is
- * local (munmap).
+ * local (munmap).  ms_par_node_alloc_writable is the same but the block
+ * stays writable on every rank of the node (the fine mesh's per-vertex
+ * state, which the node's ranks compute in shares: finemesh.h,
+ * ms_finemesh_share_state); ms_par_node_allreduce is an allreduce over
+ * the node's ranks, and so a barrier of theirs.
  */
 int ms_par_node_rank(void);
 int ms_par_node_size(void);
 void ms_par_node_bcast(void *buf, size_t n);
+void ms_par_node_allreduce(long *v, int n, ms_par_op op);
 void *ms_par_node_alloc(size_t bytes);
+void *ms_par_node_alloc_writable(size_t bytes);
 void ms_par_node_publish(void *block, size_t bytes);
 void ms_par_node_free(void *block, size_t bytes);
 

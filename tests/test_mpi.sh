@@ -25,8 +25,9 @@
 #  7. more ranks than cells (ranks without cells), owners changed by
 #     pseudo-random cell costs, bitwise the serial results;
 #  1b. the fine mesh's structure held once for the node (the summary says
-#     by how many ranks), and the serial results also when every rank
-#     builds its own (MORPHOSURF_NO_NODE_SHARING);
+#     by how many ranks), and so its positions, masses and normals (each
+#     rank updating a share), and the serial results also when every rank
+#     builds its own and follows the surface lazily (MORPHOSURF_NO_NODE_SHARING);
 #  1c. every rank writes its cells into a part of its own, the checkpoint
 #     maps them (virtual datasets); the earlier checkpoints' parts are
 #     deleted; a missing part is refused by name (P = 1 and 2), and one
@@ -109,12 +110,16 @@ for np in 2 3 4; do
   if [ ! -w /dev/shm ] || [ "${shm_kb:-0}" -lt 65536 ]; then want=1; fi
   sb=$(sed -n 's/.*"structure_shared_by": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
   if [ "${sb:-0}" = "$want" ]; then ok "P = $np: the fine mesh's structure shared by $sb ranks (/dev/shm: ${shm_kb:-no} kB free)"; else bad "P = $np: structure_shared_by '${sb}', expected $want"; fi
+  ss=$(sed -n 's/.*"state_shared_by": \([0-9]*\).*/\1/p' "$T/p$np/summary.json" 2>/dev/null)
+  if [ "${ss:-0}" = "$want" ]; then ok "P = $np: the fine positions, masses and normals shared by $ss ranks, each updating a share"; else bad "P = $np: state_shared_by '${ss}', expected $want"; fi
 done
 if MORPHOSURF_NO_NODE_SHARING=1 "${MPI[@]}" -x MORPHOSURF_NO_NODE_SHARING -n 2 "$M" run "${COUPLED[@]}" \
   --out "$T/p2own" >/dev/null 2>&1; then
   same "$T/serial" "$T/p2own" "P = 2, a fine mesh of its own on every rank"
   sb=$(sed -n 's/.*"structure_shared_by": \([0-9]*\).*/\1/p' "$T/p2own/summary.json" 2>/dev/null)
   if [ "${sb:-0}" = 1 ]; then ok "P = 2 without sharing: structure_shared_by 1"; else bad "P = 2 without sharing: structure_shared_by '${sb}'"; fi
+  ss=$(sed -n 's/.*"state_shared_by": \([0-9]*\).*/\1/p' "$T/p2own/summary.json" 2>/dev/null)
+  if [ "${ss:-0}" = 1 ]; then ok "P = 2 without sharing: state_shared_by 1 (each rank its lazy part)"; else bad "P = 2 without sharing: state_shared_by '${ss}'"; fi
 else
   bad "mpirun -n 2 with MORPHOSURF_NO_NODE_SHARING failed"
 fi
