@@ -305,9 +305,8 @@ static inline void vertex_position(const ms_finemesh *fm, const double *X, int v
  * lowest vertex without a normal is agreed on at the second */
 static int shared_geometry(ms_finemesh *fm, ms_err *err)
 {
-    long bad = 1;
-    ms_par_node_allreduce(&bad, 1, MS_PAR_MIN);
-    bad = fm->mesh.nv;
+    long done = 1, bad = fm->mesh.nv;
+    ms_par_node_allreduce(&done, 1, MS_PAR_MIN);
     int rc = macro_geometry(fm, err); /* the same on every rank */
     for (int v = fm->state_from; v < fm->state_to && rc >= 0; ++v)
         if (!vertex_geometry(fm, v) && v < bad)

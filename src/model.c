@@ -343,9 +343,8 @@ static int update_kappa(ms_model *m, ms_err *err)
      * are no factors (the first step, after a restart or a checkpoint:
      * reset_solvers, so that both runs go on alike), after a step that took
      * more than MS_MODEL_SMOOTH_STALE iterations, and where GMRES did not
-     * converge.
-     * The start is kappa_raw, so the result depends only on the state and
-     * the factors, as on every rank. */
+     * converge.  The start is kappa_raw, so the result depends only on the
+     * state and the factors, as on every rank. */
     ms_fem_assemble(&m->smooth, &h->mesh, &h->geom, m->smooth_slots, m->smooth_time, NULL, 0.0);
     for (int i = 0; i < nv; ++i)
         m->smooth.val[ms_csr_slot(&m->smooth, i, i)] += h->geom.mass[i];

@@ -204,15 +204,10 @@ void ms_par_node_bcast(void *buf, size_t n)
         ops.node_bcast(buf, n, ops.ctx);
 }
 
-static void node_allreduce(long *v, int n, ms_par_op op)
+void ms_par_node_allreduce(long *v, int n, ms_par_op op)
 {
     if (ms_par_node_size() > 1 && ops.node_allreduce)
         ops.node_allreduce(v, n, op, ops.ctx);
-}
-
-void ms_par_node_allreduce(long *v, int n, ms_par_op op)
-{
-    node_allreduce(v, n, op);
 }
 
 static void *node_map(size_t bytes, int writable);
@@ -273,7 +268,7 @@ static void *node_map(size_t bytes, int writable)
         }
     }
     long all = p != NULL;
-    node_allreduce(&all, 1, MS_PAR_MIN);
+    ms_par_node_allreduce(&all, 1, MS_PAR_MIN);
     if (leader)
         shm_unlink(h.name);
     if (!all) {
@@ -291,7 +286,7 @@ void ms_par_node_publish(void *block, size_t bytes)
     if (ops.node_rank == 0 && block)
         mprotect(block, bytes, PROT_READ); /* from here on no rank writes */
     long done = 1;
-    node_allreduce(&done, 1, MS_PAR_MIN); /* the others read only after this */
+    ms_par_node_allreduce(&done, 1, MS_PAR_MIN); /* the others read only after this */
 }
 
 void ms_par_node_free(void *block, size_t bytes)
