@@ -79,6 +79,7 @@ check-sanitize: sanitize-build
 bench: build
 	./$(BUILD)/bench_surface
 	./$(BUILD)/bench_coupled --quick
+	bash bench/scaling.sh --quick --bin ./$(BUILD)/morphosurf
 
 # Deep fuzz campaign with libFuzzer + ASan/UBSan (docs/robustness.md "Fuzzing").
 # Needs clang and libclang-rt-14-dev (not in DEB_PACKAGES: CI runs only the

@@ -1,0 +1,185 @@
+#!/usr/bin/env bash
+# Strong scaling of a running simulation on one machine: one thread against
+# P threads of one process and against P MPI ranks of one thread each
+# (docs/performance.md, "Strong scaling, reproduced by bench/scaling.sh").
+#
+#   bench/scaling.sh [--quick] [--rounds R] [--steps S] [--np P] [--bin PATH]
+#                    [--base DIR] [--work DIR] [--keep]
+#
+# The state continued is a finished run's directory (--base DIR: its
+# checkpoint.h5 and config.ini), or by default one this script makes first:
+#   - the paper's active N = 92 case at its resolution
+#     (examples/coupled_n92_active.ini, Thomson start, 20 steps to t = 0.1;
+#     about a minute on 2 cores), R = 5 rounds of S = 20 steps;
+#   - with --quick: N = 32 at resolution 4 on a moving surface
+#     (examples/coupled_n32.ini, hold_time = 0, 10 steps), 1 round of 4
+#     steps, a self-check in well under a minute.
+# Each round runs, for each mode ("1t": 1 thread; "Pt": P threads; "Pr": P
+# ranks under `mpirun --bind-to core`, skipped without mpirun or an MPI
+# build), two continuations of the state with --restart: 2 steps and 2 + S
+# steps, without periodic checkpoints (the paper's runs write one every 1000
+# steps).  A mode's time is the difference of the two runs' timed phases
+# (summary.json, timers_seconds, without the outputs and without the
+# thread-second and side-job sub-timers): so the first steps after a
+# restart, which set up every solver, and the start-up are left out.  The
+# order of the modes alternates between rounds (this machine's speed drifts
+# by several per cent over minutes).
+#
+# Printed: each round's times and efficiencies T_1t / (P T_mode), then the
+# medians of the times and the median and range of the rounds' efficiencies.
+# Self-check (exit 1 if it fails): every continuation of 2 + S steps ends in
+# bitwise the state of the first one (series.csv, cells.csv and, where
+# h5diff is installed, the checkpoint's datasets): results do not depend on
+# the number of threads or ranks.  Exit 2 on a usage error.
+set -u
+usage() { sed -n '5,6p' "$0" | sed 's/^# *//'; exit 2; }
+HERE=$(cd "$(dirname "$0")/.." && pwd)
+BIN="$HERE/build/morphosurf"
+QUICK=0 R="" S="" P=2 BASE="" WORK="" KEEP=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --quick) QUICK=1 ;;
+    --rounds) R="${2:-}"; shift ;;
+    --steps) S="${2:-}"; shift ;;
+    --np) P="${2:-}"; shift ;;
+    --bin) BIN="${2:-}"; shift ;;
+    --base) BASE="${2:-}"; shift ;;
+    --work) WORK="${2:-}"; shift ;;
+    --keep) KEEP=1 ;;
+    -h|--help) usage ;;
+    *) echo "scaling.sh: unknown option '$1'" >&2; usage ;;
+  esac
+  shift
+done
+[ -n "$R" ] || R=$([ $QUICK = 1 ] && echo 1 || echo 5)
+[ -n "$S" ] || S=$([ $QUICK = 1 ] && echo 4 || echo 20)
+for v in "$R" "$S" "$P"; do
+  case "$v" in ''|*[!0-9]*) echo "scaling.sh: --rounds, --steps and --np take a positive integer" >&2; exit 2 ;; esac
+  [ "$v" -ge 1 ] || { echo "scaling.sh: --rounds, --steps and --np take a positive integer" >&2; exit 2; }
+done
+[ "$P" -ge 2 ] || { echo "scaling.sh: --np must be at least 2" >&2; exit 2; }
+[ -x "$BIN" ] || { echo "scaling.sh: no morphosurf binary at $BIN (build first, or --bin PATH)" >&2; exit 2; }
+if [ -n "$BASE" ] && [ ! -f "$BASE/checkpoint.h5" ]; then
+  echo "scaling.sh: --base $BASE holds no checkpoint.h5" >&2; exit 2
+fi
+if [ -n "$WORK" ]; then
+  mkdir -p "$WORK" || exit 2
+else
+  WORK=$(mktemp -d)
+fi
+[ $KEEP = 1 ] || trap 'rm -rf "$WORK"' EXIT
+
+MODES="1t ${P}t"
+if command -v mpirun >/dev/null 2>&1 && "$BIN" --version | grep -q "^MPI: yes"; then
+  MODES="$MODES ${P}r"
+else
+  echo "(no mpirun or morphosurf built without MPI: threads only)"
+fi
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+export OMPI_MCA_btl=${OMPI_MCA_btl:-self,vader}
+export OMPI_MCA_btl_vader_single_copy_mechanism=${OMPI_MCA_btl_vader_single_copy_mechanism:-none}
+
+# the value of "key": in summary.json (the first one)
+json_num() { awk -v k="\"$2\":" '$1 == k { gsub(/,/, "", $2); print $2; exit }' "$1"; }
+# the timed phases of a run: timers_seconds without outputs and sub-timers
+phases() {
+  awk '/"timers_seconds": \{/ { on = 1; next }
+       on && /\}/ { exit }
+       on { k = $1; gsub(/[":]/, "", k); v = $2; gsub(/,/, "", v);
+            if (k !~ /^output/ && k !~ /_thread$/ && k != "surface_factor_ahead") s += v }
+       END { printf "%.6f\n", s }' "$1/summary.json"
+}
+
+if [ -z "$BASE" ]; then
+  BASE="$WORK/base"
+  if [ $QUICK = 1 ]; then
+    set -- "$HERE/examples/coupled_n32.ini" --set cells.resolution=4 --set surface.hold_time=0 \
+      --set time.t_end=0.05
+    what="N = 32 at resolution 4, 10 steps"
+  else
+    set -- "$HERE/examples/coupled_n92_active.ini" --set cells.placement=thomson \
+      --set time.t_end=0.1
+    what="the active N = 92 case at the paper's resolution, 20 steps"
+  fi
+  echo "making the state to continue: $what ..."
+  if ! OMP_NUM_THREADS=$P "$BIN" run "$@" --set output.frame_interval=0 \
+      --set output.checkpoint_interval=0 --out "$BASE" --force --quiet >"$WORK/base.log" 2>&1; then
+    echo "scaling.sh: the first run failed:" >&2; tail -n 5 "$WORK/base.log" >&2; exit 1
+  fi
+fi
+T0=$(json_num "$BASE/summary.json" time)
+DT=$(awk -F= '/^\[time\]/ { t = 1; next } /^\[/ { t = 0 } t && $1 ~ /^dt *$/ { gsub(/ /, "", $2); print $2; exit }' "$BASE/config.ini")
+[ -n "$T0" ] && [ -n "$DT" ] || { echo "scaling.sh: no time or dt in $BASE" >&2; exit 1; }
+
+# cont MODE STEPS DIR: continue the state for STEPS steps in DIR
+cont() {
+  local mode="$1" n="$2" d="$3" tend
+  rm -rf "$d" && mkdir -p "$d" && cp "$BASE/checkpoint.h5" "$BASE/config.ini" "$d/" || return 1
+  [ -f "$BASE/series.csv" ] && cp "$BASE/series.csv" "$BASE/cells.csv" "$d/" 2>/dev/null
+  tend=$(awk -v a="$T0" -v n="$n" -v h="$DT" 'BEGIN { printf "%.10g", a + n * h }')
+  set -- run --restart "$d" --set time.t_end="$tend" --set output.checkpoint_interval=0 \
+    --set output.frame_interval=0 --quiet
+  case "$mode" in
+    1t) OMP_NUM_THREADS=1 "$BIN" "$@" ;;
+    *t) OMP_NUM_THREADS=$P "$BIN" "$@" ;;
+    *r) OMP_NUM_THREADS=1 mpirun -x OMP_NUM_THREADS --bind-to core -n "$P" "$BIN" "$@" ;;
+  esac >"$d.log" 2>&1
+}
+
+status=0
+ref=""
+declare -A T
+echo "continuing from t = $T0 (dt = $DT): $R round(s) of 2 + $S against 2 steps, modes $MODES"
+for r in $(seq 1 "$R"); do
+  order="$MODES"
+  [ $((r % 2)) = 0 ] && order=$(tr ' ' '\n' <<<"$MODES" | tac | tr '\n' ' ')
+  for m in $order; do
+    for n in 2 $((S + 2)); do
+      if ! cont "$m" "$n" "$WORK/$m.$n"; then
+        echo "scaling.sh: the $m continuation of $n steps failed:" >&2
+        tail -n 5 "$WORK/$m.$n.log" >&2
+        exit 1
+      fi
+    done
+    a=$(phases "$WORK/$m.2") b=$(phases "$WORK/$m.$((S + 2))")
+    T[$r,$m]=$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.3f", b - a }')
+    d="$WORK/$m.$((S + 2))"
+    if [ -z "$ref" ]; then
+      ref="$WORK/ref" && rm -rf "$ref" && cp -r "$d" "$ref"
+    else
+      for f in series.csv cells.csv; do
+        cmp -s "$ref/$f" "$d/$f" || { echo "FAIL: $f of mode $m (round $r) differs from the first run's"; status=1; }
+      done
+      if command -v h5diff >/dev/null 2>&1 &&
+        ! h5diff -q --exclude-path /config_ini "$ref/checkpoint.h5" "$d/checkpoint.h5" >/dev/null 2>&1; then
+        echo "FAIL: the checkpoint of mode $m (round $r) differs from the first run's"; status=1
+      fi
+    fi
+  done
+  line="round $r:"
+  for m in $MODES; do line="$line  $m ${T[$r,$m]} s"; done
+  for m in $MODES; do
+    [ "$m" = 1t ] && continue
+    line="$line  eff($m) $(awk -v a="${T[$r,1t]}" -v b="${T[$r,$m]}" -v p="$P" 'BEGIN { printf "%.1f %%", 100 * a / (p * b) }')"
+  done
+  echo "$line"
+done
+
+median() { sort -g | awk '{ v[NR] = $1 } END { if (NR % 2) print v[(NR + 1) / 2]; else printf "%.4g\n", (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
+echo "over $R round(s), $S steps (the timed phases, s):"
+for m in $MODES; do
+  med=$(for r in $(seq 1 "$R"); do echo "${T[$r,$m]}"; done | median)
+  line="  $m: median $med s ($(awk -v t="$med" -v s="$S" 'BEGIN { printf "%.3f", t / s }') s per step)"
+  if [ "$m" != 1t ]; then
+    effs=$(for r in $(seq 1 "$R"); do awk -v a="${T[$r,1t]}" -v b="${T[$r,$m]}" -v p="$P" 'BEGIN { printf "%.1f\n", 100 * a / (p * b) }'; done)
+    line="$line, efficiency median $(median <<<"$effs") % (range $(sort -g <<<"$effs" | head -n1)-$(sort -g <<<"$effs" | tail -n1) %)"
+  fi
+  echo "$line"
+done
+if [ $status = 0 ]; then
+  echo "self-check: every mode ended in bitwise the same state"
+else
+  echo "self-check FAILED"
+fi
+[ $KEEP = 1 ] && echo "kept: $WORK"
+exit $status
