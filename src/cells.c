@@ -298,9 +298,9 @@ double ms_cell_phi_at(const ms_cell *cl, int v)
 static double core_level(const ms_cell *cl, int margin)
 {
     double fl = INFINITY;
-    for (int k = 0; k < cl->n; ++k)
-        if (2 * cl->hop[k] <= margin)
-            fl = fmin(fl, cl->phi[k] + 1);
+    for (int k = 0; k < cl->n; ++k) /* a comparison, not fmin: a call per vertex */
+        if (2 * cl->hop[k] <= margin && cl->phi[k] + 1 < fl)
+            fl = cl->phi[k] + 1;
     if (!isfinite(fl))
         fl = 0;
     return fmax(1e-3, 4 * fmax(fl, 0.0));
@@ -505,7 +505,10 @@ void ms_cells_geometry_changed(ms_cells *c)
         refresh_mass(c, &c->cell[i]);
 }
 
-static void cell_centre(const ms_cells *c, ms_cell *cl, double *nrm)
+/* the centre of mass, its projection to the nearest support vertex and
+ * that vertex's normal; with ball, also a ball around the centre of mass
+ * holding every support vertex (its radius from the same distances) */
+static void cell_centre(const ms_cells *c, ms_cell *cl, double *nrm, double *ball)
 {
     const ms_finemesh *fm = c->fm;
     double s = 0, x[3] = {0, 0, 0};
@@ -522,7 +525,7 @@ static void cell_centre(const ms_cells *c, ms_cell *cl, double *nrm)
     }
     /* project to the nearest support vertex */
     int best = 0;
-    double bd = INFINITY;
+    double bd = INFINITY, far = 0;
     for (int k = 0; k < cl->n; ++k) {
         const double *p = fm->mesh.x + 3 * cl->vid[k];
         double d2 = (p[0] - x[0]) * (p[0] - x[0]) + (p[1] - x[1]) * (p[1] - x[1]) +
@@ -531,10 +534,20 @@ static void cell_centre(const ms_cells *c, ms_cell *cl, double *nrm)
             bd = d2;
             best = k;
         }
+        if (d2 > far) /* not fmax: a call per vertex */
+            far = d2;
     }
     for (int d = 0; d < 3; ++d) {
         cl->centre[d] = fm->mesh.x[3 * cl->vid[best] + d];
         nrm[d] = fm->geom.normal[3 * cl->vid[best] + d];
+    }
+    if (ball) {
+        if (isfinite(x[0] + x[1] + x[2] + far)) {
+            memcpy(ball, x, 3 * sizeof(double));
+            ball[3] = sqrt(far);
+        } else { /* no mass on the support: around the vertices' mean */
+            ms_cells_support_ball(c, cl->vid, cl->n, ball);
+        }
     }
 }
 
@@ -587,7 +600,7 @@ static int new_cell(ms_cells *c, ms_cell *cl, int index, const double *phi_all, 
     ms_finemesh_ensure(c->fm, cl->vid, cl->n);
     ms_rng_seed(&cl->rng, c->p.seed, (uint64_t)index);
     double nrm[3];
-    cell_centre(c, cl, nrm);
+    cell_centre(c, cl, nrm, NULL);
     cl->mass0 = cl->mass;
     double th = 2 * M_PI * ms_rng_uniform(&cl->rng);
     cl->e[0] = cl->e[1] = cl->e[2] = 0;
@@ -1781,7 +1794,9 @@ void ms_cells_support_ball(const ms_cells *c, const int *vid, int n, double ball
     for (int k = 0; k < n; ++k) {
         ms_finemesh_position(fm, vid[k], p);
         double dx = p[0] - m[0], dy = p[1] - m[1], dz = p[2] - m[2];
-        r2 = fmax(r2, dx * dx + dy * dy + dz * dz);
+        const double d2 = dx * dx + dy * dy + dz * dz;
+        if (d2 > r2)
+            r2 = d2;
     }
     memcpy(ball, m, sizeof m);
     ball[3] = sqrt(r2);
@@ -1805,9 +1820,10 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
             continue;
         ms_cell *cl = &c->cell[i];
         double nrm[3];
-        cell_centre(c, cl, nrm);
-        if (split)
-            support_sphere(c, cl);
+        /* in a distributed run also the ball of the support, shared with
+         * the centres (any ball that holds the support will do, the same
+         * on every rank: the owner's) */
+        cell_centre(c, cl, nrm, split ? cl->sphere : NULL);
         /* for migrate, after the support updates (which drop the solver) */
         cl->setup_due = cl->mg.nlev == 0;
         cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
@@ -2693,8 +2709,13 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     int *todo = malloc((size_t)(c->n ? c->n : 1) * sizeof(int)), ntodo = 0;
     if (!todo)
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory rebuilding supports");
+    /* which ones (a scan of every held support: in parallel), then their
+     * indices in ascending order */
+#pragma omp parallel for schedule(dynamic, 4) if (c->n > 8)
     for (int i = 0; i < c->n; ++i)
-        if (needs_rebuild(c, &c->cell[i]))
+        todo[i] = needs_rebuild(c, &c->cell[i]);
+    for (int i = 0; i < c->n; ++i)
+        if (todo[i])
             todo[ntodo++] = i;
     int nthr = 1;
 #ifdef _OPENMP
