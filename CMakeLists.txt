@@ -166,7 +166,7 @@ endforeach()
 if(MS_SANITIZE)
   # the distributed runs under the sanitizers too (the halo's bugs showed only
   # there), without LeakSanitizer: Open MPI keeps allocations until exit
-  set_tests_properties(test_mpi PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+  set_tests_properties(test_mpi test_bench_scaling PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
 endif()
 
 # --- benchmarks (built, not run by ctest) -----------------------------------

@@ -58,12 +58,12 @@ demo: build
 	@echo "   then: build/morphosurf analyze demo   (tables and figures in demo/analysis/)"
 
 # the whole suite, then the fast tests again under AddressSanitizer and
-# UndefinedBehaviorSanitizer (the long physics tests only in check-sanitize)
+# UndefinedBehaviorSanitizer (the long physics tests and the benchmark script's test only in check-sanitize)
 check: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 	@$(MAKE) --no-print-directory check-sanitize-quick
 
-SANITIZE_SLOW = test_cells|test_flow|test_coupled|test_restart$$|test_examples
+SANITIZE_SLOW = test_cells|test_flow|test_coupled|test_restart$$|test_examples|test_bench_scaling
 
 sanitize-build: deps
 	@cmake -S . -B $(BUILD)-sanitize -DCMAKE_BUILD_TYPE=Debug -DCMAKE_C_FLAGS_DEBUG="-O1 -g" \
