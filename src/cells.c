@@ -690,22 +690,59 @@ static inline double interaction_phi(const ms_cells *c, const ms_cell *cl, int k
                : cl->phi[k];
 }
 
+/* the first k with vid[k] >= v (vid ascending) */
+static int first_at_or_after(const int *vid, int n, int v)
+{
+    int lo = 0, hi = n;
+    while (lo < hi) {
+        const int mid = lo + (hi - lo) / 2;
+        if (vid[mid] < v)
+            lo = mid + 1;
+        else
+            hi = mid;
+    }
+    return lo;
+}
+
+/* this thread's share [*v0, *v1) of the fine vertices 0 .. nv - 1, an even
+ * split (the whole range outside a parallel region) */
+static void thread_vertex_range(int nv, int *v0, int *v1)
+{
+    int T = 1, t = 0;
+#ifdef _OPENMP
+    T = omp_get_num_threads();
+    t = omp_get_thread_num();
+#endif
+    *v0 = (int)((long long)nv * t / T);
+    *v1 = (int)((long long)nv * (t + 1) / T);
+}
+
 /* the interaction sums S1, S2 over all cells at t^n, at the vertices of
  * the held supports (the only ones read: each cell reads them at its own
- * support), so the cost follows the held cells, not the fine mesh */
+ * support), so the cost follows the held cells, not the fine mesh.  In
+ * parallel over ranges of fine vertices: each thread visits every cell in
+ * ascending order but only its support vertices in the thread's range, so
+ * every vertex sums its cells in the same order on any number of threads */
 static void accumulate(ms_cells *c)
 {
-    for (int i = 0; i < c->n; ++i) {
-        const ms_cell *cl = &c->cell[i];
-        for (int k = 0; k < cl->n; ++k)
-            c->S1[cl->vid[k]] = c->S2[cl->vid[k]] = 0;
-    }
-    for (int i = 0; i < c->n; ++i) {
-        const ms_cell *cl = &c->cell[i];
-        for (int k = 0; k < cl->n; ++k) {
-            double f = interaction_phi(c, cl, k);
-            c->S1[cl->vid[k]] += (f + 1) * (f + 1);
-            c->S2[cl->vid[k]] += (f * f - 1) * (f * f - 1);
+    const int nv = c->fm->mesh.nv;
+#pragma omp parallel if (c->n > 8)
+    {
+        int v0, v1;
+        thread_vertex_range(nv, &v0, &v1);
+        for (int i = 0; i < c->n; ++i) {
+            const ms_cell *cl = &c->cell[i];
+            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1; ++k)
+                c->S1[cl->vid[k]] = c->S2[cl->vid[k]] = 0;
+        }
+        for (int i = 0; i < c->n; ++i) {
+            const ms_cell *cl = &c->cell[i];
+            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
+                 ++k) {
+                double f = interaction_phi(c, cl, k);
+                c->S1[cl->vid[k]] += (f + 1) * (f + 1);
+                c->S2[cl->vid[k]] += (f * f - 1) * (f * f - 1);
+            }
         }
     }
 }
@@ -2821,14 +2858,30 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
     long fail = (dense ? !off : !vt) || !deg || (split && !ldeg);
     if (!fail && !dense) /* room for every touched vertex */
         fail = !(touched = malloc((size_t)(held ? held : 1) * sizeof(int)));
-    for (int i = 0; i < n && !fail; ++i) /* the counts */
+    /* the counts; the dense table in parallel over ranges of vertices, each
+     * thread visiting the cells in ascending order (as accumulate does) */
+    if (!fail && dense) {
+#pragma omp parallel reduction(+ : tot) if (n > 8)
+        {
+            int v0, v1;
+            thread_vertex_range(nv, &v0, &v1);
+            for (int i = 0; i < n; ++i) {
+                const ms_cell *cl = &c->cell[i];
+                for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
+                     ++k)
+                    if (cl->phi[k] > -0.5) {
+                        off[cl->vid[k] + 1]++;
+                        tot++;
+                    }
+            }
+        }
+    }
+    for (int i = 0; i < n && !fail && !dense; ++i)
         for (int k = 0; k < c->cell[i].n; ++k)
             if (c->cell[i].phi[k] > -0.5) {
                 const int v = c->cell[i].vid[k];
                 tot++;
-                if (dense)
-                    off[v + 1]++;
-                else if (vt[2 * v + 1]++ == 0)
+                if (vt[2 * v + 1]++ == 0)
                     touched[nt++] = v;
             }
     if (!fail) {
@@ -2840,12 +2893,22 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
             off[v + 1] += off[v];
         int *fill = calloc((size_t)nv, sizeof(int));
         fail = !fill;
-        for (int i = 0; i < n && !fail; ++i)
-            for (int k = 0; k < c->cell[i].n; ++k)
-                if (c->cell[i].phi[k] > -0.5) {
-                    const int v = c->cell[i].vid[k];
-                    who[off[v] + fill[v]++] = i;
+        if (fill) {
+#pragma omp parallel if (n > 8)
+            {
+                int v0, v1;
+                thread_vertex_range(nv, &v0, &v1);
+                for (int i = 0; i < n; ++i) {
+                    const ms_cell *cl = &c->cell[i];
+                    for (int k = first_at_or_after(cl->vid, cl->n, v0);
+                         k < cl->n && cl->vid[k] < v1; ++k)
+                        if (cl->phi[k] > -0.5) {
+                            const int v = cl->vid[k];
+                            who[off[v] + fill[v]++] = i;
+                        }
                 }
+            }
+        }
         free(fill);
     } else if (!fail) {
         for (int q = 0, at = 0; q < nt; ++q) {
