@@ -199,10 +199,25 @@ static void w_cat(wctx *w, hid_t loc, const char *name, hid_t ftype, hid_t mtype
                        : tmp;
     if (!dst)
         return;
-    for (int i = 0; i < n; ++i) {
-        if (count[i])
-            memcpy(dst, piece[i], (size_t)count[i] * es);
-        dst += (size_t)count[i] * es;
+    /* the pieces' offsets, then the copies in parallel (the record before
+     * every step copies all the cells' arrays: about 8 doubles per support
+     * vertex); one after the other where there is no room for the offsets */
+    size_t *at = malloc(((size_t)n + 1) * sizeof *at);
+    if (at) {
+        at[0] = 0;
+        for (int i = 0; i < n; ++i)
+            at[i + 1] = at[i] + (size_t)count[i] * es;
+#pragma omp parallel for schedule(dynamic, 4) if (n > 8 && total > 100000)
+        for (int i = 0; i < n; ++i)
+            if (count[i])
+                memcpy(dst + at[i], piece[i], (size_t)count[i] * es);
+        free(at);
+    } else {
+        for (int i = 0; i < n; ++i) {
+            if (count[i])
+                memcpy(dst, piece[i], (size_t)count[i] * es);
+            dst += (size_t)count[i] * es;
+        }
     }
     if (!w->rec)
         w_ds(w, loc, name, ftype, mtype, 1, &total, tmp);
