@@ -100,7 +100,10 @@
  * parallel over cells (OpenMP) and its result does not depend on the number
  * of threads: the solves (one thread may first run the model's side job,
  * the surface's next factorisation), the support rebuilds (one scratch per
- * thread), the centres and the neighbour lists.  A distributed run (par.h)
+ * thread), the centres and the neighbour lists; the interaction sums and
+ * the table of the cells at each vertex are parallel over ranges of fine
+ * vertices, each vertex taking its cells in ascending order on any number
+ * of threads (accumulate).  A distributed run (par.h)
  * splits them over ranks, each holding only its own cells and their halo
  * (section "Halo" below).
  */
