@@ -693,18 +693,24 @@ static inline double interaction_phi(const ms_cells *c, const ms_cell *cl, int k
                : cl->phi[k];
 }
 
-/* the first k with vid[k] >= v (vid ascending) */
-static int first_at_or_after(const int *vid, int n, int v)
+/* the first k in [lo, n) with u[k] >= v (u ascending), n if none */
+static long lower_bound_from(const int *u, long lo, long n, int v)
 {
-    int lo = 0, hi = n;
+    long hi = n;
     while (lo < hi) {
-        const int mid = lo + (hi - lo) / 2;
-        if (vid[mid] < v)
+        const long mid = lo + (hi - lo) / 2;
+        if (u[mid] < v)
             lo = mid + 1;
         else
             hi = mid;
     }
     return lo;
+}
+
+/* the first k with vid[k] >= v (vid ascending) */
+static int first_at_or_after(const int *vid, int n, int v)
+{
+    return (int)lower_bound_from(vid, 0, n, v);
 }
 
 /* this thread's share [*v0, *v1) of the fine vertices 0 .. nv - 1, an even
@@ -3257,18 +3263,11 @@ static void top2_held(const ms_cells *c, double *p1, int *c1, double *p2, int *c
  * it), *at moved there: the held supports are ascending too */
 static long sorted_find(const int *u, long n, long *at, int v)
 {
-    long lo = *at, hi = n;
+    long lo = *at;
     if (lo >= n || u[lo] > v)
         lo = 0;
-    while (lo < hi) {
-        const long mid = lo + (hi - lo) / 2;
-        if (u[mid] < v)
-            lo = mid + 1;
-        else
-            hi = mid;
-    }
-    *at = lo;
-    return lo;
+    *at = lower_bound_from(u, lo, n, v);
+    return *at;
 }
 
 /* The reports of this rank in a distributed frame (5 doubles each: v, p1,
