@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Strong scaling of a running simulation on one machine: one thread against
 # P threads of one process and against P MPI ranks of one thread each
-# (docs/performance.md, "Strong scaling, reproduced by bench/scaling.sh").
+# (docs/performance.md, "Session 21: the strong-scaling protocol as a benchmark").
 #
 #   bench/scaling.sh [--quick] [--rounds R] [--steps S] [--np P] [--bin PATH]
 #                    [--base DIR] [--work DIR] [--keep]
@@ -32,7 +32,7 @@
 # h5diff is installed, the checkpoint's datasets): results do not depend on
 # the number of threads or ranks.  Exit 2 on a usage error.
 set -u
-usage() { sed -n '5,6p' "$0" | sed 's/^# *//'; exit 2; }
+usage() { sed -n '6,7p' "$0" | sed 's/^# *//'; exit 2; }
 HERE=$(cd "$(dirname "$0")/.." && pwd)
 BIN="$HERE/build/morphosurf"
 QUICK=0 R="" S="" P=2 BASE="" WORK="" KEEP=0
