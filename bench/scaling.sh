@@ -32,7 +32,7 @@
 # h5diff is installed, the checkpoint's datasets): results do not depend on
 # the number of threads or ranks.  Exit 2 on a usage error.
 set -u
-usage() { sed -n '6,7p' "$0" | sed 's/^# *//'; exit 2; }
+usage() { sed -n '6,7p' "$0" | sed 's/^# *//'; exit "${1:-2}"; }
 HERE=$(cd "$(dirname "$0")/.." && pwd)
 BIN="$HERE/build/morphosurf"
 QUICK=0 R="" S="" P=2 BASE="" WORK="" KEEP=0
@@ -46,7 +46,7 @@ while [ $# -gt 0 ]; do
     --base) BASE="${2:-}"; shift ;;
     --work) WORK="${2:-}"; shift ;;
     --keep) KEEP=1 ;;
-    -h|--help) usage ;;
+    -h|--help) usage 0 ;;
     *) echo "scaling.sh: unknown option '$1'" >&2; usage ;;
   esac
   shift
