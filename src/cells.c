@@ -3088,23 +3088,34 @@ static int energy_cells(const ms_cells *c, int own_only, double *ch, double *in)
     int ok = s1 && s1q && sw && swq && low;
     for (int v = 0; ok && v < nv; ++v)
         low[v] = -1;
-    for (int i = 0; ok && i < c->n; ++i) {
-        const ms_cell *cl = &c->cell[i];
-        for (int k = 0; k < cl->n; ++k) {
-            const int v = cl->vid[k];
-            double f = cl->phi[k], a = (f + 1) * (f + 1), w = 0.25 * (1 - f * f) * (1 - f * f);
-            s1[v] += a;
-            s1q[v] += a * a;
-            sw[v] += w;
-            swq[v] += w * w;
-            if (low[v] < 0)
-                low[v] = i;
+    /* the sums at each vertex over its cells in ascending order, in parallel
+     * over ranges of vertices (as accumulate), then each cell's parts in
+     * parallel over the cells */
+#pragma omp parallel if (ok && c->n > 8)
+    {
+        int v0, v1;
+        thread_vertex_range(nv, &v0, &v1);
+        for (int i = 0; ok && i < c->n; ++i) {
+            const ms_cell *cl = &c->cell[i];
+            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
+                 ++k) {
+                const int v = cl->vid[k];
+                double f = cl->phi[k], a = (f + 1) * (f + 1),
+                       w = 0.25 * (1 - f * f) * (1 - f * f);
+                s1[v] += a;
+                s1q[v] += a * a;
+                sw[v] += w;
+                swq[v] += w * w;
+                if (low[v] < 0)
+                    low[v] = i;
+            }
         }
     }
-    for (int i = 0; ok && i < c->n; ++i) {
+#pragma omp parallel for schedule(dynamic, 2) if (ok && c->n > 8)
+    for (int i = 0; i < c->n; ++i) {
         const ms_cell *cl = &c->cell[i];
         ch[i] = in[i] = 0;
-        if (cl->absent || (own_only && !ms_cells_owns(c, i)))
+        if (!ok || cl->absent || (own_only && !ms_cells_owns(c, i)))
             continue;
         double F = 0;
         for (int t = 0; t < cl->nt; ++t) {
