@@ -707,10 +707,12 @@ static long lower_bound_from(const int *u, long lo, long n, int v)
     return lo;
 }
 
-/* the first k with vid[k] >= v (vid ascending) */
-static int first_at_or_after(const int *vid, int n, int v)
+/* the support vertices kr[0] <= k < kr[1] of cl that lie in [v0, v1) (vid
+ * ascending) */
+static void support_range(const ms_cell *cl, int v0, int v1, int kr[2])
 {
-    return (int)lower_bound_from(vid, 0, n, v);
+    kr[0] = (int)lower_bound_from(cl->vid, 0, cl->n, v0);
+    kr[1] = (int)lower_bound_from(cl->vid, kr[0], cl->n, v1);
 }
 
 /* this thread's share [*v0, *v1) of the fine vertices 0 .. nv - 1, an even
@@ -741,13 +743,16 @@ static void accumulate(ms_cells *c)
         thread_vertex_range(nv, &v0, &v1);
         for (int i = 0; i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
-            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1; ++k)
+            int kr[2];
+            support_range(cl, v0, v1, kr);
+            for (int k = kr[0]; k < kr[1]; ++k)
                 c->S1[cl->vid[k]] = c->S2[cl->vid[k]] = 0;
         }
         for (int i = 0; i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
-            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
-                 ++k) {
+            int kr[2];
+            support_range(cl, v0, v1, kr);
+            for (int k = kr[0]; k < kr[1]; ++k) {
                 double f = interaction_phi(c, cl, k);
                 c->S1[cl->vid[k]] += (f + 1) * (f + 1);
                 c->S2[cl->vid[k]] += (f * f - 1) * (f * f - 1);
@@ -2834,6 +2839,37 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     return MS_OK;
 }
 
+/* A pass over the dense table of the cells with phi > -0.5 at each fine
+ * vertex (ms_cells_neighbours): with who NULL the counts into off[v + 1],
+ * else who filled at off[v] + fill[v]; the entries visited are returned.
+ * In parallel over ranges of vertices, each thread visiting the cells in
+ * ascending order (as accumulate), so every vertex lists its cells
+ * ascending on any number of threads. */
+static long long vertex_table_pass(const ms_cells *c, int nv, int *off, int *fill, int *who)
+{
+    long long tot = 0;
+#pragma omp parallel reduction(+ : tot) if (c->n > 8)
+    {
+        int v0, v1;
+        thread_vertex_range(nv, &v0, &v1);
+        for (int i = 0; i < c->n; ++i) {
+            const ms_cell *cl = &c->cell[i];
+            int kr[2];
+            support_range(cl, v0, v1, kr);
+            for (int k = kr[0]; k < kr[1]; ++k)
+                if (cl->phi[k] > -0.5) {
+                    const int v = cl->vid[k];
+                    if (who)
+                        who[off[v] + fill[v]++] = i;
+                    else
+                        off[v + 1]++;
+                    tot++;
+                }
+        }
+    }
+    return tot;
+}
+
 int ms_cells_neighbours(ms_cells *c, ms_err *err)
 {
     double t0 = now();
@@ -2867,24 +2903,8 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
     long fail = (dense ? !off : !vt) || !deg || (split && !ldeg);
     if (!fail && !dense) /* room for every touched vertex */
         fail = !(touched = malloc((size_t)(held ? held : 1) * sizeof(int)));
-    /* the counts; the dense table in parallel over ranges of vertices, each
-     * thread visiting the cells in ascending order (as accumulate does) */
-    if (!fail && dense) {
-#pragma omp parallel reduction(+ : tot) if (n > 8)
-        {
-            int v0, v1;
-            thread_vertex_range(nv, &v0, &v1);
-            for (int i = 0; i < n; ++i) {
-                const ms_cell *cl = &c->cell[i];
-                for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
-                     ++k)
-                    if (cl->phi[k] > -0.5) {
-                        off[cl->vid[k] + 1]++;
-                        tot++;
-                    }
-            }
-        }
-    }
+    if (!fail && dense) /* the counts */
+        tot = vertex_table_pass(c, nv, off, NULL, NULL);
     for (int i = 0; i < n && !fail && !dense; ++i)
         for (int k = 0; k < c->cell[i].n; ++k)
             if (c->cell[i].phi[k] > -0.5) {
@@ -2902,22 +2922,8 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
             off[v + 1] += off[v];
         int *fill = calloc((size_t)nv, sizeof(int));
         fail = !fill;
-        if (fill) {
-#pragma omp parallel if (n > 8)
-            {
-                int v0, v1;
-                thread_vertex_range(nv, &v0, &v1);
-                for (int i = 0; i < n; ++i) {
-                    const ms_cell *cl = &c->cell[i];
-                    for (int k = first_at_or_after(cl->vid, cl->n, v0);
-                         k < cl->n && cl->vid[k] < v1; ++k)
-                        if (cl->phi[k] > -0.5) {
-                            const int v = cl->vid[k];
-                            who[off[v] + fill[v]++] = i;
-                        }
-                }
-            }
-        }
+        if (fill)
+            vertex_table_pass(c, nv, off, fill, who);
         free(fill);
     } else if (!fail) {
         for (int q = 0, at = 0; q < nt; ++q) {
@@ -3097,8 +3103,9 @@ static int energy_cells(const ms_cells *c, int own_only, double *ch, double *in)
         thread_vertex_range(nv, &v0, &v1);
         for (int i = 0; ok && i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
-            for (int k = first_at_or_after(cl->vid, cl->n, v0); k < cl->n && cl->vid[k] < v1;
-                 ++k) {
+            int kr[2];
+            support_range(cl, v0, v1, kr);
+            for (int k = kr[0]; k < kr[1]; ++k) {
                 const int v = cl->vid[k];
                 double f = cl->phi[k], a = (f + 1) * (f + 1),
                        w = 0.25 * (1 - f * f) * (1 - f * f);
