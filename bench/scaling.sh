@@ -16,21 +16,24 @@
 #     steps, a self-check in well under a minute.
 # Each round runs, for each mode ("1t": 1 thread; "Pt": P threads; "Pr": P
 # ranks under `mpirun --bind-to core`, skipped without mpirun or an MPI
-# build), two continuations of the state with --restart: 2 steps and 2 + S
-# steps, without periodic checkpoints (the paper's runs write one every 1000
-# steps).  A mode's time is the difference of the two runs' timed phases
-# (summary.json, timers_seconds, without the outputs and without the
-# thread-second and side-job sub-timers): so the first steps after a
-# restart, which set up every solver, and the start-up are left out.  The
-# order of the modes alternates between rounds (this machine's speed drifts
-# by several per cent over minutes).
+# build), one continuation of the state with --restart for 2 + S steps,
+# without periodic checkpoints (the paper's runs write one every 1000 steps),
+# and with --verbose, whose line per step gives the step's wall seconds
+# (without the outputs and the record of the last good state).  A mode's
+# time is the sum over the last S steps: the first 2 after a restart, which
+# set up every solver, and the start-up are left out.  The order of the
+# modes alternates between rounds (this machine's speed drifts by several
+# per cent over minutes).
 #
 # Printed: each round's times and efficiencies T_1t / (P T_mode), then the
-# medians of the times and the median and range of the rounds' efficiencies.
-# Self-check (exit 1 if it fails): every continuation of 2 + S steps ends in
-# bitwise the state of the first one (series.csv, cells.csv and, where
-# h5diff is installed, the checkpoint's datasets): results do not depend on
-# the number of threads or ranks.  Exit 2 on a usage error.
+# medians of the times, the median and range of the rounds' efficiencies,
+# and the median over all rounds' steps of the step-by-step efficiency
+# t_1t(k) / (P t_mode(k)) of the same step k (every mode computes the same
+# steps: a slow minute of the machine then moves a few steps, not a round).
+# Self-check (exit 1 if it fails): every continuation ends in bitwise the
+# state of the first one (series.csv, cells.csv and, where h5diff is
+# installed, the checkpoint's datasets): results do not depend on the
+# number of threads or ranks.  Exit 2 on a usage error.
 set -u
 usage() { sed -n '6,7p' "$0" | sed 's/^# *//'; exit "${1:-2}"; }
 HERE=$(cd "$(dirname "$0")/.." && pwd)
@@ -81,13 +84,12 @@ export OMPI_MCA_btl_vader_single_copy_mechanism=${OMPI_MCA_btl_vader_single_copy
 
 # the value of "key": in summary.json (the first one)
 json_num() { awk -v k="\"$2\":" '$1 == k { gsub(/,/, "", $2); print $2; exit }' "$1"; }
-# the timed phases of a run: timers_seconds without outputs and sub-timers
-phases() {
-  awk '/"timers_seconds": \{/ { on = 1; next }
-       on && /\}/ { exit }
-       on { k = $1; gsub(/[":]/, "", k); v = $2; gsub(/,/, "", v);
-            if (k !~ /^output/ && k !~ /_thread$/ && k != "surface_factor_ahead") s += v }
-       END { printf "%.6f\n", s }' "$1/summary.json"
+# a continuation's steps after the first two: "step wall" lines, from the
+# --verbose lines of its log
+step_walls() {
+  awk '/^step=/ { k = substr($1, 6); w = ""
+         for (i = 2; i <= NF; ++i) if ($i ~ /^wall=/) w = substr($i, 6)
+         if (w != "" && ++n > 2) print k, w }' "$1"
 }
 
 if [ -z "$BASE" ]; then
@@ -118,7 +120,7 @@ cont() {
   [ -f "$BASE/series.csv" ] && cp "$BASE/series.csv" "$BASE/cells.csv" "$d/" 2>/dev/null
   tend=$(awk -v a="$T0" -v n="$n" -v h="$DT" 'BEGIN { printf "%.10g", a + n * h }')
   set -- run --restart "$d" --set time.t_end="$tend" --set output.checkpoint_interval=0 \
-    --set output.frame_interval=0 --quiet
+    --set output.frame_interval=0 --verbose
   case "$mode" in
     1t) OMP_NUM_THREADS=1 "$BIN" "$@" ;;
     *t) OMP_NUM_THREADS=$P "$BIN" "$@" ;;
@@ -129,21 +131,25 @@ cont() {
 status=0
 ref=""
 declare -A T
-echo "continuing from t = $T0 (dt = $DT): $R round(s) of 2 + $S against 2 steps, modes $MODES"
+PAIRS="$WORK/pairs"
+: >"$PAIRS"
+echo "continuing from t = $T0 (dt = $DT): $R round(s) of 2 + $S steps, timed over the last $S, modes $MODES"
 for r in $(seq 1 "$R"); do
   order="$MODES"
   [ $((r % 2)) = 0 ] && order=$(tr ' ' '\n' <<<"$MODES" | tac | tr '\n' ' ')
   for m in $order; do
-    for n in 2 $((S + 2)); do
-      if ! cont "$m" "$n" "$WORK/$m.$n"; then
-        echo "scaling.sh: the $m continuation of $n steps failed:" >&2
-        tail -n 5 "$WORK/$m.$n.log" >&2
-        exit 1
-      fi
-    done
-    a=$(phases "$WORK/$m.2") b=$(phases "$WORK/$m.$((S + 2))")
-    T[$r,$m]=$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.3f", b - a }')
-    d="$WORK/$m.$((S + 2))"
+    d="$WORK/$m.$r"
+    if ! cont "$m" $((S + 2)) "$d"; then
+      echo "scaling.sh: the $m continuation of $((S + 2)) steps failed:" >&2
+      tail -n 5 "$d.log" >&2
+      exit 1
+    fi
+    step_walls "$d.log" >"$d.steps"
+    if [ "$(wc -l <"$d.steps")" -ne "$S" ]; then
+      echo "scaling.sh: the $m continuation printed $(wc -l <"$d.steps") timed steps, not $S" >&2
+      exit 1
+    fi
+    T[$r,$m]=$(awk '{ s += $2 } END { printf "%.3f", s }' "$d.steps")
     if [ -z "$ref" ]; then
       ref="$WORK/ref" && rm -rf "$ref" && cp -r "$d" "$ref"
     else
@@ -161,18 +167,23 @@ for r in $(seq 1 "$R"); do
   for m in $MODES; do
     [ "$m" = 1t ] && continue
     line="$line  eff($m) $(awk -v a="${T[$r,1t]}" -v b="${T[$r,$m]}" -v p="$P" 'BEGIN { printf "%.1f %%", 100 * a / (p * b) }')"
+    # the same steps, one by one (the state is the same in every mode)
+    awk -v m="$m" -v p="$P" 'NR == FNR { t1[$1] = $2; next }
+      ($1 in t1) && $2 > 0 { printf "%s %.6f\n", m, 100 * t1[$1] / (p * $2) }' \
+      "$WORK/1t.$r.steps" "$WORK/$m.$r.steps" >>"$PAIRS"
   done
   echo "$line"
 done
 
 median() { sort -g | awk '{ v[NR] = $1 } END { if (NR % 2) print v[(NR + 1) / 2]; else printf "%.4g\n", (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
-echo "over $R round(s), $S steps (the timed phases, s):"
+echo "over $R round(s) of $S timed steps (wall seconds of the steps):"
 for m in $MODES; do
   med=$(for r in $(seq 1 "$R"); do echo "${T[$r,$m]}"; done | median)
   line="  $m: median $med s ($(awk -v t="$med" -v s="$S" 'BEGIN { printf "%.3f", t / s }') s per step)"
   if [ "$m" != 1t ]; then
     effs=$(for r in $(seq 1 "$R"); do awk -v a="${T[$r,1t]}" -v b="${T[$r,$m]}" -v p="$P" 'BEGIN { printf "%.1f\n", 100 * a / (p * b) }'; done)
     line="$line, efficiency median $(median <<<"$effs") % (range $(sort -g <<<"$effs" | head -n1)-$(sort -g <<<"$effs" | tail -n1) %)"
+    line="$line; step by step: median $(awk -v m="$m" '$1 == m { print $2 }' "$PAIRS" | median | awk '{ printf "%.1f", $1 }') % of $(awk -v m="$m" '$1 == m' "$PAIRS" | wc -l) steps"
   fi
   echo "$line"
 done

@@ -2,10 +2,12 @@
 # The strong-scaling benchmark (bench/scaling.sh) works and checks itself:
 #  1. --quick (N = 32 at resolution 4, one round of 4 steps): exit 0, a time
 #     and an efficiency for each mode (1 thread, 2 threads and, where mpirun
-#     and an MPI build exist, 2 ranks), and its self-check that every mode
-#     ended in bitwise the same state;
+#     and an MPI build exist, 2 ranks), the step-by-step efficiency, and its
+#     self-check that every mode ended in bitwise the same state;
 #  2. its self-check fails (exit 1, naming the file and the mode) when one
-#     mode ends in another state (a series with a row more on 2 threads);
+#     mode ends in another state (a series with a row more on 2 threads),
+#     and it stops (exit 1) when a continuation does not print the wall
+#     seconds of its steps;
 #  3. usage errors exit 2 with a message: --np 1, --rounds 0, an unknown
 #     option, a --base without a checkpoint, a missing binary.
 # It measures nothing: the times it prints here come from a loaded machine.
@@ -33,6 +35,9 @@ if command -v mpirun >/dev/null 2>&1 && "$M" --version | grep -q "^MPI: yes"; th
   grep -Eq "^  2r: .*efficiency median [0-9.]+ %" <<<"$out" && ok "--quick: an efficiency for 2 ranks" ||
     bad "--quick: no efficiency for 2 ranks"
 fi
+grep -Eq "^  2t: .*step by step: median [0-9.]+ % of 4 steps" <<<"$out" &&
+  ok "--quick: a step-by-step efficiency for 2 threads over the 4 timed steps" ||
+  bad "--quick: no step-by-step efficiency for 2 threads"
 
 # 2. the self-check fails when a mode ends elsewhere: a binary (a wrapper
 # around MORPHOSURF) that adds a row to the series of its 2-thread
@@ -52,6 +57,21 @@ if [ $rc -eq 1 ] && grep -q "^FAIL: series.csv of mode 2t" <<<"$out" && grep -q 
 else
   bad "a mode that ends elsewhere: exit $rc"
   echo "$out" | tail -n 5 | sed 's/^/     /'
+fi
+
+# ... and fails when a continuation does not report its steps' times (a
+# binary whose --verbose lines are lost)
+cat >"$T/mute" <<EOF
+#!/usr/bin/env bash
+"$M" "\$@" 2>/dev/null
+EOF
+chmod +x "$T/mute"
+out=$(bash "$B" --base "$T/q/base" --rounds 1 --steps 1 --bin "$T/mute" --work "$T/m" 2>&1)
+rc=$?
+if [ $rc -eq 1 ] && grep -q "printed 0 timed steps, not 1" <<<"$out"; then
+  ok "a continuation without step times: exit 1, $(grep -m1 'printed' <<<"$out")"
+else
+  bad "a continuation without step times: exit $rc: $out"
 fi
 
 # 3. usage errors
