@@ -1062,7 +1062,7 @@ int ms_model_run(ms_model *m, const char *dir, int quiet, ms_err *err)
             m->last_good_seconds += wall() - tg;
         }
         rec_ok = rc_rec >= 0;
-        double step_dt = fmin(dt, c->time.t_end - m->t), t_prev = m->t, tw0 = wall();
+        double step_dt = ms_next_step(dt, m->t, c->time.t_end), t_prev = m->t, tw0 = wall();
         rc = ms_model_step(m, step_dt, err);
         if (rc < 0)
             break;

@@ -286,6 +286,12 @@ static int relax_checkpoint(ms_helfrich *h, const ms_relax_opts *o, run_out *out
     return MS_OK;
 }
 
+double ms_next_step(double dt, double t, double t_end)
+{
+    const double left = t_end - t;
+    return left < dt * (1 - 1e-9) ? left : dt;
+}
+
 int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err *err)
 {
     memset(r, 0, sizeof *r);
@@ -317,7 +323,7 @@ int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err 
 #define RELAX_STOPPED (o->stop && *o->stop)
     while (rc >= 0 && RELAX_GOES_ON && !RELAX_STOPPED) {
         double tstep = wall();
-        double step_dt = fmin(st->dt, o->t_end - h->t);
+        double step_dt = ms_next_step(st->dt, h->t, o->t_end);
         double F0 = h->energy, t_before = h->t, lA = h->lambda_A, lV = h->lambda_V;
         long step_before = h->step;
         if (o->adaptive) {

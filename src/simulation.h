@@ -102,6 +102,14 @@ int ms_start_shape(ms_mesh *m, int level, double radius, int branch, double pert
  * outdir). */
 int ms_relax(ms_helfrich *h, const ms_relax_opts *o, ms_relax_result *r, ms_err *err);
 
+/* The size of the next step of a run to t_end with steps of dt, at time t:
+ * dt, or the time left when that is shorter -- unless it falls short of dt
+ * only by the rounding of t (t_end a multiple of dt).  Such a last step of
+ * dt (1 - 1e-15) would compute the same state with a matrix of another dt,
+ * and the solvers would factorise afresh for it (surface: 40 ms at level 4;
+ * cells on the LU path: every cell). */
+double ms_next_step(double dt, double t, double t_end);
+
 /* Continuation step: ramp the volume target from the current volume to the
  * reduced volume vr (at the current area target) over ramp_time starting
  * now, then relax with the options o for at most t_budget after the ramp

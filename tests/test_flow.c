@@ -487,6 +487,44 @@ static void test_kappa_rescaled_preconditioner(void)
     free(x[1]);
 }
 
+/* The step sizes of a run to t_end (ms_next_step, as the run loops of
+ * model.c and simulation.c use it): with t_end = t0 + n dt every step is dt,
+ * bitwise, although t reaches t_end only up to rounding (from t0 = 0.1 with
+ * dt = 0.005, min(dt, t_end - t) made the 22nd step 1e-17 shorter, and
+ * every solver factorised afresh for it); a t_end between steps still ends
+ * with the short step that reaches it. */
+static void test_next_step(void)
+{
+    const struct {
+        double t0, dt, n;
+    } runs[] = {{0.1, 0.005, 22}, {0, 0.005, 40}, {0, 1e-3, 1000}, {0.3, 0.1, 7}, {1, 0.01, 2.5}};
+    int short_before = 0;
+    for (size_t r = 0; r < sizeof runs / sizeof runs[0]; ++r) {
+        const double dt = runs[r].dt, t_end = runs[r].t0 + runs[r].n * dt;
+        double t = runs[r].t0, t_old = runs[r].t0, last = 0;
+        int steps = 0, not_dt = 0;
+        while (t < t_end * (1 - 1e-12) && steps < 10000) {
+            last = ms_next_step(dt, t, t_end);
+            not_dt += last != dt;
+            short_before += fmin(dt, t_end - t_old) != dt && runs[r].n == floor(runs[r].n);
+            t += last;
+            t_old += fmin(dt, t_end - t_old);
+            steps++;
+        }
+        if (runs[r].n == floor(runs[r].n)) {
+            CHECK_INT_EQ(steps, (int)runs[r].n);
+            CHECK_INT_EQ(not_dt, 0);
+        } else { /* 2.5 steps: two of dt, then one of dt / 2 */
+            CHECK_INT_EQ(steps, 3);
+            CHECK_INT_EQ(not_dt, 1);
+            CHECK_NEAR(last, 0.5 * dt, 1e-15);
+        }
+        CHECK_NEAR(t, t_end, 1e-12 * fabs(t_end) + 1e-15);
+    }
+    ms_test_note("steps that min(dt, t_end - t) would have made shorter than dt: %d", short_before);
+    CHECK(short_before > 0); /* the cases above include the one measured */
+}
+
 int main(void)
 {
     RUN(test_sphere_fixed_point);
@@ -499,5 +537,6 @@ int main(void)
     RUN(test_threads_bitwise);
     RUN(test_prefactor);
     RUN(test_kappa_rescaled_preconditioner);
+    RUN(test_next_step);
     return ms_test_summary();
 }
