@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Strong scaling of a running simulation on one machine: one thread against
 # P threads of one process and against P MPI ranks of one thread each
-# (docs/performance.md, "Session 21: the strong-scaling protocol as a benchmark").
+# (docs/performance.md, "Session 21: the strong-scaling protocol as a
+# benchmark" and "Session 22: the scaling benchmark timed by its steps").
 #
 #   bench/scaling.sh [--quick] [--rounds R] [--steps S] [--np P] [--bin PATH]
 #                    [--base DIR] [--work DIR] [--keep]
@@ -35,7 +36,7 @@
 # installed, the checkpoint's datasets): results do not depend on the
 # number of threads or ranks.  Exit 2 on a usage error.
 set -u
-usage() { sed -n '6,7p' "$0" | sed 's/^# *//'; exit "${1:-2}"; }
+usage() { sed -n '7,8p' "$0" | sed 's/^# *//'; exit "${1:-2}"; }
 HERE=$(cd "$(dirname "$0")/.." && pwd)
 BIN="$HERE/build/morphosurf"
 QUICK=0 R="" S="" P=2 BASE="" WORK="" KEEP=0
