@@ -35,6 +35,10 @@
 # state of the first one (series.csv, cells.csv and, where h5diff is
 # installed, the checkpoint's datasets): results do not depend on the
 # number of threads or ranks.  Exit 2 on a usage error.
+# The whole script is one compound command, so that bash has read all of it
+# before it runs: editing or updating the file during a run of several
+# minutes does not break that run.
+{
 set -u
 usage() { sed -n '7,8p' "$0" | sed 's/^# *//'; exit "${1:-2}"; }
 HERE=$(cd "$(dirname "$0")/.." && pwd)
@@ -195,3 +199,4 @@ else
 fi
 [ $KEEP = 1 ] && echo "kept: $WORK"
 exit $status
+}
