@@ -62,8 +62,8 @@ static void usage(FILE *fp)
                 "  --restart DIR  continue the run in DIR (with cells or surface-only) from\n"
                 "                 DIR/checkpoint.h5\n"
                 "                 (its configuration; only time.t_end, time.max_steps,\n"
-                "                 output.checkpoint_interval and cells.migrate_gap may be\n"
-                "                 changed with --set)\n"
+                "                 output.checkpoint_interval, cells.migrate_gap and\n"
+                "                 cells.share_work may be changed with --set)\n"
                 "  --threads N    OpenMP threads (default: OMP_NUM_THREADS, else all\n"
                 "                 cores); the results do not depend on N (bitwise)\n"
                 "  --quiet        no progress lines\n"
@@ -85,6 +85,7 @@ static void usage(FILE *fp)
 /* keys that may change on --restart (they do not alter the state) */
 static const char *const restart_keys[] = {"time.t_end", "time.max_steps",
                                            "output.checkpoint_interval", "cells.migrate_gap",
+                                           "cells.share_work",
                                            "output.dir"};
 
 /* set by the signal handler, read between steps */
@@ -134,8 +135,8 @@ static long mpi_bytes_sent;
 /* distributed runs: every rank's own timers (run_cells, before the summary),
  * RANK_FIELDS doubles per rank in rank order, for the load balance */
 enum { RANK_VERTICES, RANK_SOLVE, RANK_THREAD, RANK_EXCHANGE, RANK_SURFACE, RANK_OUTPUT,
-       RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_PEAK_MB, RANK_RSS_MB,
-       RANK_PSS_MB, RANK_SURFACE_LU_MB, RANK_FIELDS };
+       RANK_HELD, RANK_HELD_MIN, RANK_HELD_MAX, RANK_RECEIVED, RANK_TAKEN, RANK_PEAK_MB,
+       RANK_RSS_MB, RANK_PSS_MB, RANK_SURFACE_LU_MB, RANK_FIELDS };
 
 /* the peak resident memory of this process in MB (0 where unknown) */
 static double peak_rss_mb(void)
@@ -197,6 +198,7 @@ static void gather_rank_timers(const ms_model *m)
         [RANK_HELD_MIN] = m->cells.held_min,
         [RANK_HELD_MAX] = m->cells.held_max,
         [RANK_RECEIVED] = (double)m->cells.halo_cells_received,
+        [RANK_TAKEN] = (double)m->cells.n_shared_here,
         [RANK_PEAK_MB] = peak_rss_mb(),
         [RANK_RSS_MB] = rss_mb(),
         [RANK_PSS_MB] = pss_mb(),
@@ -301,6 +303,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
     if (ms_par_size() > 1) { /* summed over the ranks, the whole run (docs/performance.md) */
         ms_json_int(&j, "mpi_bytes_sent", mpi_bytes_sent);
         ms_json_int(&j, "cell_moves", m->cells.n_moves);
+        ms_json_int(&j, "cells_shared", m->cells.n_shared);
     }
     /* wall seconds per phase; *_thread: thread-seconds summed over the
      * cells inside cells_solve (docs/output.md) */
@@ -346,6 +349,7 @@ static int model_summary(const ms_model *m, double Fch, double Fint, ms_err *err
             ms_json_int(&j, "cells_held_min", (long)v[RANK_HELD_MIN]);
             ms_json_int(&j, "cells_held_max", (long)v[RANK_HELD_MAX]);
             ms_json_int(&j, "cells_received", (long)v[RANK_RECEIVED]);
+            ms_json_int(&j, "cells_taken", (long)v[RANK_TAKEN]);
             ms_json_num(&j, "peak_rss_mb", v[RANK_PEAK_MB]);
             ms_json_num(&j, "rss_mb", v[RANK_RSS_MB]);
             ms_json_num(&j, "pss_mb", v[RANK_PSS_MB]);
@@ -564,8 +568,8 @@ static int restart_config(const char *dir, char **sets, int nsets, ms_config *c,
             allowed |= !strcmp(key, restart_keys[q]);
         if (strcmp(a, b) != 0 && !allowed) {
             cli_error("--restart: [%s] %s cannot change on restart (checkpoint: %s, given: %s); "
-                      "only time.t_end, time.max_steps, output.checkpoint_interval and "
-                      "cells.migrate_gap can",
+                      "only time.t_end, time.max_steps, output.checkpoint_interval, "
+                      "cells.migrate_gap and cells.share_work can",
                       e[k].section, e[k].key, a, b);
             return EXIT_USAGE;
         }

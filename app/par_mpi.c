@@ -96,6 +96,68 @@ static void mpi_recv(double *buf, long n, int src, void *ctx)
                  MPI_COMM_WORLD, MPI_STATUS_IGNORE);
 }
 
+/* the messages that do not wait (par.h: isend ... done); a request is an
+ * MPI_Request on the heap, or `sent` for a message sent by a blocking send
+ * because there was no memory for the request (its receiver always takes
+ * it, cells.c: only the wait is lost) */
+static char sent;
+
+static void *mpi_isend(const double *buf, int n, int dest, int tag, void *ctx)
+{
+    (void)ctx;
+    MPI_Request *r = malloc(sizeof *r);
+    if (!r) {
+        MPI_Send(buf, n, MPI_DOUBLE, dest, tag, MPI_COMM_WORLD);
+        return &sent;
+    }
+    if (MPI_Isend(buf, n, MPI_DOUBLE, dest, tag, MPI_COMM_WORLD, r) != MPI_SUCCESS) {
+        free(r);
+        r = NULL;
+    }
+    return r;
+}
+
+static int mpi_probe(int tag, int *src, int *n, void *ctx)
+{
+    (void)ctx;
+    int flag = 0;
+    MPI_Status st;
+    MPI_Iprobe(MPI_ANY_SOURCE, tag, MPI_COMM_WORLD, &flag, &st);
+    if (!flag)
+        return 0;
+    *src = st.MPI_SOURCE;
+    MPI_Get_count(&st, MPI_DOUBLE, n);
+    return 1;
+}
+
+static void mpi_trecv(double *buf, int n, int src, int tag, void *ctx)
+{
+    (void)ctx;
+    MPI_Recv(buf, n, MPI_DOUBLE, src, tag, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+}
+
+/* one barrier at a time (the library waits for each before the next), in
+ * static storage: a barrier must start even without memory */
+static MPI_Request barrier;
+
+static void *mpi_ibarrier(void *ctx)
+{
+    (void)ctx;
+    return MPI_Ibarrier(MPI_COMM_WORLD, &barrier) == MPI_SUCCESS ? &barrier : NULL;
+}
+
+static int mpi_done(void *req, void *ctx)
+{
+    (void)ctx;
+    if (req == &sent)
+        return 1;
+    int flag = 0;
+    MPI_Test((MPI_Request *)req, &flag, MPI_STATUS_IGNORE);
+    if (flag && req != &barrier)
+        free(req);
+    return flag;
+}
+
 /* an errno value for an MPI-IO error */
 static int mpi_file_errno(int rc)
 {
@@ -180,6 +242,11 @@ int app_par_init(int *argc, char ***argv)
     o.file_open = mpi_file_open;
     o.file_write_at = mpi_file_write_at;
     o.file_close = mpi_file_close;
+    o.isend = mpi_isend;
+    o.probe = mpi_probe;
+    o.trecv = mpi_trecv;
+    o.ibarrier = mpi_ibarrier;
+    o.done = mpi_done;
     if (MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, o.rank, MPI_INFO_NULL,
                             &node_comm) == MPI_SUCCESS) {
         MPI_Comm_rank(node_comm, &o.node_rank);

@@ -105,7 +105,8 @@
  * vertices, each vertex taking its cells in ascending order on any number
  * of threads (accumulate).  A distributed run (par.h)
  * splits them over ranks, each holding only its own cells and their halo
- * (section "Halo" below).
+ * (section "Halo" below); a rank done with its cells' solves takes waiting
+ * cells of another rank (section "Work sharing").
  */
 #include "cells.h"
 
@@ -113,9 +114,10 @@
 #include <omp.h>
 #endif
 
-#include <math.h>
-#include <stdlib.h>
 #include <limits.h>
+#include <math.h>
+#include <sched.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 #include <time.h>
@@ -150,6 +152,7 @@ void ms_cell_params_default(ms_cell_params *p)
     p->coarse_reuse = 4;
     p->interaction_sums = MS_INTERACTION_MEAN;
     p->migrate_gap = 0.03;
+    p->share_work = 1;
 }
 
 /* the support arrays, fields and matrix of a cell (NULL afterwards) */
@@ -244,11 +247,12 @@ int ms_cells_init(ms_cells *c, const ms_finemesh *fm, const ms_cell_params *p, m
     if (!(p->eps > 0) || !(p->Ca > 0) || !(p->In > 0) || !(p->a_rep >= 0) ||
         !(p->a_att >= 0) || !(p->v0 >= 0) || !(p->D_r >= 0) || !(p->delta > 0) ||
         p->margin < 1 || !(p->solver_rtol > 0 && p->solver_rtol < 1) || p->coarse_reuse < 1 ||
-        !(p->migrate_gap >= -1) || (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
+        !(p->migrate_gap >= -1) || (p->share_work != 0 && p->share_work != 1) ||
+        (p->solver != MS_CELL_SOLVER_MULTIGRID && p->solver != MS_CELL_SOLVER_LU))
         return ms_err_set(err, MS_ERR_ARG,
                           "cell parameters out of range (eps, Ca, In, delta > 0; a_rep, a_att, "
                           "v0, D_r >= 0; margin >= 1; 0 < solver_rtol < 1; coarse_reuse >= 1; "
-                          "migrate_gap >= -1; solver multigrid or lu)");
+                          "migrate_gap >= -1; share_work 0 or 1; solver multigrid or lu)");
     double points = 4.16 * p->eps / fm->h;
     if (points < 4.0)
         return ms_err_set(err, MS_ERR_ARG,
@@ -880,6 +884,25 @@ static int mg_levels(const ms_cells *c)
     return l;
 }
 
+/* Whether cell cl's solve at step `step` (0 for the first) computes fresh
+ * coarse levels.  They are kept for about coarse_reuse steps (cell_solve).
+ * Each cell renews them at the steps of its own slot, (step + index) a
+ * multiple of coarse_reuse, once they have served at least half that many
+ * steps, and at the latest after coarse_reuse + 1: so after a restart or a
+ * checkpoint, which set every cell up at once, the renewals spread evenly
+ * over the steps (a quarter of the cells at each for coarse_reuse = 4)
+ * instead of all cells renewing at every fourth step.  That evens out the
+ * steps' costs, and at every step it leaves cells whose next solve keeps
+ * nothing of their owner's, which another rank may then take ("Work
+ * sharing").  A function of the cell's own history and the step only. */
+static int levels_fresh(const ms_cells *c, const ms_cell *cl, long step)
+{
+    const int R = c->p.coarse_reuse;
+    if (cl->mg.nlev == 0 || cl->mg_age > R)
+        return 1;
+    return (step + (cl - c->cell)) % R == 0 && 2 * cl->mg_age >= R;
+}
+
 typedef struct mg_ctx {
     ms_mg *mg;
     const ms_csr *A;
@@ -1014,8 +1037,13 @@ done:
     return rc;
 }
 
-static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, double *work,
-                      ms_gmres_ws *ws, ms_mg_compact *cq, ms_mg_scratch *msc, ms_err *err)
+/* One step of cell cl (0, 1: phi left the range, see MS_CELL_PHI_LIMIT, or
+ * an error code): the interaction sums S1, S2 at its support vertices from
+ * c (sums NULL), or as sums[k], sums[n + k] at its k-th vertex (a cell
+ * solved for another rank, "Work sharing"). */
+static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, const double *sums,
+                      double *work, ms_gmres_ws *ws, ms_mg_compact *cq, ms_mg_scratch *msc,
+                      ms_err *err)
 {
     const ms_cell_params *p = &c->p;
     const ms_finemesh *fm = c->fm;
@@ -1113,8 +1141,8 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
         if (convex && W2 < 0)
             W2 = 0; /* the concave part of W explicit */
         const double fs = interaction_phi(c, cl, k); /* this cell's own part of S1, S2 */
-        double s1 = c->S1[cl->vid[k]] - (fs + 1) * (fs + 1);
-        double s2 = c->S2[cl->vid[k]] - (fs * fs - 1) * (fs * fs - 1);
+        double s1 = (sums ? sums[k] : c->S1[cl->vid[k]]) - (fs + 1) * (fs + 1);
+        double s2 = (sums ? sums[n + k] : c->S2[cl->vid[k]]) - (fs * fs - 1) * (fs * fs - 1);
         if (s1 < 0)
             s1 = 0;
         if (s2 < 0)
@@ -1159,7 +1187,7 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, dou
          * for 4 steps (docs/performance.md, session 11).  A step that fails
          * with kept levels (a singular block, or GMRES not converging) is
          * redone once with fresh ones before the LU path. */
-        for (int fresh = cl->mg.nlev == 0 || cl->mg_age >= p->coarse_reuse;; fresh = 1) {
+        for (int fresh = levels_fresh(c, cl, c->step);; fresh = 1) {
             double tf = now();
             /* fresh levels keep nothing of earlier steps but the hierarchy's
              * structure (a function of the support alone): also the coarsest
@@ -1877,8 +1905,7 @@ static int centres_and_directions(ms_cells *c, double dt, ms_err *err)
         cell_centre(c, cl, nrm, split ? cl->sphere : NULL);
         /* for migrate, after the support updates (which drop the solver) */
         cl->setup_due = cl->mg.nlev == 0;
-        cl->movable = (cl->mg.nlev == 0 || cl->mg_age >= c->p.coarse_reuse) &&
-                      !cl->lu.numeric && !cl->lu.symbolic;
+        cl->movable = levels_fresh(c, cl, c->step + 1) && !cl->lu.numeric && !cl->lu.symbolic;
         tangent_dir(cl->e, nrm);
         if (c->p.D_r > 0)
             rotate_about(cl->e, nrm, sqrt(2 * c->p.D_r * dt) * ms_rng_normal(&cl->rng));
@@ -2656,6 +2683,574 @@ static void ensure_geometry(ms_cells *c)
     }
 }
 
+/* ---- Work sharing within a step -----------------------------------------
+ *
+ * The owners of a distributed run are balanced between steps (migrate), by
+ * the cells' measured costs.  Within a step the ranks still end their
+ * solves apart: on a machine whose cores change speed, one core ran 1.6
+ * times slower than the other for several steps (docs/performance.md,
+ * session 22), which no prediction from the last steps catches, while
+ * the threads of one rank even it out by taking cells as they come.  So a
+ * rank whose cells are done takes cells of another rank that has not
+ * started them yet:
+ *  - which cells: only those the taker holds (its halo) and whose next
+ *    solve keeps nothing of their owner's (movable, as for migrate: fresh
+ *    multigrid levels, no LU).  The taker's copy has the owner's fields
+ *    (the exchange keeps them equal), the per-cell values are shared after
+ *    every step, and the owner sends the interaction sums S1, S2 at the
+ *    cell's support (the taker's own are incomplete there).  So the taker
+ *    computes bitwise what the owner would have, and the cell then belongs
+ *    to it: it keeps the new multigrid levels, the old owner drops its
+ *    solver state, and the exchange sends phi and mu from the new owner.
+ *  - the protocol: each rank solves its own cells from a queue, those
+ *    others may take last.  Its first thread, between two cells, answers
+ *    requests (TAG_ASK, carrying the asker's seconds still to go and its
+ *    speed in this step): with the waiting cell that makes the later of
+ *    the two ends earliest, if any makes it earlier than no move would,
+ *    else with "none" (TAG_GIVE, [-1]).  The seconds are predicted from
+ *    the cells' running means (migrate) and what each solve sets up
+ *    (step_cost: the taker always sets up a whole multigrid hierarchy,
+ *    about 1.5 times the owner's solve with fresh coarse levels), times
+ *    each rank's speed so far in the step (share_speed), which follows a
+ *    core that slows down.  A rank asks when it starts its last own cell
+ *    (the answer arrives while it solves), then, idle, the ranks owning
+ *    cells it could take, each until it answers "none"; then
+ *    it enters a barrier that does not wait and answers "none" to every
+ *    request until all ranks are in it.  A rank asks only after the answer
+ *    to its last request, so when the barrier completes no request is
+ *    left unanswered, and nothing crosses into the next step.  Only the
+ *    messages with a cell are large; they go without waiting (isend), and
+ *    their receiver, which asked for them, always takes them.
+ *  - afterwards one allgatherv tells every rank the new owners (the
+ *    exchange and the failure agreement need them); the taker sends phi
+ *    and mu to the ranks that held the cell (the old owner included).
+ * The moves depend on timing, the results do not (test_mpi forces moves
+ * with MORPHOSURF_TEST_SHARE: odd ranks start late, requests are always
+ * granted).  Off with [cells] share_work = 0, and where the program
+ * installed no non-blocking messages (par.h).
+ */
+enum { TAG_ASK = 21, TAG_GIVE = 22 };
+
+typedef struct work_share {
+    int on;               /* cells may move within this step (the same on every rank) */
+    int *queue, head, tail; /* own cells: [0, head) started, [head, tail) waiting */
+    int threads;          /* this rank's, sharing its queue */
+    int *victims, nvictims, next; /* ranks to ask, most cells to take first */
+    int asking;           /* a request of ours is out, to victims[next] */
+    ms_par_req **req;     /* messages sent, to complete (and their buffers, or NULL) */
+    double **buf;
+    int nreq, capreq;
+    int *given, ngiven;   /* pairs (cell, new owner) of this rank's cells taken */
+    int *taken, ntaken, captaken; /* the cells this rank took: (cell, nh, holders...) */
+    double *in;           /* a received cell: [cell, n, nh, holders, S1[n], S2[n]] */
+    long in_cap;
+    double test_delay;    /* MORPHOSURF_TEST_SHARE: odd ranks start late (s), grant all */
+    double actual, expected; /* seconds of the own cells solved so far, and as expected */
+} work_share;
+
+static const double share_none = -1;
+
+/* A cell's expected seconds at this step in units of its running mean
+ * (migrate), by what its solve sets up: measured at N = 92 on 2 ranks
+ * (docs/performance.md, session 21), 0.92 with kept coarse levels, 1.22
+ * with fresh ones, 1.84 with a whole new hierarchy -- which a rank that
+ * takes the cell always sets up (taken = 1). */
+#define SHARE_COST_KEPT 0.92
+#define SHARE_COST_FRESH 1.22
+#define SHARE_COST_WHOLE 1.84
+static double step_cost(const ms_cells *c, const ms_cell *cl, int taken)
+{
+    const double f = taken || cl->mg.nlev == 0       ? SHARE_COST_WHOLE
+                     : levels_fresh(c, cl, c->step) ? SHARE_COST_FRESH
+                                                    : SHARE_COST_KEPT;
+    return f * cl->cost;
+}
+
+/* this rank's speed in the step so far: its cells' seconds over their
+ * expected ones (1 before any) */
+static double share_speed(const work_share *w)
+{
+    return w->expected > 0 ? w->actual / w->expected : 1.0;
+}
+
+static void share_free(work_share *w)
+{
+    free(w->queue);
+    free(w->victims);
+    for (int k = 0; k < w->nreq; ++k)
+        free(w->buf[k]);
+    free(w->req);
+    free(w->buf);
+    free(w->given);
+    free(w->taken);
+    free(w->in);
+    memset(w, 0, sizeof *w);
+}
+
+/* is rank r among the holders of own cell j (besides its owner)? */
+static int held_by(const ms_cells *c, int j, int r)
+{
+    for (int q = c->holders_ptr[j]; q < c->holders_ptr[j + 1]; ++q)
+        if (c->holders[q] == r)
+            return 1;
+    return 0;
+}
+
+/* The queue of this rank's cells (ascending, the ones others may take
+ * last) and, where work is shared, the ranks to ask.  Collective where
+ * the owners are split (an allocation that fails anywhere fails on all). */
+static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank(), split = owners_split(c);
+    memset(w, 0, sizeof *w);
+#ifdef _OPENMP
+    w->threads = omp_get_max_threads();
+#else
+    w->threads = 1;
+#endif
+    w->on = split && c->p.share_work && ms_par_messages() && c->holders_ptr;
+    w->queue = malloc((size_t)(c->n ? c->n : 1) * sizeof(int));
+    long ok = w->queue != NULL;
+    if (w->on) {
+        w->victims = calloc((size_t)P, sizeof(int));
+        w->given = malloc((size_t)(c->n ? 2 * c->n : 1) * sizeof(int));
+        w->in_cap = 3 + P + 2L * maxn;
+        w->in = malloc((size_t)w->in_cap * sizeof(double));
+        ok = ok && w->victims && w->given && w->in;
+    }
+    if (split)
+        ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        share_free(w);
+        return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cells' queue");
+    }
+    for (int pass = 0; pass < 2; ++pass)
+        for (int i = 0; i < c->n; ++i) {
+            if (c->owner[i] != me)
+                continue;
+            const int late = w->on && c->cell[i].movable &&
+                             c->holders_ptr[i + 1] > c->holders_ptr[i];
+            if (late == pass)
+                w->queue[w->tail++] = i;
+        }
+    if (!w->on)
+        return MS_OK;
+    static double delay = -1;
+    if (delay < 0) {
+        const char *e = getenv("MORPHOSURF_TEST_SHARE");
+        delay = e ? atof(e) / 1000 : 0;
+        if (!(delay >= 0))
+            delay = 0;
+    }
+    w->test_delay = delay;
+    /* the ranks owning cells this rank holds and could take */
+    int *count = w->victims; /* counts first, then overwritten by the ranks */
+    for (int j = 0; j < c->n; ++j)
+        if (c->owner[j] != me && !c->cell[j].absent && c->cell[j].movable)
+            count[c->owner[j]]++;
+    int *order = malloc((size_t)P * sizeof(int));
+    if (!order) { /* then this rank asks nobody: allowed */
+        w->nvictims = 0;
+        return MS_OK;
+    }
+    int nv = 0;
+    for (int r = 0; r < P; ++r)
+        if (count[r] > 0)
+            order[nv++] = r;
+    for (int a = 1; a < nv; ++a) /* most cells first, ties by rank */
+        for (int b = a; b > 0 && count[order[b]] > count[order[b - 1]]; --b) {
+            int t = order[b];
+            order[b] = order[b - 1];
+            order[b - 1] = t;
+        }
+    memcpy(w->victims, order, (size_t)nv * sizeof(int));
+    w->nvictims = nv;
+    free(order);
+    return MS_OK;
+}
+
+/* the next own cell to solve, -1 if none waits; *last: it was the last */
+static int share_take(work_share *w, int *last)
+{
+    int i = -1;
+#pragma omp critical(ms_cells_queue)
+    {
+        if (w->head < w->tail)
+            i = w->queue[w->head++];
+        *last = w->head >= w->tail;
+    }
+    return i;
+}
+
+/* keep a message's request (and its buffer, freed once sent) */
+static void share_keep(work_share *w, ms_par_req *r, double *b)
+{
+    if (!r) { /* not started (the MPI layer fails on errors before that) */
+        free(b);
+        return;
+    }
+    if (w->nreq == w->capreq) {
+        const int cap = w->capreq ? 2 * w->capreq : 16;
+        ms_par_req **nr = realloc(w->req, (size_t)cap * sizeof *nr);
+        if (nr)
+            w->req = nr;
+        double **nb = nr ? realloc(w->buf, (size_t)cap * sizeof *nb) : NULL;
+        if (nb)
+            w->buf = nb;
+        if (!nr || !nb) { /* no room to keep it: wait for it now */
+            while (!ms_par_done(r))
+                sched_yield();
+            free(b);
+            return;
+        }
+        w->capreq = cap;
+    }
+    w->req[w->nreq] = r;
+    w->buf[w->nreq++] = b;
+}
+
+/* complete the messages sent (all of them: wait) */
+static void share_complete(work_share *w, int all)
+{
+    int k = 0;
+    while (k < w->nreq) {
+        if (ms_par_done(w->req[k])) {
+            free(w->buf[k]);
+            w->req[k] = w->req[--w->nreq];
+            w->buf[k] = w->buf[w->nreq];
+        } else if (all) {
+            sched_yield();
+        } else {
+            ++k;
+        }
+    }
+}
+
+/* ask the next rank for a cell, saying how many seconds this rank still has
+ * and how fast it runs (share_speed) */
+static void share_ask(work_share *w, double left)
+{
+    if (w->asking || w->next >= w->nvictims)
+        return;
+    double *b = malloc(2 * sizeof *b);
+    if (!b) { /* asking is never required */
+        w->next = w->nvictims;
+        return;
+    }
+    b[0] = left;
+    b[1] = share_speed(w);
+    share_keep(w, ms_par_isend(b, 2, w->victims[w->next], TAG_ASK), b);
+    w->asking = 1;
+}
+
+/* the waiting own cell (its queue position) to give to rank r, which is
+ * busy for `left` seconds more and runs at `speed` (share_speed): the one
+ * that makes the later of the two ends earliest, if that is earlier than
+ * without a move; -1 if none.  Both ranks' seconds are the expected ones
+ * (step_cost) times the rank's speed in this step: the speeds of two
+ * cores can change apart within seconds, the costs of the cells do not. */
+static int share_pick(const ms_cells *c, const work_share *w, int r, double left, double speed)
+{
+    const double mine = share_speed(w) / w->threads;
+    double R = 0;
+    for (int p = w->head; p < w->tail; ++p)
+        R += step_cost(c, &c->cell[w->queue[p]], 0);
+    R *= mine;
+    double best_end = fmax(R, left);
+    int best = -1;
+    for (int p = w->head; p < w->tail; ++p) {
+        const int j = w->queue[p];
+        const ms_cell *cl = &c->cell[j];
+        if (!cl->movable || !held_by(c, j, r))
+            continue;
+        if (w->test_delay > 0)
+            return p;
+        if (!(cl->cost > 0))
+            continue;
+        const double end = fmax(R - step_cost(c, cl, 0) * mine, left + step_cost(c, cl, 1) * speed);
+        if (end < best_end) {
+            best_end = end;
+            best = p;
+        }
+    }
+    return best;
+}
+
+/* answer the requests waiting (this rank's first thread, between cells) */
+static void share_serve(ms_cells *c, work_share *w)
+{
+    const int me = ms_par_rank();
+    int src, len;
+    while (ms_par_probe(TAG_ASK, &src, &len)) {
+        double ask[2];
+        if (len != 2) { /* not a request of this protocol (cannot happen): off the line */
+            double *junk = malloc((size_t)(len > 0 ? len : 1) * sizeof(double));
+            if (!junk)
+                break;
+            ms_par_trecv(junk, len, src, TAG_ASK);
+            free(junk);
+            share_keep(w, ms_par_isend(&share_none, 1, src, TAG_GIVE), NULL);
+            continue;
+        }
+        ms_par_trecv(ask, 2, src, TAG_ASK);
+        int j = -1;
+#pragma omp critical(ms_cells_queue)
+        {
+            const int p = share_pick(c, w, src, ask[0], ask[1]);
+            if (p >= 0) {
+                j = w->queue[p];
+                w->queue[p] = w->queue[--w->tail];
+            }
+        }
+        ms_cell *cl = j >= 0 ? &c->cell[j] : NULL;
+        const int n = cl ? cl->n : 0;
+        int nh = 0;
+        double *b = NULL;
+        if (cl) { /* its holders as the new owner sees them: the old owner in, itself out */
+            nh = c->holders_ptr[j + 1] - c->holders_ptr[j];
+            b = malloc((size_t)(3 + nh + 2L * n) * sizeof(double));
+        }
+        if (!b) {
+            if (cl) { /* no memory to send it: it stays (back at the end of the queue) */
+#pragma omp critical(ms_cells_queue)
+                w->queue[w->tail++] = j;
+            }
+            share_keep(w, ms_par_isend(&share_none, 1, src, TAG_GIVE), NULL);
+            continue;
+        }
+        int at = 3, added = 0;
+        for (int q = c->holders_ptr[j]; q < c->holders_ptr[j + 1]; ++q) {
+            const int h = c->holders[q];
+            if (!added && me < h) {
+                b[at++] = me;
+                added = 1;
+            }
+            if (h != src)
+                b[at++] = h;
+        }
+        if (!added)
+            b[at++] = me;
+        b[0] = j;
+        b[1] = n;
+        b[2] = at - 3;
+        for (int k = 0; k < n; ++k) {
+            b[at + k] = c->S1[cl->vid[k]];
+            b[at + n + k] = c->S2[cl->vid[k]];
+        }
+        share_keep(w, ms_par_isend(b, at + 2 * n, src, TAG_GIVE), b);
+        cell_reset_solver(cl); /* nothing of it stays: the new owner sets it up */
+        c->owner[j] = src;
+        w->given[2 * w->ngiven] = j;
+        w->given[2 * w->ngiven + 1] = src;
+        w->ngiven++;
+    }
+}
+
+/* note the holders of a cell this rank took (for the exchange) */
+static int share_note_taken(work_share *w, int j, const double *h, int nh)
+{
+    if (w->ntaken + 2 + nh > w->captaken) {
+        const int cap = 2 * (w->ntaken + 2 + nh) + 32;
+        int *t = realloc(w->taken, (size_t)cap * sizeof(int));
+        if (!t)
+            return 0;
+        w->taken = t;
+        w->captaken = cap;
+    }
+    w->taken[w->ntaken++] = j;
+    w->taken[w->ntaken++] = nh;
+    for (int q = 0; q < nh; ++q)
+        w->taken[w->ntaken++] = (int)h[q];
+    return 1;
+}
+
+typedef struct solve_ctx { /* one thread's buffers for the cells' solves */
+    double *work;
+    ms_gmres_ws ws;
+    int ok;
+    ms_mg_compact cq;
+    ms_mg_scratch msc;
+} solve_ctx;
+
+static void solve_cell(ms_cells *c, int i, double dt, const double *sums, solve_ctx *sx,
+                       int *bad, int *rc, char *msg, size_t len);
+
+/* This rank's first thread, its own cells done: take other ranks' cells
+ * while they have some to give, then wait in the barrier, answering */
+static void share_take_others(ms_cells *c, work_share *w, double dt, solve_ctx *sx, int *bad,
+                              int *rc, char *msg, size_t len)
+{
+    const int me = ms_par_rank();
+    for (;;) {
+        if (!w->asking) {
+            share_ask(w, 0);
+            if (!w->asking)
+                break;
+        }
+        int src, n;
+        while (!ms_par_probe(TAG_GIVE, &src, &n)) {
+            share_serve(c, w);
+            share_complete(w, 0);
+            sched_yield();
+        }
+        const int fits = n >= 1 && n <= w->in_cap;
+        double *in = fits ? w->in : malloc((size_t)(n > 0 ? n : 1) * sizeof(double));
+        if (in)
+            ms_par_trecv(in, n, src, TAG_GIVE);
+        w->asking = 0;
+        if (!in) { /* a cell sent that could not be received: its step is lost */
+            ms_err e;
+            ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell from rank %d", src);
+            note_failure(0, MS_ERR_NOMEM, &e, bad, rc, msg, len);
+            w->next = w->nvictims;
+            continue;
+        }
+        const int j = n >= 3 ? (int)in[0] : -1;
+        if (j < 0) { /* "none": the next rank */
+            w->next++;
+            if (!fits)
+                free(in);
+            continue;
+        }
+        ms_cell *cl = j < c->n ? &c->cell[j] : NULL;
+        const int nh = (int)in[2];
+        if (!fits || !cl || cl->absent || (int)in[1] != cl->n || nh < 0 ||
+            n != 3 + nh + 2 * cl->n || !share_note_taken(w, j, in + 3, nh)) {
+            ms_err e;
+            ms_err_set(&e, fits ? MS_ERR_INTERNAL : MS_ERR_NOMEM,
+                       "a cell from rank %d does not fit this rank's copy (or no memory)", src);
+            note_failure(j < c->n ? j : 0, e.code, &e, bad, rc, msg, len);
+            if (!fits)
+                free(in);
+            continue;
+        }
+        c->owner[j] = me;
+        c->n_shared_here++;
+        share_ask(w, step_cost(c, cl, 1) * share_speed(w)); /* the answer comes meanwhile */
+        solve_cell(c, j, dt, in + 3 + nh, sx, bad, rc, msg, len);
+    }
+    ms_par_req *bar = ms_par_ibarrier();
+    while (!ms_par_done(bar)) {
+        share_serve(c, w);
+        share_complete(w, 0);
+        sched_yield();
+    }
+    share_complete(w, 1);
+}
+
+/* After the solves: every rank learns the new owners (one allgatherv of
+ * the cells given, with their counts first), and the ranks that took
+ * cells list their holders for the exchange.  Collective; an allocation
+ * that fails anywhere fails on every rank. */
+static int share_finish(ms_cells *c, work_share *w, ms_err *err)
+{
+    const int P = ms_par_size(), me = ms_par_rank();
+    double *cnt = malloc((size_t)P * sizeof(double)), *all = NULL;
+    int *counts = malloc((size_t)P * sizeof(int)), *displs = malloc((size_t)P * sizeof(int));
+    int *hp = NULL, *hl = NULL, *where = NULL;
+    int rc = MS_OK;
+    long ok = cnt && counts && displs;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        goto nomem;
+    for (int r = 0; r < P; ++r) {
+        counts[r] = 1;
+        displs[r] = r;
+    }
+    cnt[me] = 2.0 * w->ngiven;
+    ms_par_allgatherv(cnt + me, 1, cnt, counts, displs);
+    long total = 0;
+    for (int r = 0; r < P; ++r) {
+        counts[r] = (int)cnt[r];
+        displs[r] = (int)total;
+        total += counts[r];
+    }
+    all = malloc((size_t)(total ? total : 1) * sizeof(double));
+    ok = all != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        goto nomem;
+    for (int k = 0; k < 2 * w->ngiven; ++k)
+        all[displs[me] + k] = w->given[k];
+    ms_par_allgatherv(all + displs[me], counts[me], all, counts, displs);
+    for (long k = 0; k + 1 < total; k += 2) {
+        c->owner[(int)all[k]] = (int)all[k + 1];
+        c->n_shared++;
+    }
+    /* the holders of the cells this rank took, from their old owners; the
+     * other own cells' as they were */
+    ok = 1;
+    if (w->ntaken) {
+        hp = calloc((size_t)c->n + 1, sizeof(int));
+        where = malloc((size_t)c->n * sizeof(int));
+        ok = hp && where;
+        for (int i = 0; ok && i < c->n; ++i)
+            where[i] = -1;
+        for (int k = 0; ok && k < w->ntaken; k += 2 + w->taken[k + 1])
+            where[w->taken[k]] = k;
+        for (int i = 0; ok && i < c->n; ++i)
+            hp[i + 1] = hp[i] + (c->owner[i] != me ? 0
+                                 : where[i] >= 0 ? w->taken[where[i] + 1]
+                                                 : c->holders_ptr[i + 1] - c->holders_ptr[i]);
+        hl = ok ? malloc((size_t)(hp[c->n] ? hp[c->n] : 1) * sizeof(int)) : NULL;
+        ok = hl != NULL;
+    }
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok)
+        goto nomem;
+    if (w->ntaken) {
+        for (int i = 0; i < c->n; ++i) {
+            const int *from = where[i] >= 0 ? w->taken + where[i] + 2
+                                            : c->holders + c->holders_ptr[i];
+            memcpy(hl + hp[i], from, (size_t)(hp[i + 1] - hp[i]) * sizeof(int));
+        }
+        free(c->holders_ptr);
+        free(c->holders);
+        c->holders_ptr = hp;
+        c->holders = hl;
+        hp = hl = NULL;
+    }
+    goto done;
+nomem:
+    rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory sharing the cells' owners");
+done:
+    free(cnt);
+    free(counts);
+    free(displs);
+    free(all);
+    free(hp);
+    free(hl);
+    free(where);
+    return rc;
+}
+
+/* One cell's step on this thread, with the convex splitting where Newton's
+ * linearisation leaves the range; a failure is noted (note_failure). */
+static void solve_cell(ms_cells *c, int i, double dt, const double *sums, solve_ctx *sx,
+                       int *bad, int *rc, char *msg, size_t len)
+{
+    ms_cell *cl = &c->cell[i];
+    ms_err e;
+#pragma omp atomic
+    c->timers.solved_vertices += cl->n;
+    sx->ws.n = 2 * cl->n;
+    int r = sx->work && sx->ok
+                ? cell_solve(c, cl, dt, 0, sums, sx->work, &sx->ws, &sx->cq, &sx->msc, &e)
+                : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");
+    if (r == 1) { /* Newton linearisation left the range: convex splitting */
+        cl->n_convex++;
+        r = cell_solve(c, cl, dt, 1, sums, sx->work, &sx->ws, &sx->cq, &sx->msc, &e);
+        if (r == 1)
+            r = ms_err_set(&e, MS_ERR_NUMERIC,
+                           "phi = %g at fine vertex %d left [-%g, %g] also with the "
+                           "convex splitting (time step too large or interface "
+                           "under-resolved)",
+                           cl->bad_value, cl->bad_vertex, MS_CELL_PHI_LIMIT, MS_CELL_PHI_LIMIT);
+    }
+    if (r < 0)
+        note_failure(i, r, &e, bad, rc, msg, len);
+}
+
 int ms_cells_step(ms_cells *c, double dt, ms_err *err)
 {
     if (!(dt > 0) || !isfinite(dt))
@@ -2681,49 +3276,65 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
     char msg[sizeof err->msg] = "";
     int bad = -1;
     const int me = ms_par_rank();
+    work_share w;
+    MS_TRY(share_setup(c, &w, maxn, err));
+    if (w.on && w.test_delay > 0 && me % 2 == 1) { /* tests: odd ranks start late */
+        struct timespec ts = {(time_t)w.test_delay,
+                              (long)(1e9 * (w.test_delay - (double)(time_t)w.test_delay))};
+        nanosleep(&ts, NULL);
+    }
 #pragma omp parallel
     {
-        double *work = malloc((size_t)maxn * 11 * sizeof(double));
-        ms_gmres_ws ws;
+        solve_ctx sx = {0};
         ms_err e0;
-        int wok = ms_gmres_ws_init(&ws, 2 * maxn, 20, &e0) == MS_OK;
-        ms_mg_compact cq = {0}; /* this thread's compact level-0 copies (multigrid.h) */
-        ms_mg_scratch msc = {0}; /* and the cycles' scratch */
+        sx.work = malloc((size_t)maxn * 11 * sizeof(double));
+        sx.ok = ms_gmres_ws_init(&sx.ws, 2 * maxn, 20, &e0) == MS_OK;
+        int first = 1;
+#ifdef _OPENMP
+        first = omp_get_thread_num() == 0; /* the thread that may call MPI (par.h) */
+#endif
 #pragma omp single nowait
         {
             if (c->side_job) /* one thread; the others take cells meanwhile */
                 c->side_job(c->side_ctx);
         }
-#pragma omp for schedule(dynamic, 1)
-        for (int i = 0; i < c->n; ++i) {
-            if (c->owner[i] != me) /* another rank solves it (par.h) */
-                continue;
-            ms_err e;
+        if (w.on && first) /* requests of ranks already done (the tests' late ranks) */
+            share_serve(c, &w);
+        for (;;) { /* this rank's cells, as they come */
+            int last, i = share_take(&w, &last);
+            if (i < 0)
+                break;
+            const ms_cell *cl = &c->cell[i];
+            const double expect = w.on && cl->cost > 0 ? step_cost(c, cl, 0) : 0;
+            if (w.on && first && last) /* ask now: the answer comes during the solve */
+                share_ask(&w, expect * share_speed(&w));
+            solve_cell(c, i, dt, NULL, &sx, &bad, &rc, msg, sizeof msg);
+            if (expect > 0) {
+                const double took = cl->t_assemble + cl->t_factor + cl->t_gmres;
 #pragma omp atomic
-            c->timers.solved_vertices += c->cell[i].n;
-            ws.n = 2 * c->cell[i].n;
-            int r = work && wok ? cell_solve(c, &c->cell[i], dt, 0, work, &ws, &cq, &msc, &e)
-                                : ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell solve");
-            if (r == 1) { /* Newton linearisation left the range: convex splitting */
-                c->cell[i].n_convex++;
-                r = cell_solve(c, &c->cell[i], dt, 1, work, &ws, &cq, &msc, &e);
-                if (r == 1)
-                    r = ms_err_set(&e, MS_ERR_NUMERIC,
-                                   "phi = %g at fine vertex %d left [-%g, %g] also with the "
-                                   "convex splitting (time step too large or interface "
-                                   "under-resolved)",
-                                   c->cell[i].bad_value, c->cell[i].bad_vertex,
-                                   MS_CELL_PHI_LIMIT, MS_CELL_PHI_LIMIT);
+                w.actual += took;
+#pragma omp atomic
+                w.expected += expect;
             }
-            if (r < 0)
-                note_failure(i, r, &e, &bad, &rc, msg, sizeof msg);
+            if (w.on && first)
+                share_serve(c, &w);
         }
-        free(work);
-        ms_mg_compact_free(&cq);
-        ms_mg_scratch_free(&msc);
-        if (wok)
-            ms_gmres_ws_free(&ws);
+        if (w.on && first)
+            share_take_others(c, &w, dt, &sx, &bad, &rc, msg, sizeof msg);
+        free(sx.work);
+        ms_mg_compact_free(&sx.cq);
+        ms_mg_scratch_free(&sx.msc);
+        if (sx.ok)
+            ms_gmres_ws_free(&sx.ws);
     }
+    if (w.on) {
+        int rs = share_finish(c, &w, err);
+        if (rs < 0) {
+            share_free(&w);
+            return rs;
+        }
+    }
+    share_free(&w);
     double t2 = now();
     c->timers.solve += t2 - t1;
     const unsigned long long test_seed = test_costs_seed();

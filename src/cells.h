@@ -61,6 +61,8 @@ typedef struct ms_cell_params {
     double migrate_gap; /* distributed runs: relative load gap of the ranks above which a
                            cell moves (default 0.03; < 0: at every chance, for tests;
                            cells.c, migrate) */
+    int share_work; /* distributed runs: a rank that runs out of cells in a step solves
+                       another rank's (1, default; 0: never; cells.c, "Work sharing") */
 } ms_cell_params;
 
 /* The paper's parameters (MODEL.md s.6): eps 0.01, Ca 10, In 0.05,
@@ -199,6 +201,9 @@ typedef struct ms_cells {
     int *owner;
     int owner_n;
     long n_moves; /* cells moved to another rank to balance the load (cells.c, migrate) */
+    long n_shared; /* cells solved by another rank than their owner within a step (all
+                      ranks, cells.c, "Work sharing") */
+    long n_shared_here; /* of those, the cells this rank took */
     /* distributed runs (cells.c, "Halo"): need[i] = 1 for the cells this
      * rank holds after the last halo update; for its own cells, the other
      * ranks that hold them (CSR over the cells, empty for the others) */

@@ -231,6 +231,12 @@ static const ms_config_entry entries[] = {
             "from fresh multigrid levels, so the results stay bitwise the same (0: whenever a "
             "move narrows the gap; 1 or more: never; negative: at every chance, also where "
             "that widens the gap, which tests the bitwise independence); docs/performance.md"},
+    {.section = "cells", .key = "share_work", .type = MS_CFG_INT, FIELD(cells, share_work),
+     .def = "1", GE(0), LE(1), .unit = "",
+     .doc = "distributed runs (mpirun): 1, a rank whose cells of a step are done solves cells "
+            "of another rank that has not started them (cells it holds whose next solve "
+            "starts from fresh multigrid levels, so the results stay bitwise the same; they "
+            "then belong to it); 0, never (docs/performance.md, session 23)"},
     {.section = "cells", .key = "solver_rtol", .type = MS_CFG_DOUBLE, FIELD(cells, solver_rtol),
      .def = "3e-7", GE(1e-12), LE(1e-3), .unit = "",
      .doc = "relative residual |r|/|b| at which a cell's GMRES solve stops; the cell's area is "

@@ -160,6 +160,7 @@ typedef struct ms_config_cells {
     int solver;        /* cells.h solver: 0 multigrid, 1 lu */
     int coarse_reuse;  /* steps a cell's coarse multigrid levels are kept */
     double migrate_gap; /* distributed runs: load gap of the ranks above which cells move */
+    int share_work;    /* distributed runs: ranks take each other's cells within a step */
     int seed;          /* run seed */
 } ms_config_cells;
 

@@ -256,6 +256,7 @@ static int model_init(ms_model *m, const ms_config *c, int seed, ms_err *err)
     p.solver = cc->solver;
     p.coarse_reuse = cc->coarse_reuse;
     p.migrate_gap = cc->migrate_gap;
+    p.share_work = cc->share_work;
     if ((rc = ms_cells_init(&m->cells, &m->fm, &p, err)) < 0) {
         ms_model_free(m);
         return rc;

@@ -88,6 +88,40 @@ void ms_par_recv(double *buf, long n, int src)
         ops.recv(buf, n, src, ops.ctx);
 }
 
+int ms_par_messages(void)
+{
+    return ops.size > 1 && ops.isend && ops.probe && ops.trecv && ops.ibarrier && ops.done;
+}
+
+ms_par_req *ms_par_isend(const double *buf, int n, int dest, int tag)
+{
+    if (!ms_par_messages())
+        return NULL;
+    bytes_sent += (long long)n * (long long)sizeof(double);
+    return ops.isend(buf, n, dest, tag, ops.ctx);
+}
+
+int ms_par_probe(int tag, int *src, int *n)
+{
+    return ms_par_messages() ? ops.probe(tag, src, n, ops.ctx) : 0;
+}
+
+void ms_par_trecv(double *buf, int n, int src, int tag)
+{
+    if (ms_par_messages())
+        ops.trecv(buf, n, src, tag, ops.ctx);
+}
+
+ms_par_req *ms_par_ibarrier(void)
+{
+    return ms_par_messages() ? ops.ibarrier(ops.ctx) : NULL;
+}
+
+int ms_par_done(ms_par_req *r)
+{
+    return !r || !ms_par_messages() ? 1 : ops.done(r, ops.ctx);
+}
+
 int ms_par_agree(int rc, ms_err *err)
 {
     if (ops.size <= 1)

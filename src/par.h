@@ -20,9 +20,11 @@
  * the ranks that hold them (one alltoallv); the centres, directions and
  * neighbour lists are computed by the owners and shared with every rank.
  * A cell moves to a less loaded rank only at a step where its next solve
- * keeps nothing of its owner's (cells.c, migrate), so a cell's history --
- * and hence the whole run -- is bitwise the same for any number of ranks
- * and threads.  No output funnels the cells through rank 0: every rank
+ * keeps nothing of its owner's (cells.c, migrate, between the steps; and
+ * "Work sharing", within a step, where a rank that has solved its cells
+ * takes waiting ones of another rank), so a cell's history -- and hence
+ * the whole run -- is bitwise the same for any number of ranks and
+ * threads.  No output funnels the cells through rank 0: every rank
  * writes its share of the fine vertices and triangles of a frame into the
  * one file (model.c, write_cells_shared; ms_par_file_open below), their
  * fields coming from the owner of each vertex's lowest covering cell
@@ -71,6 +73,20 @@ typedef struct ms_par_ops {
     void *(*file_open)(const char *path, int *e, void *ctx);
     int (*file_write_at)(void *h, long long off, const char *buf, size_t n, void *ctx);
     int (*file_close)(void *h, void *ctx);
+    /* messages that do not wait, with a tag (the cells' work sharing
+     * within a step, cells.c): isend starts sending n doubles to rank dest
+     * (buf stays untouched until the request is done) and returns the
+     * request (NULL where it could not start); probe is 1 when a message
+     * with the tag is waiting, with its source and its length in doubles,
+     * else 0; trecv receives that message; ibarrier starts a barrier and
+     * returns its request; done is 1 once a request has completed (and
+     * then frees it), else 0.  All optional: without them no work is
+     * shared. */
+    void *(*isend)(const double *buf, int n, int dest, int tag, void *ctx);
+    int (*probe)(int tag, int *src, int *n, void *ctx);
+    void (*trecv)(double *buf, int n, int src, int tag, void *ctx);
+    void *(*ibarrier)(void *ctx);
+    int (*done)(void *req, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -97,6 +113,18 @@ void ms_par_alltoallv(const double *send, const int *scounts, const int *sdispls
  * Never called on one rank. */
 void ms_par_send(const double *buf, long n, int dest);
 void ms_par_recv(double *buf, long n, int src);
+
+/* Messages that do not wait (the hooks isend ... done above): whether they
+ * are installed (ms_par_messages, 0 on one rank), and the calls, which
+ * count the bytes sent.  A request (ms_par_req) must be completed with
+ * ms_par_done before its send buffer is freed or reused. */
+typedef struct ms_par_req ms_par_req;
+int ms_par_messages(void);
+ms_par_req *ms_par_isend(const double *buf, int n, int dest, int tag);
+int ms_par_probe(int tag, int *src, int *n);
+void ms_par_trecv(double *buf, int n, int src, int tag);
+ms_par_req *ms_par_ibarrier(void);
+int ms_par_done(ms_par_req *r);
 
 /* The first of rank r's share of n items split evenly over the ranks in
  * rank order (r = size: n); rank r has items ms_par_share(n, r) ..
@@ -153,7 +181,7 @@ void ms_par_node_free(void *block, size_t bytes);
 int ms_par_agree(int rc, ms_err *err);
 
 /* Bytes sent by this rank through ms_par_allgatherv, ms_par_alltoallv (to
- * the other ranks), ms_par_send and ms_par_bcast so far
+ * the other ranks), ms_par_send, ms_par_isend and ms_par_bcast so far
  * (for the communication volume of docs/performance.md). */
 long long ms_par_bytes_sent(void);
 

@@ -827,6 +827,65 @@ static void test_threads_and_rerun(void)
     ms_finemesh_free(&fr);
 }
 
+/* The cells renew their coarse multigrid levels in turns (cells.c,
+ * levels_fresh): after the first step, which sets every cell up, a quarter
+ * of them at each step for coarse_reuse = 4, not all of them at every
+ * fourth step.  Counted per step over the cells whose support was not
+ * rebuilt; a cell rebuilt earlier may renew off its turn once (tolerance). */
+static void test_staggered_levels(void)
+{
+    ms_cells c;
+    ms_finemesh fm;
+    ms_err e;
+    ms_cell_params p;
+    ms_cell_params_default(&p);
+    p.eps = 0.02;
+    const int n = 32, steps = 10;
+    CHECK_INT_EQ(thomson_start(n, &p, &c, &fm), MS_OK);
+    long setups[32], updates[32];
+    int worst = 0, total = 0, counted = 0;
+    long rebuilt_before = 0;
+    char line[256] = "";
+    for (int s = 0; s < steps; ++s) {
+        for (int i = 0; i < n; ++i) {
+            setups[i] = c.cell[i].n_mg_setup;
+            updates[i] = c.cell[i].support_updates;
+        }
+        if (ms_cells_step(&c, 0.005, &e) != MS_OK) {
+            ms_test_note("step: %s", e.msg);
+            CHECK(0);
+            break;
+        }
+        int fresh = 0, rebuilt = 0;
+        for (int i = 0; i < n; ++i) {
+            if (c.cell[i].support_updates != updates[i]) {
+                rebuilt++;
+                continue;
+            }
+            fresh += c.cell[i].n_mg_setup > setups[i];
+        }
+        if (s == 0) {
+            CHECK_INT_EQ(fresh + rebuilt, n); /* the first step sets every cell up */
+        } else if (s >= 2) {
+            const int off = abs(fresh - n / p.coarse_reuse);
+            if (off > rebuilt_before && off > worst)
+                worst = off;
+            total += fresh;
+            counted++;
+        }
+        rebuilt_before += rebuilt;
+        size_t at = strlen(line);
+        snprintf(line + at, sizeof line - at, " %d", fresh);
+    }
+    ms_test_note("N = %d: cells renewing their coarse levels at steps 1..%d:%s (supports "
+                 "rebuilt: %ld)",
+                 n, steps, line, rebuilt_before);
+    CHECK_INT_EQ(worst, 0);
+    CHECK(counted > 0 && abs(total - counted * n / p.coarse_reuse) <= rebuilt_before + 1);
+    ms_cells_free(&c);
+    ms_finemesh_free(&fm);
+}
+
 /* area of {phi > 0} (lumped), the cell's visible size */
 static double inside_area(const ms_cell *cl)
 {
@@ -908,6 +967,7 @@ int main(void)
     RUN(test_packing_n12);
     RUN(test_packing_n32);
     RUN(test_threads_and_rerun);
+    RUN(test_staggered_levels);
     RUN(test_time_rescaling);
     RUN(test_degennes_delta);
     return ms_test_summary();

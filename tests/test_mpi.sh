@@ -34,6 +34,9 @@
 #     copied over another rank's (its "rank" attribute); a serial
 #     continuation gives the serial end state and removes the parts; a
 #     stale part goes with the next checkpoint, a file of the user's stays;
+#  1d. work sharing within a step: ranks forced to take each other's cells
+#     (MORPHOSURF_TEST_SHARE), bitwise the serial results; none taken with
+#     cells.share_work = 0;
 #  8. a full disk while the ranks write a checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted); and while they
@@ -145,6 +148,33 @@ if OMP_NUM_THREADS=2 "${MPI[@]}" -n 2 "$M" run "${COUPLED[@]}" --out "$T/p2t2" >
   same "$T/serial" "$T/p2t2" "P = 2, 2 threads each"
 else
   bad "mpirun -n 2 with 2 threads failed"
+fi
+# 1d. work sharing within a step (cells.c, "Work sharing"): with
+# MORPHOSURF_TEST_SHARE the odd ranks start each step's solves 100 ms late
+# and give every cell they may, so the even ranks take cells of theirs; the
+# results stay the serial ones bitwise (P = 2 and 2 with 2 threads each,
+# without moves between the steps, which would take the cells that may be
+# shared; P = 3 with both), and share_work = 0 takes none
+for v in "2 1 1e9" "3 1 -1" "2 2 1e9"; do
+  read -r np nt gap <<<"$v"
+  if OMP_NUM_THREADS=$nt MORPHOSURF_TEST_SHARE=100 "${MPI[@]}" -x MORPHOSURF_TEST_SHARE -n $np \
+    "$M" run "${COUPLED[@]}" --set cells.migrate_gap=$gap --out "$T/share$np.$nt" \
+    >"$T/share$np.$nt.log" 2>&1; then
+    same "$T/serial" "$T/share$np.$nt" "P = $np, $nt thread(s), cells taken by other ranks"
+    sh=$(sed -n 's/.*"cells_shared": \([0-9]*\).*/\1/p' "$T/share$np.$nt/summary.json" 2>/dev/null)
+    if [ "${sh:-0}" -gt 0 ]; then ok "P = $np, $nt thread(s): $sh cells solved by another rank than their owner"; else bad "P = $np, $nt thread(s): no cell shared (cells_shared '${sh}')"; fi
+  else
+    bad "mpirun -n $np with MORPHOSURF_TEST_SHARE failed"
+    tail -n 8 "$T/share$np.$nt.log" | sed 's/^/     /'
+  fi
+done
+if MORPHOSURF_TEST_SHARE=100 "${MPI[@]}" -x MORPHOSURF_TEST_SHARE -n 2 "$M" run "${COUPLED[@]}" \
+  --set cells.share_work=0 --out "$T/share0" >/dev/null 2>&1; then
+  same "$T/serial" "$T/share0" "P = 2, share_work = 0"
+  sh=$(sed -n 's/.*"cells_shared": \([0-9]*\).*/\1/p' "$T/share0/summary.json" 2>/dev/null)
+  if [ "${sh:-x}" = 0 ]; then ok "P = 2, share_work = 0: cells_shared 0"; else bad "P = 2, share_work = 0: cells_shared '${sh}'"; fi
+else
+  bad "mpirun -n 2 with share_work = 0 failed"
 fi
 
 # 1c. the parts: each rank wrote its cells into checkpoint.parts, one file
@@ -313,6 +343,19 @@ if MORPHOSURF_TEST_COSTS=3 MORPHOSURF_TEST_SPARSE=1 "${MPI[@]}" -x MORPHOSURF_TE
 else
   bad "halo: mpirun -n 4 with MORPHOSURF_TEST_SPARSE failed"
 fi
+# the same with cells taken within the steps (MORPHOSURF_TEST_SHARE, as in
+# 1d), where the taker's own interaction sums are incomplete at the cells it
+# takes: solving with them instead of the owner's fails it (series.csv)
+for np in 2 4; do
+  if MORPHOSURF_TEST_SHARE=100 "${MPI[@]}" -x MORPHOSURF_TEST_SHARE -n $np "$M" run "${HALO[@]}" \
+    --set cells.migrate_gap=1e9 --out "$T/halosh$np" >/dev/null 2>&1; then
+    same "$T/halo1" "$T/halosh$np" "halo, P = $np, cells taken by other ranks"
+    sh=$(sed -n 's/.*"cells_shared": \([0-9]*\).*/\1/p' "$T/halosh$np/summary.json" 2>/dev/null)
+    if [ "${sh:-0}" -gt 0 ]; then ok "halo, P = $np: $sh cells solved by another rank than their owner"; else bad "halo, P = $np: no cell shared ('${sh}')"; fi
+  else
+    bad "halo: mpirun -n $np with MORPHOSURF_TEST_SHARE failed"
+  fi
+done
 # stopped at the checkpoint of step 6 by P = 4 and continued by P = 3: each
 # rank reads only its cells and their halo from the checkpoint (checkpoint.c,
 # load_cells_dist), and the run ends in the serial state
