@@ -2694,8 +2694,8 @@ static void ensure_geometry(ms_cells *c)
  * rank whose cells are done takes cells of another rank that has not
  * started them yet:
  *  - which cells: only those the taker holds (its halo) and whose next
- *    solve keeps nothing of their owner's (movable, as for migrate: fresh
- *    multigrid levels, no LU).  The taker's copy has the owner's fields
+ *    solve keeps nothing of their owner's (shareable: fresh multigrid
+ *    levels and no LU, or a whole new hierarchy due anyway).  The taker's copy has the owner's fields
  *    (the exchange keeps them equal), the per-cell values are shared after
  *    every step, and the owner sends the interaction sums S1, S2 at the
  *    cell's support (the taker's own are incomplete there).  So the taker
@@ -2787,6 +2787,16 @@ static void share_free(work_share *w)
     memset(w, 0, sizeof *w);
 }
 
+/* May another rank take the cell at this step?  When its next solve keeps
+ * nothing of its owner's: movable (fresh coarse levels, no LU), or a whole
+ * new hierarchy due anyway (setup_due: a support just updated, or a cell
+ * that migrate has just moved, whose next solve the taker does at no
+ * extra cost; with solver = multigrid no LU outlives a step). */
+static int shareable(const ms_cells *c, const ms_cell *cl)
+{
+    return cl->movable || (cl->setup_due && c->p.solver == MS_CELL_SOLVER_MULTIGRID);
+}
+
 /* is rank r among the holders of own cell j (besides its owner)? */
 static int held_by(const ms_cells *c, int j, int r)
 {
@@ -2828,7 +2838,7 @@ static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
         for (int i = 0; i < c->n; ++i) {
             if (c->owner[i] != me)
                 continue;
-            const int late = w->on && c->cell[i].movable &&
+            const int late = w->on && shareable(c, &c->cell[i]) &&
                              c->holders_ptr[i + 1] > c->holders_ptr[i];
             if (late == pass)
                 w->queue[w->tail++] = i;
@@ -2846,7 +2856,7 @@ static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
     /* the ranks owning cells this rank holds and could take */
     int *count = w->victims; /* counts first, then overwritten by the ranks */
     for (int j = 0; j < c->n; ++j)
-        if (c->owner[j] != me && !c->cell[j].absent && c->cell[j].movable)
+        if (c->owner[j] != me && !c->cell[j].absent && shareable(c, &c->cell[j]))
             count[c->owner[j]]++;
     int *order = malloc((size_t)P * sizeof(int));
     if (!order) { /* then this rank asks nobody: allowed */
@@ -2961,7 +2971,7 @@ static int share_pick(const ms_cells *c, const work_share *w, int r, double left
     for (int p = w->head; p < w->tail; ++p) {
         const int j = w->queue[p];
         const ms_cell *cl = &c->cell[j];
-        if (!cl->movable || !held_by(c, j, r))
+        if (!shareable(c, cl) || !held_by(c, j, r))
             continue;
         if (w->test_delay > 0)
             return p;
