@@ -989,22 +989,34 @@ static int system_pattern(ms_cell *cl, ms_err *err)
             ptr[row + 1] = q;
         }
     }
-    ms_csr A;
-    if ((rc = ms_csr_init(&A, 2 * n, ptr, col, err)) < 0)
-        goto done;
-    for (int k = 0; k < n; ++k)
-        dslot[k] = ms_csr_slot(&A, 2 * k, 2 * k);
+    /* the matrix takes the pattern's arrays as they are (no copy), values
+     * zero */
+    ms_csr A = {.n = 2 * n, .nnz = ptr[2 * n], .ptr = ptr, .col = col};
+    if (!(A.val = calloc((size_t)(A.nnz > 0 ? A.nnz : 1), sizeof(double))))
+        goto nomem;
+    ptr = NULL;
+    col = NULL;
     /* the block of corners (a, b) within corner a's vertex row (its
-     * (phi row, phi col) entry at ptr[2 la] + 2 q); rows 2k and 2k + 1
-     * share their column list, so the (mu row, phi col) entry is the same
+     * (phi row, phi col) entry at ptr[2 la] + 2 q, q the position of b in
+     * a's block row pcol, a short sorted list); rows 2k and 2k + 1 share
+     * their column list, so the (mu row, phi col) entry is the same
      * position in row 2k + 1.  A byte each: a vertex row holds a block per
      * neighbour and itself, about 7 (checked below 256) */
+    for (int k = 0; k < n; ++k) {
+        int q = 0; /* a vertex without local triangle: its diagonal block alone */
+        while (pptr[k] + q < pptr[k + 1] && pcol[pptr[k] + q] != k)
+            q++;
+        dslot[k] = A.ptr[2 * k] + 2 * q;
+    }
     int wide = 0;
     for (int t = 0; t < nt; ++t)
         for (int a = 0; a < 3; ++a) {
-            const int row = 2 * ltri[3 * t + a];
+            const int la = ltri[3 * t + a], r0 = pptr[la], len = pptr[la + 1] - r0;
             for (int b = 0; b < 3; ++b) {
-                const int q = (ms_csr_slot(&A, row, 2 * ltri[3 * t + b]) - A.ptr[row]) / 2;
+                const int lb = ltri[3 * t + b];
+                int q = 0;
+                while (q < len && pcol[r0 + q] != lb)
+                    q++;
                 wide |= q > 255;
                 slot[9 * t + 3 * a + b] = (unsigned char)q;
             }

@@ -260,89 +260,93 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
             }
         }
         /* coarse block pattern: (I, J) for every parent I of i, J of j over
-         * the fine blocks (i, j).  The pairs are bucketed by coarse row I
-         * (counting sort), each row's columns made unique with a marker
-         * array and sorted (rows hold ~7-20 blocks), so the pattern costs
-         * O(fine blocks) instead of a sort of all pairs.  Each pair keeps
-         * its origin (fine block, p, r), which receives the pair's block
-         * index within row I: the rap slots of ms_mg_numeric, one byte each
-         * (four ints had been 16 % of a cell's solver memory). */
+         * the fine blocks (i, j).  Row I is built from the fine vertices of
+         * which I is a parent (its children, listed by a counting sort of
+         * cp): the parents J of their blocks' columns, made unique with a
+         * marker array and sorted (rows hold ~7-20 blocks); a second pass
+         * over the same blocks stores each pair's block index within row I,
+         * read from a map J -> index: the rap slots of ms_mg_numeric, one
+         * byte each (four ints had been 16 % of a cell's solver memory).
+         * Every write goes to a child's own blocks or to row I, so the
+         * pattern costs O(fine blocks) with no scatter through temporaries
+         * of the size of all pairs (that scatter had been 40 % of a set-up:
+         * docs/performance.md, session 24). */
         long nbf = Af->ptr[2 * nf] / 4;
-        int *rowstart = calloc((size_t)nc + 2, sizeof(int));
-        int *pj = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int));    /* J of each pair */
-        long *porig = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(long)); /* its rap index */
+        int *cstart = calloc((size_t)nc + 2, sizeof(int)); /* children of I at */
+        int *child = malloc((size_t)(nf ? nf : 1) * 2 * sizeof(int)); /* 2 i + p */
         int *mark = malloc((size_t)(nc ? nc : 1) * sizeof(int));
+        int *pos = malloc((size_t)(nc ? nc : 1) * sizeof(int)); /* J -> index in row I */
         int *ucol = malloc((size_t)(nbf ? nbf : 1) * 4 * sizeof(int)); /* unique J per row */
         int *blkcount = malloc((size_t)(nc ? nc : 1) * sizeof(int));
         int *ptr = malloc(((size_t)2 * nc + 1) * sizeof(int));
         F->rap = malloc((size_t)(nbf ? nbf : 1) * 4);
-        if (!rowstart || !pj || !porig || !mark || !ucol || !blkcount || !ptr || !F->rap) {
-            free(rowstart);
-            free(pj);
-            free(porig);
+        if (!cstart || !child || !mark || !pos || !ucol || !blkcount || !ptr || !F->rap) {
+            free(cstart);
+            free(child);
             free(mark);
+            free(pos);
             free(ucol);
             free(blkcount);
             free(ptr);
             free(cg);
             goto nomem;
         }
-        for (int i = 0; i < nf; ++i)
-            for (int b = 0; b < nblk(Af, i); ++b) {
-                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
-                unsigned char *slot = F->rap + 4 * ((long)Af->ptr[2 * i] / 4 + b);
-                for (int p = 0; p < 2; ++p)
-                    for (int r = 0; r < 2; ++r) {
-                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
-                        slot[2 * p + r] = MS_MG_NO_PAIR;
-                        if (I >= 0 && J >= 0)
-                            rowstart[I + 2]++;
-                    }
-            }
+        memset(F->rap, MS_MG_NO_PAIR, (size_t)nbf * 4);
+        for (int q = 0; q < 2 * nf; ++q)
+            if (F->cp[q] >= 0)
+                cstart[F->cp[q] + 2]++;
         for (int I = 0; I < nc; ++I)
-            rowstart[I + 2] += rowstart[I + 1];
-        for (int i = 0; i < nf; ++i)
-            for (int b = 0; b < nblk(Af, i); ++b) {
-                int j = Af->col[Af->ptr[2 * i] + 2 * b] / 2;
-                long base = 4 * ((long)Af->ptr[2 * i] / 4 + b);
-                for (int p = 0; p < 2; ++p)
-                    for (int r = 0; r < 2; ++r) {
-                        int I = F->cp[2 * i + p], J = F->cp[2 * j + r];
-                        if (I >= 0 && J >= 0) {
-                            int q = rowstart[I + 1]++;
-                            pj[q] = J;
-                            porig[q] = base + 2 * p + r;
-                        }
-                    }
-            }
-        /* now the pairs of row I are pj[rowstart[I] .. rowstart[I + 1]) */
+            cstart[I + 2] += cstart[I + 1];
+        for (int q = 0; q < 2 * nf; ++q)
+            if (F->cp[q] >= 0)
+                child[cstart[F->cp[q] + 1]++] = q;
+        /* now the children of I are child[cstart[I] .. cstart[I + 1]) */
         for (int J = 0; J < nc; ++J)
             mark[J] = -1;
         int ntot = 0, wide = 0;
-        for (int I = 0; I < nc; ++I) {
-            int nu = 0, e0 = rowstart[I], e1 = rowstart[I + 1];
+        for (int I = 0; I < nc && !wide; ++I) {
+            int nu = 0;
             int *row = ucol + ntot;
-            for (int e = e0; e < e1; ++e)
-                if (mark[pj[e]] != I) {
-                    mark[pj[e]] = I;
-                    /* insertion into the sorted row */
-                    int J = pj[e], q = nu++;
-                    while (q > 0 && row[q - 1] > J) {
-                        row[q] = row[q - 1];
-                        --q;
+            for (int e = cstart[I]; e < cstart[I + 1]; ++e) {
+                const int i = child[e] / 2, r0 = Af->ptr[2 * i];
+                for (int b = 0; b < nblk(Af, i); ++b) {
+                    const int j = Af->col[r0 + 2 * b] / 2;
+                    for (int r = 0; r < 2; ++r) {
+                        const int J = F->cp[2 * j + r];
+                        if (J < 0 || mark[J] == I)
+                            continue;
+                        mark[J] = I;
+                        int q = nu++; /* insertion into the sorted row */
+                        while (q > 0 && row[q - 1] > J) {
+                            row[q] = row[q - 1];
+                            --q;
+                        }
+                        row[q] = J;
                     }
-                    row[q] = J;
                 }
+            }
             wide |= nu >= MS_MG_NO_PAIR;
-            for (int e = e0; e < e1 && !wide; ++e)
-                F->rap[porig[e]] = (unsigned char)find_int(row, nu, pj[e]);
+            for (int q = 0; q < nu; ++q)
+                pos[row[q]] = q;
+            for (int e = cstart[I]; e < cstart[I + 1] && !wide; ++e) {
+                const int i = child[e] / 2, p = child[e] % 2, r0 = Af->ptr[2 * i];
+                for (int b = 0; b < nblk(Af, i); ++b) {
+                    const int j = Af->col[r0 + 2 * b] / 2;
+                    unsigned char *slot = F->rap + 4 * ((long)r0 / 4 + b);
+                    for (int r = 0; r < 2; ++r) {
+                        const int J = F->cp[2 * j + r];
+                        if (J >= 0)
+                            slot[2 * p + r] = (unsigned char)pos[J];
+                    }
+                }
+            }
             blkcount[I] = nu;
             ntot += nu;
         }
-        free(pj);
-        free(porig);
+        free(cstart);
+        free(child);
         free(mark);
-        free(rowstart);
+        free(pos);
         if (wide) {
             free(ucol);
             free(blkcount);
