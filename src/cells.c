@@ -2719,16 +2719,20 @@ static void ensure_geometry(ms_cells *c)
  *    requests (TAG_ASK, carrying the asker's seconds still to go and its
  *    speed in this step): with the waiting cell that makes the later of
  *    the two ends earliest, if any makes it earlier than no move would,
- *    else with "none" (TAG_GIVE, [-1]).  The seconds are predicted from
+ *    else with "none" (TAG_GIVE, [-1]) while it has cells the asker could
+ *    take, and with "done" ([-2]) once it has none left.  The seconds are predicted from
  *    the cells' running means (migrate) and what each solve sets up
  *    (step_cost: the taker always sets up a whole multigrid hierarchy,
  *    about 1.5 times the owner's solve with fresh coarse levels), times
  *    each rank's speed so far in the step (share_speed), which follows a
  *    core that slows down.  A rank asks when it starts its last own cell
  *    (the answer arrives while it solves), then, idle, the ranks owning
- *    cells it could take, each until it answers "none"; then
- *    it enters a barrier that does not wait and answers "none" to every
- *    request until all ranks are in it.  A rank asks only after the answer
+ *    cells it could take, in turn, until each has answered "done": a rank
+ *    that answered "none" is asked again, since its core may slow down
+ *    later in the step (an answer comes only between two of its cells, so
+ *    about one request per cell solved).  Then it enters a barrier that
+ *    does not wait and answers "done" to every request until all ranks
+ *    are in it.  A rank asks only after the answer
  *    to its last request, so when the barrier completes no request is
  *    left unanswered, and nothing crosses into the next step.  Only the
  *    messages with a cell are large; they go without waiting (isend), and
@@ -2760,7 +2764,7 @@ typedef struct work_share {
     double actual, expected; /* seconds of the own cells solved so far, and as expected */
 } work_share;
 
-static const double share_none = -1;
+static const double share_none = -1, share_done = -2;
 
 /* A cell's expected seconds at this step in units of its running mean
  * (migrate), by what its solve sets up: measured at N = 92 on 2 ranks
@@ -2952,11 +2956,11 @@ static void share_complete(work_share *w, int all)
  * and how fast it runs (share_speed) */
 static void share_ask(work_share *w, double left)
 {
-    if (w->asking || w->next >= w->nvictims)
+    if (w->asking || w->nvictims == 0)
         return;
     double *b = malloc(2 * sizeof *b);
     if (!b) { /* asking is never required */
-        w->next = w->nvictims;
+        w->nvictims = 0;
         return;
     }
     b[0] = left;
@@ -2968,7 +2972,8 @@ static void share_ask(work_share *w, double left)
 /* the waiting own cell (its queue position) to give to rank r, which is
  * busy for `left` seconds more and runs at `speed` (share_speed): the one
  * that makes the later of the two ends earliest, if that is earlier than
- * without a move; -1 if none.  Both ranks' seconds are the expected ones
+ * without a move; -1 if none now, -2 if none of the waiting cells could
+ * ever go to r in this step (share_done).  Both ranks' seconds are the expected ones
  * (step_cost) times the rank's speed in this step: the speeds of two
  * cores can change apart within seconds, the costs of the cells do not. */
 static int share_pick(const ms_cells *c, const work_share *w, int r, double left, double speed)
@@ -2979,7 +2984,7 @@ static int share_pick(const ms_cells *c, const work_share *w, int r, double left
         R += step_cost(c, &c->cell[w->queue[p]], 0);
     R *= mine;
     double best_end = fmax(R, left);
-    int best = -1;
+    int best = -2;
     for (int p = w->head; p < w->tail; ++p) {
         const int j = w->queue[p];
         const ms_cell *cl = &c->cell[j];
@@ -2989,6 +2994,7 @@ static int share_pick(const ms_cells *c, const work_share *w, int r, double left
             return p;
         if (!(cl->cost > 0))
             continue;
+        best = best < 0 ? -1 : best; /* a candidate: "none" for now, not "done" */
         const double end = fmax(R - step_cost(c, cl, 0) * mine, left + step_cost(c, cl, 1) * speed);
         if (end < best_end) {
             best_end = end;
@@ -3015,14 +3021,19 @@ static void share_serve(ms_cells *c, work_share *w)
             continue;
         }
         ms_par_trecv(ask, 2, src, TAG_ASK);
-        int j = -1;
+        int j = -1, p;
 #pragma omp critical(ms_cells_queue)
         {
-            const int p = share_pick(c, w, src, ask[0], ask[1]);
+            p = share_pick(c, w, src, ask[0], ask[1]);
             if (p >= 0) {
                 j = w->queue[p];
                 w->queue[p] = w->queue[--w->tail];
             }
+        }
+        if (p < 0) {
+            share_keep(w, ms_par_isend(p == -2 ? &share_done : &share_none, 1, src, TAG_GIVE),
+                       NULL);
+            continue;
         }
         ms_cell *cl = j >= 0 ? &c->cell[j] : NULL;
         const int n = cl ? cl->n : 0;
@@ -3124,12 +3135,22 @@ static void share_take_others(ms_cells *c, work_share *w, double dt, solve_ctx *
             ms_err e;
             ms_err_set(&e, MS_ERR_NOMEM, "out of memory for a cell from rank %d", src);
             note_failure(0, MS_ERR_NOMEM, &e, bad, rc, msg, len);
-            w->next = w->nvictims;
+            w->nvictims = 0;
             continue;
         }
-        const int j = n >= 3 ? (int)in[0] : -1;
-        if (j < 0) { /* "none": the next rank */
+        const int j = n >= 3 ? (int)in[0] : n == 1 && in[0] == share_done ? -2 : -1;
+        if (j == -2) { /* "done" (src: the rank asked): never again in this step */
+            int at = 0;
+            for (int q = 0; q < w->nvictims; ++q)
+                if (w->victims[q] != src)
+                    w->victims[at++] = w->victims[q];
+            w->nvictims = at;
+        } else if (j < 0) { /* "none" for now: the next rank, then this one again */
             w->next++;
+        }
+        if (j < 0) {
+            if (w->next >= w->nvictims)
+                w->next = 0;
             if (!fits)
                 free(in);
             continue;
