@@ -269,8 +269,8 @@ int ms_mg_setup(ms_mg *mg, const ms_finemesh *fm, const int *vid, int n, const m
          * byte each (four ints had been 16 % of a cell's solver memory).
          * Every write goes to a child's own blocks or to row I, so the
          * pattern costs O(fine blocks) with no scatter through temporaries
-         * of the size of all pairs (that scatter had been 40 % of a set-up:
-         * docs/performance.md, session 24). */
+         * of the size of all pairs (that scatter had been 38 % of the
+         * set-up's samples, docs/performance.md, session 24). */
         long nbf = Af->ptr[2 * nf] / 4;
         int *cstart = calloc((size_t)nc + 2, sizeof(int)); /* children of I at */
         int *child = malloc((size_t)(nf ? nf : 1) * 2 * sizeof(int)); /* 2 i + p */
