@@ -1077,8 +1077,11 @@ static int cell_solve(const ms_cells *c, ms_cell *cl, double dt, int convex, con
         lin[k] = f;
     }
     const int mult = p->mu_form == MS_MU_MULTIPLIED;
-    if (cl->A.n != 2 * n)
+    if (cl->A.n != 2 * n) { /* its time is part of the set-up (t_factor) */
+        const double tp = now();
         MS_TRY(system_pattern(cl, err));
+        cl->t_factor += now() - tp;
+    }
     ms_csr *A = &cl->A;
     double ta = now();
     ms_csr_zero(A);
