@@ -2726,7 +2726,7 @@ static void ensure_geometry(ms_cells *c)
  *    take, and with "done" ([-2]) once it has none left.  The seconds are predicted from
  *    the cells' running means (migrate) and what each solve sets up
  *    (step_cost: the taker always sets up a whole multigrid hierarchy,
- *    about 1.5 times the owner's solve with fresh coarse levels), times
+ *    about 1.7 times the owner's solve with fresh coarse levels), times
  *    each rank's speed so far in the step (share_speed), which follows a
  *    core that slows down.  A rank asks when it starts its last own cell
  *    (the answer arrives while it solves), then, idle, the ranks owning
@@ -2776,11 +2776,13 @@ static const double share_none = -1, share_done = -2;
 /* A cell's expected seconds at this step in units of its running mean
  * (migrate), by what its solve sets up: measured at N = 92 on 2 ranks
  * (docs/performance.md, session 21), 0.92 with kept coarse levels, 1.22
- * with fresh ones, 1.84 with a whole new hierarchy -- which a rank that
- * takes the cell always sets up (taken = 1). */
+ * with fresh ones; 2.12 with a whole new hierarchy, its system pattern
+ * included (median of 64 such solves in 40 steps, 1.88-3.14 from the 10th
+ * to the 90th percentile; session 24), which a rank that takes the cell
+ * always sets up (taken = 1). */
 #define SHARE_COST_KEPT 0.92
 #define SHARE_COST_FRESH 1.22
-#define SHARE_COST_WHOLE 1.84
+#define SHARE_COST_WHOLE 2.12
 static double step_cost(const ms_cells *c, const ms_cell *cl, int taken)
 {
     const double f = taken || cl->mg.nlev == 0       ? SHARE_COST_WHOLE
