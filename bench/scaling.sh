@@ -30,7 +30,12 @@
 # medians of the times, the median and range of the rounds' efficiencies,
 # and the median over all rounds' steps of the step-by-step efficiency
 # t_1t(k) / (P t_mode(k)) of the same step k (every mode computes the same
-# steps: a slow minute of the machine then moves a few steps, not a round).
+# steps: a slow minute of the machine then moves a few steps, not a round),
+# and where a mode's step goes: the cells phase, the part of it outside the
+# cells' thread-seconds (waiting for other ranks, the surface factorisation
+# done ahead, per-cell copies), and the rest of the step (surface, coupling,
+# neighbours, supports, exchange), in ms per step, medians over the rounds
+# (under mpirun rank 0's lines; docs/performance.md, session 24).
 # Self-check (exit 1 if it fails): every continuation ends in bitwise the
 # state of the first one (series.csv, cells.csv and, where h5diff is
 # installed, the checkpoint's datasets): results do not depend on the
@@ -89,6 +94,18 @@ export OMPI_MCA_btl_vader_single_copy_mechanism=${OMPI_MCA_btl_vader_single_copy
 
 # the value of "key": in summary.json (the first one)
 json_num() { awk -v k="\"$2\":" '$1 == k { gsub(/,/, "", $2); print $2; exit }' "$1"; }
+# phases LOG DIV: a continuation's mean per timed step (after the first two),
+# in ms, from its --verbose lines (rank 0's under mpirun): the cells phase,
+# the part of it outside the cells' thread-seconds (DIV threads share them),
+# and the step outside the cells phase
+phases() {
+  awk -v div="$2" '
+    function val(s, k) { return match(s, k "=[0-9.eE+-]+") ? substr(s, RSTART + length(k) + 1, RLENGTH - length(k) - 1) + 0 : -1 }
+    /^step=/ { w = val($0, "wall"); cb = match($0, /cells\[[^]]*\]/) ? substr($0, RSTART, RLENGTH) : ""
+      c = val(cb, "solve"); th = val(cb, "assemble") + val(cb, "factor") + val(cb, "gmres")
+      if (w >= 0 && c >= 0 && ++n > 2) { W += w; C += c; TH += th / div; k++ } }
+    END { if (k) printf "%.1f %.1f %.1f\n", 1e3 * C / k, 1e3 * (C - TH) / k, 1e3 * (W - C) / k }' "$1"
+}
 # a continuation's steps after the first two: "step wall" lines, from the
 # --verbose lines of its log
 step_walls() {
@@ -191,6 +208,13 @@ for m in $MODES; do
     line="$line; step by step: median $(awk -v m="$m" '$1 == m { print $2 }' "$PAIRS" | median | awk '{ printf "%.1f", $1 }') % of $(awk -v m="$m" '$1 == m' "$PAIRS" | wc -l) steps"
   fi
   echo "$line"
+done
+echo "where a step goes (ms per timed step, medians over the rounds; under mpirun rank 0's):"
+for m in $MODES; do
+  div=1
+  case "$m" in *t) div=${m%t} ;; esac
+  for r in $(seq 1 "$R"); do phases "$WORK/$m.$r.log" "$div"; done >"$WORK/$m.phases"
+  echo "  $m: cells phase $(awk '{ print $1 }' "$WORK/$m.phases" | median), of it outside the cells' thread-seconds $(awk '{ print $2 }' "$WORK/$m.phases" | median); outside the cells phase $(awk '{ print $3 }' "$WORK/$m.phases" | median)"
 done
 if [ $status = 0 ]; then
   echo "self-check: every mode ended in bitwise the same state"

@@ -3,7 +3,9 @@
 #  1. --quick (N = 32 at resolution 4, one round of 4 steps): exit 0, a time
 #     and an efficiency for each mode (1 thread, 2 threads and, where mpirun
 #     and an MPI build exist, 2 ranks), the step-by-step efficiency, and its
-#     self-check that every mode ended in bitwise the same state;
+#     self-check that every mode ended in bitwise the same state, and
+#     where each mode's step goes (cells phase, its part outside the
+#     thread-seconds, the rest);
 #  2. its self-check fails (exit 1, naming the file and the mode) when one
 #     mode ends in another state (a series with a row more on 2 threads),
 #     and it stops (exit 1) when a continuation does not print the wall
@@ -35,6 +37,10 @@ if command -v mpirun >/dev/null 2>&1 && "$M" --version | grep -q "^MPI: yes"; th
   grep -Eq "^  2r: .*efficiency median [0-9.]+ %" <<<"$out" && ok "--quick: an efficiency for 2 ranks" ||
     bad "--quick: no efficiency for 2 ranks"
 fi
+for m in 1t 2t; do
+  grep -Eq "^  $m: cells phase [0-9.]+, of it outside the cells' thread-seconds [0-9.]+; outside the cells phase [0-9.]+$" <<<"$out" &&
+    ok "--quick: where the step of $m goes" || bad "--quick: no phases for $m"
+done
 grep -Eq "^  2t: .*step by step: median [0-9.]+ % of 4 steps" <<<"$out" &&
   ok "--quick: a step-by-step efficiency for 2 threads over the 4 timed steps" ||
   bad "--quick: no step-by-step efficiency for 2 threads"
