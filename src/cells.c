@@ -2744,9 +2744,9 @@ static void ensure_geometry(ms_cells *c)
  *    exchange and the failure agreement need them); the taker sends phi
  *    and mu to the ranks that held the cell (the old owner included).
  * The moves depend on timing, the results do not (test_mpi forces moves
- * with MORPHOSURF_TEST_SHARE: odd ranks start late, and of the requests
- * that could be granted every second one is, the others answered "none",
- * so that the askers ask again).  Off with [cells] share_work = 0, and where the program
+ * with MORPHOSURF_TEST_SHARE: odd ranks start late and grant what they
+ * can, on one thread only every second request, the others answered
+ * "none", so that the askers ask again).  Off with [cells] share_work = 0, and where the program
  * installed no non-blocking messages (par.h).
  */
 enum { TAG_ASK = 21, TAG_GIVE = 22 };
@@ -2764,9 +2764,11 @@ typedef struct work_share {
     int *taken, ntaken, captaken; /* the cells this rank took: (cell, nh, holders...) */
     double *in;           /* a received cell: [cell, n, nh, holders, S1[n], S2[n]] */
     long in_cap;
-    double test_delay;    /* MORPHOSURF_TEST_SHARE: odd ranks start late (s), and every
-                             other request that could be granted is, the others get
-                             "none" (so that the asker asks again) */
+    double test_delay;    /* MORPHOSURF_TEST_SHARE: odd ranks start late (s), and grant
+                             the requests they can; on one thread only every second
+                             one, the others get "none" (so that the asker asks again;
+                             with more threads the others would take those cells
+                             meanwhile) */
     int test_answers;     /* requests answered so far in this step (tests) */
     double actual, expected; /* seconds of the own cells solved so far, and as expected */
 } work_share;
@@ -3034,7 +3036,7 @@ static void share_serve(ms_cells *c, work_share *w)
 #pragma omp critical(ms_cells_queue)
         {
             p = share_pick(c, w, src, ask[0], ask[1]);
-            if (p >= 0 && w->test_delay > 0 && w->test_answers++ % 2 == 0)
+            if (p >= 0 && w->test_delay > 0 && w->threads == 1 && w->test_answers++ % 2 == 0)
                 p = -1; /* tests: "none" first, the cell at the asker's next request */
             if (p >= 0) {
                 j = w->queue[p];

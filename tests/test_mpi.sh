@@ -151,10 +151,11 @@ else
 fi
 # 1d. work sharing within a step (cells.c, "Work sharing"): with
 # MORPHOSURF_TEST_SHARE the odd ranks start each step's solves 100 ms late
-# and give every cell they may, though only at every second request (the
-# others get "none"), so the even ranks take cells of theirs only by asking
-# again (cells_shared > 0 checks that); the results stay the serial ones
-# bitwise (P = 2 and 2 with 2 threads each,
+# and give every cell they may, on one thread per rank only at every second
+# request (the others get "none"), so that there the even ranks take cells
+# of theirs only by asking again (cells_shared > 0 checks that; with two
+# threads the victim's other thread would take those cells meanwhile); the
+# results stay the serial ones bitwise (P = 2 and 2 with 2 threads each,
 # without moves between the steps, which would take the cells that may be
 # shared; P = 3 with both), and share_work = 0 takes none
 for v in "2 1 1e9" "3 1 -1" "2 2 1e9"; do
