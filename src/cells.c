@@ -3048,19 +3048,14 @@ static void share_serve(ms_cells *c, work_share *w)
                        NULL);
             continue;
         }
-        ms_cell *cl = j >= 0 ? &c->cell[j] : NULL;
-        const int n = cl ? cl->n : 0;
-        int nh = 0;
-        double *b = NULL;
-        if (cl) { /* its holders as the new owner sees them: the old owner in, itself out */
-            nh = c->holders_ptr[j + 1] - c->holders_ptr[j];
-            b = malloc((size_t)(3 + nh + 2L * n) * sizeof(double));
-        }
-        if (!b) {
-            if (cl) { /* no memory to send it: it stays (back at the end of the queue) */
+        ms_cell *cl = &c->cell[j];
+        const int n = cl->n;
+        /* its holders as the new owner sees them: the old owner in, itself out */
+        const int nh = c->holders_ptr[j + 1] - c->holders_ptr[j];
+        double *b = malloc((size_t)(3 + nh + 2L * n) * sizeof(double));
+        if (!b) { /* no memory to send it: it stays (back at the end of the queue) */
 #pragma omp critical(ms_cells_queue)
-                w->queue[w->tail++] = j;
-            }
+            w->queue[w->tail++] = j;
             share_keep(w, ms_par_isend(&share_none, 1, src, TAG_GIVE), NULL);
             continue;
         }
