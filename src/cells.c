@@ -1049,6 +1049,20 @@ done:
     return rc;
 }
 
+
+/* the current phi and mu become the old ones (phi_old, mu_old) by a swap
+ * of the arrays, which are of the support's size each: the caller then
+ * writes every entry of phi and mu */
+static void swap_old(ms_cell *cl)
+{
+    double *t = cl->phi_old;
+    cl->phi_old = cl->phi;
+    cl->phi = t;
+    t = cl->mu_old;
+    cl->mu_old = cl->mu;
+    cl->mu = t;
+    cl->have_old = 1;
+}
 /* One step of cell cl (0, 1: phi left the range, see MS_CELL_PHI_LIMIT, or
  * an error code): the interaction sums S1, S2 at its support vertices from
  * c (sums NULL), or as sums[k], sums[n + k] at its k-th vertex (a cell
@@ -1332,9 +1346,7 @@ solved:
             cl->bad_vertex = cl->vid[k];
             return 1;
         }
-    memcpy(cl->phi_old, cl->phi, (size_t)n * sizeof(double));
-    memcpy(cl->mu_old, cl->mu, (size_t)n * sizeof(double));
-    cl->have_old = 1;
+    swap_old(cl); /* phi^n, mu^n become the old ones; every entry of phi, mu is written */
     for (int k = 0; k < n; ++k) {
         cl->phi[k] = x[2 * k] + (fabs(x[2 * k]) < 0.9 ? shift : 0.0);
         cl->mu[k] = x[2 * k + 1];
@@ -1525,48 +1537,93 @@ static void cell_reset_solver(ms_cell *cl)
 }
 
 /*
+ * A cell's seconds at a step, in units of its running mean (cl->cost), by
+ * what its solve sets up: measured at N = 92 on 2 ranks (docs/performance.md,
+ * sessions 21 and 25), 0.92 with kept coarse levels, 1.22 with fresh ones;
+ * 2.12 with a whole new hierarchy, its system pattern included (median of
+ * 64 such solves in 40 steps, 1.88-3.14 from the 10th to the 90th
+ * percentile; session 24): after a support update, after a move, and on a
+ * rank that takes the cell for one step (work sharing).
+ */
+#define COST_KEPT 0.92
+#define COST_FRESH 1.22
+#define COST_WHOLE 2.12
+
+/* the unit of the seconds cl's solve just took (its t_step): fresh coarse
+ * levels (age 1 after the solve) or kept ones */
+static double cost_unit_done(const ms_cells *c, const ms_cell *cl)
+{
+    return c->p.solver == MS_CELL_SOLVER_MULTIGRID && cl->mg_age == 1 ? COST_FRESH : COST_KEPT;
+}
+
+/*
  * Load balance during a distributed run.  The cells' costs differ at equal
  * support size (at N = 92 the cells of one rank needed 10-20 % more solve
  * seconds than the other's in every step), and a rank's speed can differ
  * too, so the owners' measured seconds decide: every rank keeps each
  * cell's running mean (weight 1/4 on the last step) of the thread-seconds
- * its owner shared after the support updates (steps that set up a whole
- * new hierarchy left out).  What is balanced is the next step: a cell
- * whose support was just updated sets up a whole new hierarchy there, at
- * MIGRATE_SETUP_COST times its mean (measured at N = 92 on 2 ranks: 1.7 to
- * 3.4 times, median 1.9), and so does a cell that moves.  Without that the
- * set-ups, a few cells of either rank at every step, left the ranks 27 ms
- * apart on average in steps of 0.33 s.  While the most loaded rank's load
- * exceeds the least loaded one's by more than migrate_gap of the mean, the
- * movable cell of the most loaded rank that leaves the larger of the two
- * loads smallest goes to the least loaded one (only one that lowers it; a
- * cell on the rim of the receiving patch first; at most MIGRATE_MAX per
- * step; with migrate_gap < 0, for the tests, a cell moves at every
- * chance).  A cell is movable when its next solve starts from nothing its
- * owner keeps: fresh multigrid levels (rebuilt from its support, which the
- * new owner holds or receives, "Halo") and no LU -- every cell whose
- * support was updated, at no extra cost.  Its old owner drops its solver
- * state, and the new owner's first solve is the one the old owner would
- * have done, so a move changes no bit of the results.  All ranks compute
- * the same moves from the same numbers.
+ * its owner shared after the support updates, each divided by its step's
+ * unit (kept or fresh coarse levels: cost_unit_done; steps that set up a
+ * whole new hierarchy left out).  What is balanced is the time of the next
+ * H = coarse_reuse steps (at least 2, at most 16): J = sum over those steps
+ * of the most loaded rank's predicted seconds, where a cell costs
+ * COST_WHOLE times its mean at the next step if it sets up a whole new
+ * hierarchy there (its support was just updated, or it moves), COST_FRESH
+ * at the steps where it renews its coarse levels (the next one from its
+ * owner's flag, the later ones from its slot, levels_fresh) and COST_KEPT
+ * at the others.  So a move pays for its set-up out of the balance it
+ * brings over H steps, and the ranks' cells renew their levels in step
+ * with each other: with the next step alone and one cost per cell, the
+ * ranks' ends were 10-14 ms apart on average in steps of 0.31 s, mostly
+ * from 10 renewals on one rank and 15 on the other (session 25).  While a
+ * move lowers J by more than migrate_gap of the mean load of a rank and
+ * step, the movable cell of the rank with the largest load over the H
+ * steps that lowers J most goes to the rank with the smallest (a cell on
+ * the rim of the receiving patch first; at most MIGRATE_MAX per step;
+ * with migrate_gap < 0, for the tests, a cell moves at every chance; with
+ * migrate_gap >= 1 none moves).  A
+ * cell is movable when its next solve starts from nothing its owner keeps:
+ * fresh multigrid levels (rebuilt from its support, which the new owner
+ * holds or receives, "Halo") and no LU -- every cell whose support was
+ * updated, at no extra cost.  Its old owner drops its solver state, and
+ * the new owner's first solve is the one the old owner would have done, so
+ * a move changes no bit of the results.  All ranks compute the same moves
+ * from the same numbers.
  */
 #define MIGRATE_MAX 8
-#define MIGRATE_SETUP_COST 2.0
+#define MIGRATE_HORIZON_MAX 16
 
-/* a cell's expected cost at the next step */
-static double next_cost(const ms_cell *cl)
+static int migrate_horizon(const ms_cells *c)
 {
-    return cl->setup_due ? MIGRATE_SETUP_COST * cl->cost : cl->cost;
+    const int R = c->p.coarse_reuse;
+    return R < 2 ? 2 : R > MIGRATE_HORIZON_MAX ? MIGRATE_HORIZON_MAX : R;
+}
+
+/* cell i's expected seconds at the k-th step from now (k = 1: the next),
+ * with its owner now (a move sets up a whole new hierarchy at k = 1) */
+static double cost_ahead(const ms_cells *c, int i, int k, int moved)
+{
+    const ms_cell *cl = &c->cell[i];
+    double f;
+    if (k == 1)
+        f = cl->setup_due || moved ? COST_WHOLE : cl->movable ? COST_FRESH : COST_KEPT;
+    else
+        f = c->p.solver == MS_CELL_SOLVER_MULTIGRID &&
+                    (c->step + k + i) % c->p.coarse_reuse == 0
+                ? COST_FRESH
+                : COST_KEPT;
+    return f * cl->cost;
 }
 
 static void migrate(ms_cells *c)
 {
-    const int P = ms_par_size(), me = ms_par_rank();
-    double *load = malloc((size_t)P * sizeof(double));
-    long ok = load != NULL;
+    const int P = ms_par_size(), me = ms_par_rank(), H = migrate_horizon(c);
+    double *load = malloc((size_t)P * H * sizeof(double)), *others = malloc(H * sizeof(double));
+    long ok = load && others;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN); /* no memory on one rank: no move on any */
     if (!ok) {
         free(load);
+        free(others);
         return;
     }
     for (int i = 0; i < c->n; ++i) {
@@ -1574,46 +1631,65 @@ static void migrate(ms_cells *c)
         if (cl->t_step > 0)
             cl->cost = cl->cost > 0 ? 0.75 * cl->cost + 0.25 * cl->t_step : cl->t_step;
     }
-    for (int moves = 0; moves < MIGRATE_MAX; ++moves) {
-        for (int r = 0; r < P; ++r)
-            load[r] = 0;
+    const int always = c->p.migrate_gap < 0; /* tests: every chance, even one that widens it */
+    for (int moves = 0; moves < MIGRATE_MAX && c->p.migrate_gap < 1; ++moves) {
+        /* load[r H + k - 1]: rank r's predicted seconds k steps ahead */
+        for (int q = 0; q < P * H; ++q)
+            load[q] = 0;
         for (int i = 0; i < c->n; ++i)
-            load[c->owner[i]] += next_cost(&c->cell[i]);
+            for (int k = 1; k <= H; ++k)
+                load[c->owner[i] * H + k - 1] += cost_ahead(c, i, k, 0);
         int hi = 0, lo = 0;
-        double mean = 0;
+        double mean = 0, tot_hi = -1, tot_lo = 0;
         for (int r = 0; r < P; ++r) {
-            mean += load[r] / P;
-            if (load[r] > load[hi])
+            double tot = 0;
+            for (int k = 0; k < H; ++k)
+                tot += load[r * H + k];
+            mean += tot / ((double)P * H);
+            if (tot > tot_hi) {
                 hi = r;
-            if (load[r] < load[lo])
+                tot_hi = tot;
+            }
+            if (r == 0 || tot < tot_lo) {
                 lo = r;
+                tot_lo = tot;
+            }
         }
-        const double gap = load[hi] - load[lo];
-        const int always = c->p.migrate_gap < 0; /* tests: every chance, even one that widens it */
-        if (!always && (!(gap > c->p.migrate_gap * mean) || !(gap > 0)))
-            break;
         if (hi == lo)
             hi = (lo + 1) % P;
+        /* J now, and the most loaded of the other ranks at each step */
+        double J = 0;
+        for (int k = 0; k < H; ++k) {
+            others[k] = 0;
+            for (int r = 0; r < P; ++r)
+                if (r != hi && r != lo && load[r * H + k] > others[k])
+                    others[k] = load[r * H + k];
+            J += fmax(others[k], fmax(load[hi * H + k], load[lo * H + k]));
+        }
         /* a cell on the rim of lo's patch (its ball meets one of lo's cells'),
-         * so that the patches stay compact; among those, the one that leaves
-         * the larger of the two loads smallest */
+         * so that the patches stay compact; among those, the one that lowers
+         * J most */
         int best = -1, best_rim = 0;
-        double best_max = 0;
+        double best_J = 0;
         for (int i = 0; i < c->n; ++i) {
             const ms_cell *cl = &c->cell[i];
             if (c->owner[i] != hi || !cl->movable || !(always || cl->cost > 0))
                 continue;
-            const double after = fmax(load[hi] - next_cost(cl),
-                                      load[lo] + MIGRATE_SETUP_COST * cl->cost);
-            if (!always && !(after < load[hi]))
+            double Jm = 0;
+            for (int k = 1; k <= H; ++k) {
+                const double a = load[hi * H + k - 1] - cost_ahead(c, i, k, 0),
+                             b = load[lo * H + k - 1] + cost_ahead(c, i, k, 1);
+                Jm += fmax(others[k - 1], fmax(a, b));
+            }
+            if (!always && !(Jm < J - c->p.migrate_gap * mean))
                 continue;
             int rim = 0;
             for (int j = 0; j < c->n && !rim && c->spheres_valid; ++j)
                 rim = c->owner[j] == lo && spheres_meet(cl, &c->cell[j]);
-            if (best < 0 || rim > best_rim || (rim == best_rim && after < best_max)) {
+            if (best < 0 || rim > best_rim || (rim == best_rim && Jm < best_J)) {
                 best = i;
                 best_rim = rim;
-                best_max = after;
+                best_J = Jm;
             }
         }
         if (best < 0)
@@ -1627,6 +1703,7 @@ static void migrate(ms_cells *c)
         c->n_moves++;
     }
     free(load);
+    free(others);
 }
 
 /*
@@ -1730,9 +1807,7 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
             if (c->owner[j] == me || cl->absent)
                 continue;
             const double *p = rb + at[c->owner[j]];
-            memcpy(cl->phi_old, cl->phi, (size_t)cl->n * sizeof(double));
-            memcpy(cl->mu_old, cl->mu, (size_t)cl->n * sizeof(double));
-            cl->have_old = 1;
+            swap_old(cl);
             memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
             memcpy(cl->phi, p, (size_t)cl->n * sizeof(double));
             memcpy(cl->mu, p + cl->n, (size_t)cl->n * sizeof(double));
@@ -2775,21 +2850,13 @@ typedef struct work_share {
 
 static const double share_none = -1, share_done = -2;
 
-/* A cell's expected seconds at this step in units of its running mean
- * (migrate), by what its solve sets up: measured at N = 92 on 2 ranks
- * (docs/performance.md, session 21), 0.92 with kept coarse levels, 1.22
- * with fresh ones; 2.12 with a whole new hierarchy, its system pattern
- * included (median of 64 such solves in 40 steps, 1.88-3.14 from the 10th
- * to the 90th percentile; session 24), which a rank that takes the cell
- * always sets up (taken = 1). */
-#define SHARE_COST_KEPT 0.92
-#define SHARE_COST_FRESH 1.22
-#define SHARE_COST_WHOLE 2.12
+/* A cell's expected seconds at this step (its owner's solve, or taken = 1
+ * by another rank, which always sets up a whole new hierarchy) */
 static double step_cost(const ms_cells *c, const ms_cell *cl, int taken)
 {
-    const double f = taken || cl->mg.nlev == 0       ? SHARE_COST_WHOLE
-                     : levels_fresh(c, cl, c->step) ? SHARE_COST_FRESH
-                                                    : SHARE_COST_KEPT;
+    const double f = taken || cl->mg.nlev == 0       ? COST_WHOLE
+                     : levels_fresh(c, cl, c->step) ? COST_FRESH
+                                                    : COST_KEPT;
     return f * cl->cost;
 }
 
@@ -3397,7 +3464,9 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
         if (c->owner[i] == me) { /* what migrate needs, shared in the exchange */
             /* a step with a whole new hierarchy (after a restart, a checkpoint,
              * a support rebuild or a move) is not typical: not counted */
-            cl->t_step = cl->full_setup ? -1 : cl->t_assemble + cl->t_factor + cl->t_gmres;
+            cl->t_step = cl->full_setup ? -1
+                                        : (cl->t_assemble + cl->t_factor + cl->t_gmres) /
+                                              cost_unit_done(c, cl);
             if (test_seed && cl->t_step > 0)
                 cl->t_step = test_cost(test_seed, c->step, i);
             cl->full_setup = 0;

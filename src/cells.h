@@ -58,9 +58,10 @@ typedef struct ms_cell_params {
     int coarse_reuse; /* multigrid: coarse levels recomputed every this many steps (default
                          4; 1: every step), only the finest level's smoother in between */
     int interaction_sums; /* MS_INTERACTION_MEAN (default) or MS_INTERACTION_TN */
-    double migrate_gap; /* distributed runs: relative load gap of the ranks above which a
-                           cell moves (default 0.03; < 0: at every chance, for tests;
-                           cells.c, migrate) */
+    double migrate_gap; /* distributed runs: a cell moves when that shortens the predicted
+                           time of the next steps by more than this fraction of a rank's
+                           mean load in one step (default 0.03; < 0: at every chance, for
+                           tests; >= 1: never; cells.c, migrate) */
     int share_work; /* distributed runs: a rank that runs out of cells in a step solves
                        another rank's (1, default; 0: never; cells.c, "Work sharing") */
 } ms_cell_params;

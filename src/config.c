@@ -223,14 +223,16 @@ static const ms_config_entry entries[] = {
             "11)"},
     {.section = "cells", .key = "migrate_gap", .type = MS_CFG_DOUBLE, FIELD(cells, migrate_gap),
      .def = "0.03", GE(-1), LE(1e9), .unit = "",
-     .doc = "distributed runs (mpirun): after each step a cell moves from the most to the least "
-            "loaded rank when their loads (the measured seconds of their cells' solves, as "
-            "expected at the next step: twice for a cell that sets up new multigrid levels "
-            "there) differ by more than this fraction of the mean, and only a cell whose next "
-            "solve starts "
-            "from fresh multigrid levels, so the results stay bitwise the same (0: whenever a "
-            "move narrows the gap; 1 or more: never; negative: at every chance, also where "
-            "that widens the gap, which tests the bitwise independence); docs/performance.md"},
+     .doc = "distributed runs (mpirun): after each step a cell moves from the rank with the "
+            "largest to the one with the smallest predicted load when that shortens the "
+            "predicted time of the next coarse_reuse steps (at least 2: the most loaded "
+            "rank's seconds summed over them, each cell's measured seconds scaled by what its "
+            "solve sets up at each step, a new multigrid hierarchy, fresh coarse levels or "
+            "kept ones) by more than this fraction of a rank's mean load in one step; only a "
+            "cell whose next solve starts from fresh multigrid levels moves, so the results "
+            "stay bitwise the same (0: whenever a move shortens it; 1 or more: never; "
+            "negative: at every chance, also where that lengthens it, which tests the bitwise "
+            "independence); docs/performance.md, session 25"},
     {.section = "cells", .key = "share_work", .type = MS_CFG_INT, FIELD(cells, share_work),
      .def = "1", GE(0), LE(1), .unit = "",
      .doc = "distributed runs (mpirun): 1, a rank whose cells of a step are done solves cells "
