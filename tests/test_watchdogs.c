@@ -521,6 +521,38 @@ static void test_cells_nan_mu_e(void)
     ms_model_free(&m);
 }
 
+/* Several failing cells, checked in parallel (more than 8 cells): the
+ * lowest index is reported, as by a serial scan, whatever thread meets
+ * which first. */
+static void test_cells_lowest_failure(void)
+{
+    ms_config c;
+    cells_config(&c, 0);
+    c.cells.n = 12;
+    c.cells.eps = 0.06;
+    ms_model m;
+    ms_err e;
+    CHECK_INT_EQ(model(&m, &c), MS_OK);
+    CHECK_INT_EQ(ms_watchdog_cells(&m.cells, NULL, &e), MS_OK);
+    const int planted[3] = {11, 9, 5}; /* NaN phi, Inf mu, NaN phi */
+    for (int q = 0; q < 3; ++q) {
+        ms_cell *cl = &m.cells.cell[planted[q]];
+        if (q == 1)
+            cl->mu[cl->n / 2] = INFINITY;
+        else
+            cl->phi[cl->n / 2] = NAN;
+    }
+    char want[64];
+    snprintf(want, sizeof want, "phi is NaN at fine vertex %d", m.cells.cell[5].vid[m.cells.cell[5].n / 2]);
+    for (int rep = 0; rep < 20; ++rep) { /* the threads' order varies */
+        memset(&e, 0, sizeof e);
+        CHECK_INT_EQ(ms_watchdog_cells(&m.cells, NULL, &e), MS_ERR_NUMERIC);
+        CHECK_MSG(e.msg, "cell 5, step 0 (t = 0)", want);
+    }
+    ms_test_note("watchdog with cells 5, 9 and 11 broken: %s", e.msg);
+    ms_model_free(&m);
+}
+
 /* A cell that loses mass: conserved to round-off by the scheme, so the
  * watchdog's 1e-8 is a bug signal.  Clean steps pass (and the drift is
  * measured); a leak planted in phi survives the next step and is caught. */
@@ -777,6 +809,7 @@ int main(void)
     RUN(test_cells_absurd_speed);
     RUN(test_cells_nan_phi);
     RUN(test_cells_nan_mu_e);
+    RUN(test_cells_lowest_failure);
     RUN(test_cells_mass_drift);
     RUN(test_cells_support_runaway);
     RUN(test_run_cells_last_good);
