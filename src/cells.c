@@ -1593,6 +1593,13 @@ static double cost_unit_done(const ms_cells *c, const ms_cell *cl)
 #define MIGRATE_MAX 8
 #define MIGRATE_HORIZON_MAX 16
 
+/* the running mean of a cell's seconds (weight 1/4 on the last step) */
+static void cost_update(ms_cell *cl)
+{
+    if (cl->t_step > 0)
+        cl->cost = cl->cost > 0 ? 0.75 * cl->cost + 0.25 * cl->t_step : cl->t_step;
+}
+
 static int migrate_horizon(const ms_cells *c)
 {
     const int R = c->p.coarse_reuse;
@@ -1626,11 +1633,8 @@ static void migrate(ms_cells *c)
         free(others);
         return;
     }
-    for (int i = 0; i < c->n; ++i) {
-        ms_cell *cl = &c->cell[i];
-        if (cl->t_step > 0)
-            cl->cost = cl->cost > 0 ? 0.75 * cl->cost + 0.25 * cl->t_step : cl->t_step;
-    }
+    for (int i = 0; i < c->n; ++i)
+        cost_update(&c->cell[i]);
     const int always = c->p.migrate_gap < 0; /* tests: every chance, even one that widens it */
     for (int moves = 0; moves < MIGRATE_MAX && c->p.migrate_gap < 1; ++moves) {
         /* load[r H + k - 1]: rank r's predicted seconds k steps ahead */
@@ -2900,8 +2904,48 @@ static int held_by(const ms_cells *c, int j, int r)
     return 0;
 }
 
-/* The queue of this rank's cells (ascending, the ones others may take
- * last) and, where work is shared, the ranks to ask.  Collective where
+typedef struct cost_key {
+    double cost;
+    int i;
+} cost_key;
+
+static int cmp_cost_desc(const void *a, const void *b)
+{
+    const cost_key *p = a, *q = b;
+    if (p->cost != q->cost)
+        return p->cost > q->cost ? -1 : 1;
+    return (p->i > q->i) - (p->i < q->i);
+}
+
+/* The cells of a queue by their expected seconds at this step, the largest
+ * first (ties by index): the last cells of a step, whose ends the workers
+ * wait for, are then the shortest ones (the "longest processing time
+ * first" rule).  Where some cell has no measured cost yet (the first steps
+ * of a run), or without memory for the keys, the queue stays ascending.
+ * The order changes which worker solves a cell and when, not its result. */
+static void queue_by_cost(const ms_cells *c, int *q, int n)
+{
+    cost_key *key = n > 1 ? malloc((size_t)n * sizeof *key) : NULL;
+    if (!key)
+        return;
+    for (int p = 0; p < n; ++p) {
+        const ms_cell *cl = &c->cell[q[p]];
+        if (!(cl->cost > 0)) {
+            free(key);
+            return;
+        }
+        key[p].cost = step_cost(c, cl, 0);
+        key[p].i = q[p];
+    }
+    qsort(key, (size_t)n, sizeof *key, cmp_cost_desc);
+    for (int p = 0; p < n; ++p)
+        q[p] = key[p].i;
+    free(key);
+}
+
+/* The queue of this rank's cells (the ones others may take last, each
+ * part by expected seconds, queue_by_cost) and, where work is shared, the
+ * ranks to ask.  Collective where
  * the owners are split (an allocation that fails anywhere fails on all). */
 static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
 {
@@ -2928,7 +2972,8 @@ static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
         share_free(w);
         return ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cells' queue");
     }
-    for (int pass = 0; pass < 2; ++pass)
+    for (int pass = 0; pass < 2; ++pass) {
+        const int from = w->tail;
         for (int i = 0; i < c->n; ++i) {
             if (c->owner[i] != me)
                 continue;
@@ -2937,6 +2982,8 @@ static int share_setup(ms_cells *c, work_share *w, int maxn, ms_err *err)
             if (late == pass)
                 w->queue[w->tail++] = i;
         }
+        queue_by_cost(c, w->queue + from, w->tail - from);
+    }
     if (!w->on)
         return MS_OK;
     static double delay = -1;
@@ -3105,9 +3152,10 @@ static void share_serve(ms_cells *c, work_share *w)
             p = share_pick(c, w, src, ask[0], ask[1]);
             if (p >= 0 && w->test_delay > 0 && w->threads == 1 && w->test_answers++ % 2 == 0)
                 p = -1; /* tests: "none" first, the cell at the asker's next request */
-            if (p >= 0) {
+            if (p >= 0) { /* out of the queue, the others keeping their order */
                 j = w->queue[p];
-                w->queue[p] = w->queue[--w->tail];
+                memmove(w->queue + p, w->queue + p + 1, (size_t)(w->tail - p - 1) * sizeof(int));
+                w->tail--;
             }
         }
         if (p < 0) {
@@ -3470,6 +3518,8 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             if (test_seed && cl->t_step > 0)
                 cl->t_step = test_cost(test_seed, c->step, i);
             cl->full_setup = 0;
+            if (!owners_split(c)) /* else in migrate, on every rank from the shared t_step */
+                cost_update(cl);
         }
         cl->t_assemble = cl->t_factor = cl->t_gmres = 0;
     }
