@@ -237,18 +237,18 @@ typedef struct solve_ctx {
  * ok 0, which solve_cell reports as out of memory) */
 static void solve_ctx_ready(solve_ctx *sx, int maxn)
 {
-    const int room = maxn + maxn / 8; /* for supports that grow a little */
-    if ((long)maxn * 11 > sx->cap_work) {
+    const long need = (long)maxn * 11;
+    if (need > sx->cap_work) {
         free(sx->work);
-        sx->work = malloc((size_t)(room > 0 ? room : 1) * 11 * sizeof(double));
-        sx->cap_work = sx->work ? (long)room * 11 : 0;
+        sx->work = malloc((size_t)(need > 0 ? need : 1) * sizeof(double));
+        sx->cap_work = sx->work ? need : 0;
     }
     if (!sx->ok || 2 * maxn > sx->cap_ws) {
         if (sx->ok)
             ms_gmres_ws_free(&sx->ws);
         ms_err e;
-        sx->ok = ms_gmres_ws_init(&sx->ws, 2 * room, 20, &e) == MS_OK;
-        sx->cap_ws = sx->ok ? 2 * room : 0;
+        sx->ok = ms_gmres_ws_init(&sx->ws, 2 * maxn, 20, &e) == MS_OK;
+        sx->cap_ws = sx->ok ? 2 * maxn : 0;
     }
 }
 
@@ -1855,11 +1855,10 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
     }
     /* one buffer for both, kept in c from step to step (fresh pages are dear:
      * solve_ctx) */
-    if (ts + tr + 2 > c->xcap) { /* with room for supports that grow a little */
-        const long cap = (ts + tr + 2) + (ts + tr + 2) / 8;
+    if (ts + tr + 2 > c->xcap) {
         free(c->xbuf);
-        c->xbuf = malloc((size_t)cap * sizeof(double));
-        c->xcap = c->xbuf ? cap : 0;
+        c->xbuf = malloc((size_t)(ts + tr + 2) * sizeof(double));
+        c->xcap = c->xbuf ? ts + tr + 2 : 0;
     }
     double *sb = c->xbuf, *rb = c->xbuf ? c->xbuf + ts + 1 : NULL;
     long ok = sc && sd && rn && rd && at && sb && rb && ts <= INT_MAX && tr <= INT_MAX;
