@@ -219,68 +219,6 @@ static int scratch_init(ms_support_scratch *s, int nv, int nf)
 }
 
 
-/* One thread's buffers for the cells' solves, grown to the largest held
- * support and kept from step to step in ms_cells (sctx): allocated anew at
- * every step, their first touches cost about 600 fresh pages per thread
- * and step, ~2 ms on the reference machine (docs/performance.md, session
- * 25).  Scratch only: nothing in them carries from one solve to the next. */
-typedef struct solve_ctx {
-    double *work;
-    long cap_work;
-    ms_gmres_ws ws;
-    int ok, cap_ws;
-    ms_mg_compact cq;
-    ms_mg_scratch msc;
-} solve_ctx;
-
-/* sx ready for supports of up to maxn vertices (on failure work is NULL or
- * ok 0, which solve_cell reports as out of memory) */
-static void solve_ctx_ready(solve_ctx *sx, int maxn)
-{
-    const long need = (long)maxn * 11;
-    if (need > sx->cap_work) {
-        free(sx->work);
-        sx->work = malloc((size_t)(need > 0 ? need : 1) * sizeof(double));
-        sx->cap_work = sx->work ? need : 0;
-    }
-    if (!sx->ok || 2 * maxn > sx->cap_ws) {
-        if (sx->ok)
-            ms_gmres_ws_free(&sx->ws);
-        ms_err e;
-        sx->ok = ms_gmres_ws_init(&sx->ws, 2 * maxn, 20, &e) == MS_OK;
-        sx->cap_ws = sx->ok ? 2 * maxn : 0;
-    }
-}
-
-static void solve_ctx_free(solve_ctx *sx)
-{
-    free(sx->work);
-    ms_mg_compact_free(&sx->cq);
-    ms_mg_scratch_free(&sx->msc);
-    if (sx->ok)
-        ms_gmres_ws_free(&sx->ws);
-    memset(sx, 0, sizeof *sx);
-}
-
-/* the threads' contexts for the next parallel region (0: none, each thread
- * then uses one of its own for the step) */
-static int solve_ctx_threads(ms_cells *c)
-{
-    int nthr = 1;
-#ifdef _OPENMP
-    nthr = omp_get_max_threads();
-#endif
-    if (nthr > c->n_sctx) {
-        solve_ctx *q = realloc(c->sctx, (size_t)nthr * sizeof *q);
-        if (!q)
-            return c->n_sctx;
-        memset(q + c->n_sctx, 0, (size_t)(nthr - c->n_sctx) * sizeof *q);
-        c->sctx = q;
-        c->n_sctx = nthr;
-    }
-    return c->n_sctx;
-}
-
 void ms_cells_free(ms_cells *c)
 {
     if (!c)
@@ -295,10 +233,6 @@ void ms_cells_free(ms_cells *c)
     free(c->vt);
     for (int t = 0; t < MS_CELLS_REBUILD_THREADS; ++t)
         scratch_free(&c->scr[t]);
-    for (int t = 0; t < c->n_sctx; ++t)
-        solve_ctx_free(&c->sctx[t]);
-    free(c->sctx);
-    free(c->xbuf);
     free(c->tri_geo);
     free(c->owner);
     free(c->need);
@@ -1853,14 +1787,8 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
         ts += sc[r];
         tr += rn[r];
     }
-    /* one buffer for both, kept in c from step to step (fresh pages are dear:
-     * solve_ctx) */
-    if (ts + tr + 2 > c->xcap) {
-        free(c->xbuf);
-        c->xbuf = malloc((size_t)(ts + tr + 2) * sizeof(double));
-        c->xcap = c->xbuf ? ts + tr + 2 : 0;
-    }
-    double *sb = c->xbuf, *rb = c->xbuf ? c->xbuf + ts + 1 : NULL;
+    double *sb = malloc((size_t)(ts ? ts : 1) * sizeof(double));
+    double *rb = malloc((size_t)(tr ? tr : 1) * sizeof(double));
     long ok = sc && sd && rn && rd && at && sb && rb && ts <= INT_MAX && tr <= INT_MAX;
     ms_par_allreduce(&ok, 1, MS_PAR_MIN);
     if (ok) {
@@ -1895,6 +1823,8 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
     free(rn);
     free(rd);
     free(at);
+    free(sb);
+    free(rb);
     return ok ? MS_OK : ms_err_set(err, MS_ERR_NOMEM, "out of memory for the cell exchange");
 }
 
@@ -3290,6 +3220,13 @@ static int share_note_taken(work_share *w, int j, const double *h, int nh)
     return 1;
 }
 
+typedef struct solve_ctx { /* one thread's buffers for the cells' solves */
+    double *work;
+    ms_gmres_ws ws;
+    int ok;
+    ms_mg_compact cq;
+    ms_mg_scratch msc;
+} solve_ctx;
 
 static void solve_cell(ms_cells *c, int i, double dt, const double *sums, solve_ctx *sx,
                        int *bad, int *rc, char *msg, size_t len);
@@ -3512,16 +3449,16 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                               (long)(1e9 * (w.test_delay - (double)(time_t)w.test_delay))};
         nanosleep(&ts, NULL);
     }
-    const int n_ctx = solve_ctx_threads(c);
 #pragma omp parallel
     {
-        int tid = 0;
+        solve_ctx sx = {0};
+        ms_err e0;
+        sx.work = malloc((size_t)maxn * 11 * sizeof(double));
+        sx.ok = ms_gmres_ws_init(&sx.ws, 2 * maxn, 20, &e0) == MS_OK;
+        int first = 1;
 #ifdef _OPENMP
-        tid = omp_get_thread_num();
+        first = omp_get_thread_num() == 0; /* the thread that may call MPI (par.h) */
 #endif
-        solve_ctx own = {0}, *sxp = tid < n_ctx ? &c->sctx[tid] : &own;
-        solve_ctx_ready(sxp, maxn);
-        const int first = tid == 0; /* the thread that may call MPI (par.h) */
 #pragma omp single nowait
         {
             if (c->side_job) /* one thread; the others take cells meanwhile */
@@ -3537,7 +3474,7 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
             const double expect = w.on && cl->cost > 0 ? step_cost(c, cl, 0) : 0;
             if (w.on && first && last) /* ask now: the answer comes during the solve */
                 share_ask(&w, expect * share_speed(&w));
-            solve_cell(c, i, dt, NULL, sxp, &bad, &rc, msg, sizeof msg);
+            solve_cell(c, i, dt, NULL, &sx, &bad, &rc, msg, sizeof msg);
             if (expect > 0) {
                 const double took = cl->t_assemble + cl->t_factor + cl->t_gmres;
 #pragma omp atomic
@@ -3549,9 +3486,12 @@ int ms_cells_step(ms_cells *c, double dt, ms_err *err)
                 share_serve(c, &w);
         }
         if (w.on && first)
-            share_take_others(c, &w, dt, sxp, &bad, &rc, msg, sizeof msg);
-        if (sxp == &own)
-            solve_ctx_free(&own);
+            share_take_others(c, &w, dt, &sx, &bad, &rc, msg, sizeof msg);
+        free(sx.work);
+        ms_mg_compact_free(&sx.cq);
+        ms_mg_scratch_free(&sx.msc);
+        if (sx.ok)
+            ms_gmres_ws_free(&sx.ws);
     }
     if (w.on) {
         int rs = share_finish(c, &w, err);

@@ -182,13 +182,6 @@ typedef struct ms_cells {
     /* scratch of the support builds, one per thread that rebuilds supports
      * (scr[0] also for the serial set-up); allocated on first use */
     ms_support_scratch scr[MS_CELLS_REBUILD_THREADS];
-    /* each thread's buffers for the cells' solves (cells.c, solve_ctx: about
-     * 20 MB per thread at N = 92 and the paper's resolution), kept from step
-     * to step; allocated on first use */
-    struct solve_ctx *sctx;
-    int n_sctx;
-    double *xbuf; /* the exchange's send and receive buffers, kept from step to step */
-    long xcap;    /* doubles in xbuf */
     double *tri_geo; /* [nf_macro][9] per-step transport geometry (cells.c) */
     int tri_geo_fixed; /* tri_geo is that of the current fine mesh without mesh velocity
                           (kept until ms_cells_geometry_changed) */
