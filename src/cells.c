@@ -1049,7 +1049,6 @@ done:
     return rc;
 }
 
-
 /* the current phi and mu become the old ones (phi_old, mu_old) by a swap
  * of the arrays, which are of the support's size each: the caller then
  * writes every entry of phi and mu */
@@ -1063,6 +1062,7 @@ static void swap_old(ms_cell *cl)
     cl->mu = t;
     cl->have_old = 1;
 }
+
 /* One step of cell cl (0, 1: phi left the range, see MS_CELL_PHI_LIMIT, or
  * an error code): the interaction sums S1, S2 at its support vertices from
  * c (sums NULL), or as sums[k], sums[n + k] at its k-th vertex (a cell
@@ -1572,17 +1572,18 @@ static double cost_unit_done(const ms_cells *c, const ms_cell *cl)
  * at the steps where it renews its coarse levels (the next one from its
  * owner's flag, the later ones from its slot, levels_fresh) and COST_KEPT
  * at the others.  So a move pays for its set-up out of the balance it
- * brings over H steps, and the ranks' cells renew their levels in step
- * with each other: with the next step alone and one cost per cell, the
- * ranks' ends were 10-14 ms apart on average in steps of 0.31 s, mostly
- * from 10 renewals on one rank and 15 on the other (session 25).  While a
+ * brings over H steps.  With the next step alone and one cost per cell,
+ * a rank renewing 15 cells' levels against the other's 10 looked 15 ms
+ * more loaded at that step, and 7 cells moved in 22 steps; the ranks'
+ * ends were 15-18 ms apart on average in steps of 0.31 s, against 10-14 ms
+ * with 1-4 moves now (session 25).  While a
  * move lowers J by more than migrate_gap of the mean load of a rank and
  * step, the movable cell of the rank with the largest load over the H
  * steps that lowers J most goes to the rank with the smallest (a cell on
  * the rim of the receiving patch first; at most MIGRATE_MAX per step;
  * with migrate_gap < 0, for the tests, a cell moves at every chance; with
- * migrate_gap >= 1 none moves).  A
- * cell is movable when its next solve starts from nothing its owner keeps:
+ * migrate_gap >= 1 none moves).  A cell is movable when its next solve
+ * starts from nothing its owner keeps:
  * fresh multigrid levels (rebuilt from its support, which the new owner
  * holds or receives, "Halo") and no LU -- every cell whose support was
  * updated, at no extra cost.  Its old owner drops its solver state, and
