@@ -884,6 +884,12 @@ static int mg_levels(const ms_cells *c)
     return l;
 }
 
+/* step `step` is cell i's slot for renewing its coarse levels */
+static int renewal_slot(const ms_cells *c, int i, long step)
+{
+    return (step + i) % c->p.coarse_reuse == 0;
+}
+
 /* Whether cell cl's solve at step `step` (0 for the first) computes fresh
  * coarse levels.  They are kept for about coarse_reuse steps (cell_solve).
  * Each cell renews them at the steps of its own slot, (step + index) a
@@ -900,7 +906,7 @@ static int levels_fresh(const ms_cells *c, const ms_cell *cl, long step)
     const int R = c->p.coarse_reuse;
     if (cl->mg.nlev == 0 || cl->mg_age > R)
         return 1;
-    return (step + (cl - c->cell)) % R == 0 && 2 * cl->mg_age >= R;
+    return renewal_slot(c, (int)(cl - c->cell), step) && 2 * cl->mg_age >= R;
 }
 
 typedef struct mg_ctx {
@@ -1616,8 +1622,7 @@ static double cost_ahead(const ms_cells *c, int i, int k, int moved)
     if (k == 1)
         f = cl->setup_due || moved ? COST_WHOLE : cl->movable ? COST_FRESH : COST_KEPT;
     else
-        f = c->p.solver == MS_CELL_SOLVER_MULTIGRID &&
-                    (c->step + k + i) % c->p.coarse_reuse == 0
+        f = c->p.solver == MS_CELL_SOLVER_MULTIGRID && renewal_slot(c, i, c->step + k)
                 ? COST_FRESH
                 : COST_KEPT;
     return f * cl->cost;

@@ -90,36 +90,22 @@ int ms_watchdog_cells(const ms_cells *c, const ms_watchdog_opts *o, ms_err *err)
      * on the lowest failing cell (cells.h).  The cells are checked in
      * parallel (a read-only scan); the failure reported is that of the
      * lowest cell index, as a serial loop finds it, on any number of
-     * threads: each thread stops at its first failure, and a thread skips
-     * the cells above the lowest failure found so far. */
+     * threads. */
     int bad = -1, rc = MS_OK;
-#pragma omp parallel if (c->n > 8)
-    {
-        int my_bad = -1, my_rc = MS_OK;
-        ms_err my_err;
-#pragma omp for schedule(dynamic, 4)
-        for (int i = 0; i < c->n; ++i) {
-            int lowest;
-#pragma omp atomic read
-            lowest = bad;
-            if (my_bad >= 0 || (lowest >= 0 && i > lowest) || !ms_cells_owns(c, i))
-                continue;
-            int r = check_cell(c, i, o, &my_err);
-            if (r < 0) {
-                my_bad = i;
-                my_rc = r;
+#pragma omp parallel for schedule(dynamic, 4) if (c->n > 8)
+    for (int i = 0; i < c->n; ++i) {
+        if (!ms_cells_owns(c, i))
+            continue;
+        ms_err e;
+        const int r = check_cell(c, i, o, &e);
+        if (r < 0) {
 #pragma omp critical(ms_watchdog_bad)
-                if (bad < 0 || i < bad) {
-#pragma omp atomic write
-                    bad = i;
-                }
+            if (bad < 0 || i < bad) {
+                bad = i;
+                rc = r;
+                if (err)
+                    *err = e;
             }
-        }
-#pragma omp critical(ms_watchdog_report)
-        if (my_bad >= 0 && my_bad == bad) {
-            rc = my_rc;
-            if (err)
-                *err = my_err;
         }
     }
     return ms_par_size() > 1 ? ms_cells_agree_failure(c, bad, rc, err) : rc;
