@@ -117,6 +117,17 @@ static void *mpi_isend(const double *buf, int n, int dest, int tag, void *ctx)
     return r;
 }
 
+static void *mpi_irecv(double *buf, int n, int src, int tag, void *ctx)
+{
+    (void)ctx;
+    MPI_Request *r = malloc(sizeof *r);
+    if (r && MPI_Irecv(buf, n, MPI_DOUBLE, src, tag, MPI_COMM_WORLD, r) != MPI_SUCCESS) {
+        free(r);
+        r = NULL;
+    }
+    return r;
+}
+
 static int mpi_probe(int tag, int *src, int *n, void *ctx)
 {
     (void)ctx;
@@ -247,6 +258,7 @@ int app_par_init(int *argc, char ***argv)
     o.trecv = mpi_trecv;
     o.ibarrier = mpi_ibarrier;
     o.done = mpi_done;
+    o.irecv = mpi_irecv;
     if (MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, o.rank, MPI_INFO_NULL,
                             &node_comm) == MPI_SUCCESS) {
         MPI_Comm_rank(node_comm, &o.node_rank);

@@ -1760,11 +1760,90 @@ int ms_cells_agree_failure(const ms_cells *c, int bad, int rc, ms_err *err)
     return r;
 }
 
+enum { TAG_EXCHANGE = 23 };
+
+/* a held cell's copy before its new fields arrive: the old ones become
+ * phi_old, mu_old and mold, as in cell_solve */
+static void exchange_shift(ms_cell *cl)
+{
+    swap_old(cl);
+    memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
+}
+
+/* The exchange by messages that do not wait (par.h, irecv): every field
+ * goes straight from the owner's array into the holder's, two messages
+ * (phi, mu) per cell and holder in ascending cell order, so that those of
+ * one sender arrive in the order received.  The receives are posted before
+ * the sends, so that no send waits for its receive; where one cannot
+ * start, the rest are received one by one after the sends.  0 (on every
+ * rank) without memory for the requests. */
+static int exchange_direct(ms_cells *c)
+{
+    const int me = ms_par_rank();
+    long count = 0;
+    for (int j = 0; j < c->n; ++j)
+        if (c->owner[j] == me)
+            count += 2 * (c->holders_ptr[j + 1] - c->holders_ptr[j]);
+        else if (!c->cell[j].absent)
+            count += 2;
+    ms_par_req **rq = malloc((size_t)(count ? count : 1) * sizeof *rq);
+    long ok = rq != NULL;
+    ms_par_allreduce(&ok, 1, MS_PAR_MIN);
+    if (!ok) {
+        free(rq);
+        return 0;
+    }
+    int nq = 0, rest = -1, rest_mu = 0; /* the first receive not started */
+    for (int j = 0; j < c->n && rest < 0; ++j) {
+        ms_cell *cl = &c->cell[j];
+        if (c->owner[j] == me || cl->absent)
+            continue;
+        exchange_shift(cl);
+        if (!(rq[nq] = ms_par_irecv(cl->phi, cl->n, c->owner[j], TAG_EXCHANGE))) {
+            rest = j;
+            break;
+        }
+        nq++;
+        if (!(rq[nq] = ms_par_irecv(cl->mu, cl->n, c->owner[j], TAG_EXCHANGE))) {
+            rest = j;
+            rest_mu = 1;
+            break;
+        }
+        nq++;
+    }
+    for (int j = 0; j < c->n; ++j) {
+        const ms_cell *cl = &c->cell[j];
+        if (c->owner[j] != me)
+            continue;
+        for (int q = c->holders_ptr[j]; q < c->holders_ptr[j + 1]; ++q) {
+            rq[nq++] = ms_par_isend(cl->phi, cl->n, c->holders[q], TAG_EXCHANGE);
+            rq[nq++] = ms_par_isend(cl->mu, cl->n, c->holders[q], TAG_EXCHANGE);
+        }
+    }
+    for (int j = rest; j >= 0 && j < c->n; ++j) { /* in the order of the messages */
+        ms_cell *cl = &c->cell[j];
+        if (c->owner[j] == me || cl->absent)
+            continue;
+        if (j > rest)
+            exchange_shift(cl);
+        if (!(j == rest && rest_mu))
+            ms_par_trecv(cl->phi, cl->n, c->owner[j], TAG_EXCHANGE);
+        ms_par_trecv(cl->mu, cl->n, c->owner[j], TAG_EXCHANGE);
+    }
+    for (int k = 0; k < nq; ++k)
+        while (!ms_par_done(rq[k]))
+            ;
+    free(rq);
+    return 1;
+}
+
 /*
  * After the solves of a distributed step: every rank agrees on the first
  * failing cell (its owner's message), then each owner sends its cells' new
- * phi and mu to the ranks that hold them (holders, "Halo" below; one
- * alltoallv), which update their copies as cell_solve did (phi_old, mold).
+ * phi and mu to the ranks that hold them (holders, "Halo" below), which
+ * update their copies as cell_solve did (phi_old, mold): by messages that
+ * do not wait where the parallel layer has them (exchange_direct), else
+ * packed into one alltoallv.
  */
 static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms_err *err)
 {
@@ -1775,6 +1854,10 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
     if (rf < 0)
         return ms_err_set(err, rf, "cell %ld, step %ld (t = %.6g): %s", first, c->step + 1,
                           c->t + dt, e.msg);
+    if (ms_par_irecvs())
+        return exchange_direct(c) ? MS_OK
+                                  : ms_err_set(err, MS_ERR_NOMEM,
+                                               "out of memory for the cell exchange");
     int *sc = calloc((size_t)P, sizeof(int)), *sd = calloc((size_t)P, sizeof(int));
     int *rn = calloc((size_t)P, sizeof(int)), *rd = calloc((size_t)P, sizeof(int));
     int *at = calloc((size_t)P, sizeof(int));
@@ -1817,8 +1900,7 @@ static int exchange(ms_cells *c, double dt, int rc, int bad, const char *msg, ms
             if (c->owner[j] == me || cl->absent)
                 continue;
             const double *p = rb + at[c->owner[j]];
-            swap_old(cl);
-            memcpy(cl->mold, cl->mloc, (size_t)cl->n * sizeof(double));
+            exchange_shift(cl);
             memcpy(cl->phi, p, (size_t)cl->n * sizeof(double));
             memcpy(cl->mu, p + cl->n, (size_t)cl->n * sizeof(double));
             at[c->owner[j]] += 2 * cl->n;

@@ -112,6 +112,32 @@ void ms_par_trecv(double *buf, int n, int src, int tag)
         ops.trecv(buf, n, src, tag, ops.ctx);
 }
 
+/* tests (test_mpi.sh): MORPHOSURF_TEST_IRECV=k; with k = 0 no receive
+ * that does not wait is offered, with k > 0 the k-th of the process and
+ * all later ones do not start (-1: no such test) */
+static long test_irecv_limit(void)
+{
+    static long limit = -2;
+    if (limit == -2) {
+        const char *v = getenv("MORPHOSURF_TEST_IRECV");
+        limit = v && *v ? strtol(v, NULL, 10) : -1;
+    }
+    return limit;
+}
+
+int ms_par_irecvs(void)
+{
+    return ms_par_messages() && ops.irecv && test_irecv_limit() != 0;
+}
+
+ms_par_req *ms_par_irecv(double *buf, int n, int src, int tag)
+{
+    static long started;
+    if (!ms_par_irecvs() || (test_irecv_limit() > 0 && ++started >= test_irecv_limit()))
+        return NULL;
+    return ops.irecv(buf, n, src, tag, ops.ctx);
+}
+
 ms_par_req *ms_par_ibarrier(void)
 {
     return ms_par_messages() ? ops.ibarrier(ops.ctx) : NULL;

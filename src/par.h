@@ -87,6 +87,12 @@ typedef struct ms_par_ops {
     void (*trecv)(double *buf, int n, int src, int tag, void *ctx);
     void *(*ibarrier)(void *ctx);
     int (*done)(void *req, void *ctx);
+    /* optional too: starts receiving the next message of n doubles with
+     * the tag from rank src into buf (messages of one sender and tag
+     * arrive in the order sent) and returns its request, NULL where it
+     * could not start (the cells' exchange, cells.c, then receives the
+     * rest with trecv) */
+    void *(*irecv)(double *buf, int n, int src, int tag, void *ctx);
     void *ctx;
 } ms_par_ops;
 
@@ -125,6 +131,10 @@ int ms_par_probe(int tag, int *src, int *n);
 void ms_par_trecv(double *buf, int n, int src, int tag);
 ms_par_req *ms_par_ibarrier(void);
 int ms_par_done(ms_par_req *r);
+/* receives that do not wait (the irecv hook): whether installed, and the
+ * call (NULL where it could not start) */
+int ms_par_irecvs(void);
+ms_par_req *ms_par_irecv(double *buf, int n, int src, int tag);
 
 /* The first of rank r's share of n items split evenly over the ranks in
  * rank order (r = size: n); rank r has items ms_par_share(n, r) ..

@@ -37,6 +37,8 @@
 #  1d. work sharing within a step: ranks forced to take each other's cells
 #     (MORPHOSURF_TEST_SHARE), bitwise the serial results; none taken with
 #     cells.share_work = 0;
+#  1e. the exchange after the solves packed into an alltoallv, and with
+#     receives that could not start (MORPHOSURF_TEST_IRECV), bitwise too;
 #  8. a full disk while the ranks write a checkpoint: exit 3 naming
 #     the file, the previous checkpoint intact and continued under mpirun to
 #     the serial end state (where a tmpfs can be mounted); and while they
@@ -179,6 +181,21 @@ if MORPHOSURF_TEST_SHARE=100 "${MPI[@]}" -x MORPHOSURF_TEST_SHARE -n 2 "$M" run 
 else
   bad "mpirun -n 2 with share_work = 0 failed"
 fi
+# 1e. the exchange of phi, mu after the solves (cells.c, exchange): by
+# messages straight between the cells' arrays; MORPHOSURF_TEST_IRECV=0
+# takes the packed alltoallv instead, =2 lets the receives from the second
+# of each rank on not start (received one by one after the sends: in the
+# first exchange from the first cell's mu on, later from its phi); both
+# the serial results bitwise, with moves
+for k in 0 2; do
+  if MORPHOSURF_TEST_IRECV=$k "${MPI[@]}" -x MORPHOSURF_TEST_IRECV -n 3 "$M" run "${COUPLED[@]}" \
+    --set cells.migrate_gap=-1 --out "$T/irecv$k" >"$T/irecv$k.log" 2>&1; then
+    same "$T/serial" "$T/irecv$k" "P = 3, MORPHOSURF_TEST_IRECV=$k"
+  else
+    bad "mpirun -n 3 with MORPHOSURF_TEST_IRECV=$k failed"
+    tail -n 8 "$T/irecv$k.log" | sed 's/^/     /'
+  fi
+done
 
 # 1c. the parts: each rank wrote its cells into checkpoint.parts, one file
 # per rank of the last checkpoint's step, the two earlier checkpoints'
