@@ -302,15 +302,18 @@ double ms_cell_phi_at(const ms_cell *cl, int v)
  * volume ramp: 97 % of the fine mesh after 12 steps).  A function of the
  * current field and the stored hops only, so restarts reproduce it.
  */
+static double level_of_floor(double fl)
+{
+    return fmax(1e-3, 4 * fmax(isfinite(fl) ? fl : 0.0, 0.0));
+}
+
 static double core_level(const ms_cell *cl, int margin)
 {
     double fl = INFINITY;
     for (int k = 0; k < cl->n; ++k) /* a comparison, not fmin: a call per vertex */
         if (2 * cl->hop[k] <= margin && cl->phi[k] + 1 < fl)
             fl = cl->phi[k] + 1;
-    if (!isfinite(fl))
-        fl = 0;
-    return fmax(1e-3, 4 * fmax(fl, 0.0));
+    return level_of_floor(fl);
 }
 
 /*
@@ -1364,12 +1367,21 @@ solved:
 /* does the cell need a new support? (phi > -1 + 1e-3 far from its core) */
 static int needs_rebuild(const ms_cells *c, const ms_cell *cl)
 {
-    int lim = c->p.margin / 2;
-    double level = core_level(cl, c->p.margin);
-    for (int k = 0; k < cl->n; ++k)
-        if (cl->hop[k] > lim && cl->phi[k] > -1 + level)
-            return 1;
-    return 0;
+    /* in one pass over the support: the floor of the inner band
+     * (core_level; hop <= margin/2 there is 2 hop <= margin) and the
+     * largest phi beyond it */
+    const int lim = c->p.margin / 2;
+    double fl = INFINITY, top = -INFINITY;
+    for (int k = 0; k < cl->n; ++k) {
+        const double f = cl->phi[k];
+        if (cl->hop[k] > lim) {
+            if (f > top)
+                top = f;
+        } else if (f + 1 < fl) {
+            fl = f + 1;
+        }
+    }
+    return top > -1 + level_of_floor(fl);
 }
 
 static double support_mass(const ms_cell *cl)
