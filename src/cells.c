@@ -3751,6 +3751,45 @@ static long long vertex_table_pass(const ms_cells *c, int nv, int *off, int *fil
     return tot;
 }
 
+/* off[v + 1] from the count of vertex v to the sum of the counts up to v
+ * (off[0] = 0), in parallel over the ranges of vertex_table_pass, which
+ * wrote each range's counts on its thread: exact integer sums, the same on
+ * any number of threads.  The caller checked that the total fits. */
+static void offsets_from_counts(int *off, int nv)
+{
+    enum { MAX_PARTS = 256 };
+    long long part[MAX_PARTS + 1] = {0};
+#pragma omp parallel if (nv > 100000)
+    {
+        int v0, v1, t = 0, T = 1;
+#ifdef _OPENMP
+        t = omp_get_thread_num();
+        T = omp_get_num_threads();
+#endif
+        thread_vertex_range(nv, &v0, &v1);
+        long long sum = 0;
+        if (T <= MAX_PARTS) {
+            for (int v = v0; v < v1; ++v)
+                sum += off[v + 1];
+            part[t + 1] = sum;
+        }
+#pragma omp barrier
+        if (T <= MAX_PARTS) {
+            long long at = 0;
+            for (int q = 0; q <= t; ++q)
+                at += part[q];
+            for (int v = v0; v < v1; ++v) {
+                at += off[v + 1];
+                off[v + 1] = (int)at;
+            }
+        } else {
+#pragma omp single
+            for (int v = 0; v < nv; ++v)
+                off[v + 1] += off[v];
+        }
+    }
+}
+
 int ms_cells_neighbours(ms_cells *c, ms_err *err)
 {
     double t0 = now();
@@ -3799,8 +3838,7 @@ int ms_cells_neighbours(ms_cells *c, ms_err *err)
         fail = !who || tot > INT_MAX;
     }
     if (!fail && dense) {
-        for (int v = 0; v < nv; ++v)
-            off[v + 1] += off[v];
+        offsets_from_counts(off, nv);
         int *fill = calloc((size_t)nv, sizeof(int));
         fail = !fill;
         if (fill)
