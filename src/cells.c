@@ -1784,11 +1784,13 @@ static void exchange_shift(ms_cell *cl)
 
 /* The exchange by messages that do not wait (par.h, irecv): every field
  * goes straight from the owner's array into the holder's, two messages
- * (phi, mu) per cell and holder in ascending cell order, so that those of
- * one sender arrive in the order received.  The receives are posted before
- * the sends, so that no send waits for its receive; where one cannot
- * start, the rest are received one by one after the sends.  0 (on every
- * rank) without memory for the requests. */
+ * (phi, mu) per cell and holder in ascending cell order, one tag: MPI
+ * matches one sender's messages to the receives in the order both were
+ * posted.  The receives are posted before the sends, so that no send waits
+ * for its receive; where one cannot start, the rest are received one by
+ * one after the sends.  (A send that fails to start is an MPI error, fatal
+ * under MPI's default handler.)  0 (on every rank) without memory for the
+ * requests. */
 static int exchange_direct(ms_cells *c)
 {
     const int me = ms_par_rank();

@@ -17,7 +17,8 @@
  * fields only of those and of the cells whose supports may meet them (its
  * halo, cells.c "Halo"), on which it does the interaction sums and support
  * updates.  After the solves each owner sends its cells' new phi and mu to
- * the ranks that hold them (one alltoallv); the centres, directions and
+ * the ranks that hold them (two messages per cell and holder, irecv and
+ * isend below; else one alltoallv); the centres, directions and
  * neighbour lists are computed by the owners and shared with every rank.
  * A cell moves to a less loaded rank only at a step where its next solve
  * keeps nothing of its owner's (cells.c, migrate, between the steps; and
