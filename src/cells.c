@@ -956,27 +956,31 @@ static int system_pattern(ms_cell *cl, ms_err *err)
     int *ptr = malloc(((size_t)2 * n + 1) * sizeof(int)), *col = NULL;
     unsigned char *slot = malloc((size_t)(nt ? nt : 1) * 9);
     int *dslot = malloc((size_t)(n ? n : 1) * sizeof(int));
-    if (!tptr || !tat || !pptr || !pcol || !ptr || !slot || !dslot)
+    int *at = malloc((size_t)(n ? n : 1) * sizeof(int));
+    if (!tptr || !tat || !pptr || !pcol || !ptr || !slot || !dslot || !at)
         goto nomem;
     ms_vertex_faces(n, ltri, nt, tptr, tat); /* the local triangles at each local vertex */
+    /* each vertex row: the corners of its triangles, once each (a marker,
+     * the row's vertex index), sorted by insertion (about 7 per row) */
     int nu = 0, extra = 0;
+    for (int k = 0; k < n; ++k)
+        dslot[k] = -1; /* the marker until the slots below */
     for (int k = 0; k < n; ++k) {
         const int start = nu;
         pptr[k] = start;
         for (int p = tptr[k]; p < tptr[k + 1]; ++p)
             for (int a = 0; a < 3; ++a) {
-                int l = ltri[3 * tat[p] + a], m = nu++;
+                int l = ltri[3 * tat[p] + a], m = nu;
+                if (dslot[l] == k)
+                    continue;
+                dslot[l] = k;
+                nu++;
                 while (m > start && pcol[m - 1] > l) { /* insertion sort of a short row */
                     pcol[m] = pcol[m - 1];
                     m--;
                 }
                 pcol[m] = l;
             }
-        int w = start;
-        for (int r = start; r < nu; ++r)
-            if (r == start || pcol[r] != pcol[w - 1])
-                pcol[w++] = pcol[r];
-        nu = w;
         extra += nu == start; /* no local triangle: the diagonal block alone */
     }
     pptr[n] = nu;
@@ -1017,19 +1021,23 @@ static int system_pattern(ms_cell *cl, ms_err *err)
             q++;
         dslot[k] = A.ptr[2 * k] + 2 * q;
     }
+    /* row by row: each column's position q in row la (at[], scratch), then
+     * the triangles at la, la being their corner a: every corner b of them
+     * is in the row.  A position above 255 does not fit a byte: only in a
+     * row longer than 256, whose last position some triangle uses */
     int wide = 0;
-    for (int t = 0; t < nt; ++t)
-        for (int a = 0; a < 3; ++a) {
-            const int la = ltri[3 * t + a], r0 = pptr[la], len = pptr[la + 1] - r0;
-            for (int b = 0; b < 3; ++b) {
-                const int lb = ltri[3 * t + b];
-                int q = 0;
-                while (q < len && pcol[r0 + q] != lb)
-                    q++;
-                wide |= q > 255;
-                slot[9 * t + 3 * a + b] = (unsigned char)q;
-            }
+    for (int la = 0; la < n; ++la) {
+        const int r0 = pptr[la], len = pptr[la + 1] - r0;
+        wide |= len > 256;
+        for (int q = 0; q < len; ++q)
+            at[pcol[r0 + q]] = q;
+        for (int p = tptr[la]; p < tptr[la + 1]; ++p) {
+            const int t = tat[p], *c3 = ltri + 3 * t;
+            const int a = c3[0] == la ? 0 : c3[1] == la ? 1 : 2;
+            for (int b = 0; b < 3; ++b)
+                slot[9 * t + 3 * a + b] = (unsigned char)at[c3[b]];
         }
+    }
     if (wide) {
         ms_csr_free(&A);
         rc = ms_err_set(err, MS_ERR_INTERNAL, "a cell's fine vertex with more than 255 neighbours");
@@ -1047,6 +1055,7 @@ static int system_pattern(ms_cell *cl, ms_err *err)
 nomem:
     rc = ms_err_set(err, MS_ERR_NOMEM, "out of memory for a cell matrix");
 done:
+    free(at);
     free(tptr);
     free(tat);
     free(pptr);
