@@ -1022,8 +1022,8 @@ static int system_pattern(ms_cell *cl, ms_err *err)
         dslot[k] = A.ptr[2 * k] + 2 * q;
     }
     /* row by row: each column's position q in row la (at[], scratch), then
-     * the triangles at la, la being their corner a: every corner b of them
-     * is in the row.  A position above 255 does not fit a byte: only in a
+     * the triangles at la, at each corner a that is la: every corner b of
+     * them is in the row.  A position above 255 does not fit a byte: only in a
      * row longer than 256, whose last position some triangle uses */
     int wide = 0;
     for (int la = 0; la < n; ++la) {
@@ -1033,9 +1033,10 @@ static int system_pattern(ms_cell *cl, ms_err *err)
             at[pcol[r0 + q]] = q;
         for (int p = tptr[la]; p < tptr[la + 1]; ++p) {
             const int t = tat[p], *c3 = ltri + 3 * t;
-            const int a = c3[0] == la ? 0 : c3[1] == la ? 1 : 2;
-            for (int b = 0; b < 3; ++b)
-                slot[9 * t + 3 * a + b] = (unsigned char)at[c3[b]];
+            for (int a = 0; a < 3; ++a) /* every corner that is la */
+                if (c3[a] == la)
+                    for (int b = 0; b < 3; ++b)
+                        slot[9 * t + 3 * a + b] = (unsigned char)at[c3[b]];
         }
     }
     if (wide) {
