@@ -3771,33 +3771,28 @@ static void offsets_from_counts(int *off, int nv)
 {
     enum { MAX_PARTS = 256 };
     long long part[MAX_PARTS + 1] = {0};
-#pragma omp parallel if (nv > 100000)
+    int nthr = 1;
+#ifdef _OPENMP
+    nthr = omp_get_max_threads() < MAX_PARTS ? omp_get_max_threads() : MAX_PARTS;
+#endif
+#pragma omp parallel num_threads(nthr) if (nv > 100000)
     {
-        int v0, v1, t = 0, T = 1;
+        int v0, v1, t = 0;
 #ifdef _OPENMP
         t = omp_get_thread_num();
-        T = omp_get_num_threads();
 #endif
         thread_vertex_range(nv, &v0, &v1);
-        long long sum = 0;
-        if (T <= MAX_PARTS) {
-            for (int v = v0; v < v1; ++v)
-                sum += off[v + 1];
-            part[t + 1] = sum;
-        }
+        long long at = 0;
+        for (int v = v0; v < v1; ++v)
+            at += off[v + 1];
+        part[t + 1] = at;
 #pragma omp barrier
-        if (T <= MAX_PARTS) {
-            long long at = 0;
-            for (int q = 0; q <= t; ++q)
-                at += part[q];
-            for (int v = v0; v < v1; ++v) {
-                at += off[v + 1];
-                off[v + 1] = (int)at;
-            }
-        } else {
-#pragma omp single
-            for (int v = 0; v < nv; ++v)
-                off[v + 1] += off[v];
+        at = 0;
+        for (int q = 0; q <= t; ++q)
+            at += part[q];
+        for (int v = v0; v < v1; ++v) {
+            at += off[v + 1];
+            off[v + 1] = (int)at;
         }
     }
 }
